@@ -1,0 +1,380 @@
+//! The one place that calls the iceoryx2 API.
+//!
+//! - [`Ipc::open`] makes a node in this lab's instance (`HMCTR_INSTANCE`) and removes what
+//!   dead processes of the same instance left behind, so a process restarted after its peer
+//!   was SIGKILLed comes back without manual cleaning.
+//! - [`TopicPublisher`] / [`TopicSubscriber`] are typed by a [`Topic`] of `shared_types`, so the
+//!   name and the QoS can never disagree between processes.
+//! - [`TopicSubscriber::latest`] gives pollers (the servo) the newest sample and its age
+//!   without ever waiting; [`TopicWaiter`] lets event-driven processes sleep until a publisher
+//!   notifies or a deadline passes.
+//!
+//! Safe overflow is on for every topic and publishers discard rather than wait: a dead, stopped
+//! or slow subscriber must never block a publisher (DESIGN.md §6 measured a 2 s stall without).
+
+use core::marker::PhantomData;
+use core::time::Duration;
+use std::fmt;
+
+use iceoryx2::node::NodeState;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use shared_types::{monotonic_ns, Topic};
+
+pub mod shutdown;
+
+/// The iceoryx2 service variant every HMCTR process uses (inter-process, shared memory).
+pub type Svc = ipc::Service;
+
+/// Environment variable that separates labs and tests on one host.
+pub const INSTANCE_ENV: &str = "HMCTR_INSTANCE";
+
+/// Something went wrong setting up or using IPC. Built only at setup, never per cycle.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct IpcError {
+    /// What was being done ("open node", "open topic hmctr/servo/state", …).
+    pub context: String,
+    /// iceoryx2's reason.
+    pub reason: String,
+}
+
+impl fmt::Display for IpcError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.context, self.reason)
+    }
+}
+impl std::error::Error for IpcError {}
+
+fn err(context: impl Into<String>, reason: impl fmt::Debug) -> IpcError {
+    IpcError {
+        context: context.into(),
+        reason: format!("{reason:?}"),
+    }
+}
+
+/// The instance name from `HMCTR_INSTANCE`, reduced to `[A-Za-z0-9]` (it becomes part of file
+/// names); empty means the default lab.
+pub fn instance() -> String {
+    std::env::var(INSTANCE_ENV)
+        .unwrap_or_default()
+        .chars()
+        .filter(char::is_ascii_alphanumeric)
+        .take(32)
+        .collect()
+}
+
+/// The iceoryx2 config of an instance: its own file prefix, so labs never meet.
+pub fn instance_config(instance: &str) -> Result<Config, IpcError> {
+    let mut config = Config::default();
+    let prefix = format!("hmctr{instance}_");
+    config.global.prefix =
+        FileName::new(prefix.as_bytes()).map_err(|e| err(format!("instance prefix {prefix}"), e))?;
+    Ok(config)
+}
+
+/// A process's connection to the lab.
+pub struct Ipc {
+    node: Node<Svc>,
+    instance: String,
+}
+
+impl Ipc {
+    /// Opens a node named `name` in the instance from `HMCTR_INSTANCE`.
+    pub fn open(name: &str) -> Result<Self, IpcError> {
+        Self::open_instance(name, &instance())
+    }
+
+    /// Opens a node named `name` in an explicit instance.
+    pub fn open_instance(name: &str, instance: &str) -> Result<Self, IpcError> {
+        let config = instance_config(instance)?;
+        let removed = remove_dead_nodes(&config);
+        if removed > 0 {
+            tracing::info!(removed, "removed resources of dead processes");
+        }
+        let node_name = NodeName::new(name).map_err(|e| err(format!("node name {name}"), e))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .config(&config)
+            // Each process decides what SIGTERM means (see `shutdown`).
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Svc>()
+            .map_err(|e| err(format!("create node {name}"), e))?;
+        Ok(Self {
+            node,
+            instance: instance.to_string(),
+        })
+    }
+
+    /// This connection's instance name.
+    pub fn instance(&self) -> &str {
+        &self.instance
+    }
+
+    fn pubsub<T: Topic>(
+        &self,
+    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>, IpcError>
+    {
+        let q = T::QOS;
+        self.node
+            .service_builder(&service_name(T::NAME)?)
+            .publish_subscribe::<T>()
+            .enable_safe_overflow(true)
+            .history_size(q.history)
+            .subscriber_max_buffer_size(q.buffer)
+            .max_publishers(q.max_publishers)
+            .max_subscribers(q.max_subscribers)
+            .max_nodes(q.max_nodes)
+            .open_or_create()
+            .map_err(|e| err(format!("open topic {}", T::NAME), e))
+    }
+
+    fn event(&self, name: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {
+        self.node
+            .service_builder(&service_name(name)?)
+            .event()
+            .max_notifiers(16)
+            .max_listeners(16)
+            .max_nodes(24)
+            .open_or_create()
+            .map_err(|e| err(format!("open event {name}"), e))
+    }
+
+    /// A publisher for `T`; it also notifies `T`'s event service if the topic has one.
+    pub fn publisher<T: Topic>(&self) -> Result<TopicPublisher<T>, IpcError> {
+        let publisher = self
+            .pubsub::<T>()?
+            .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+            .map_err(|e| err(format!("create publisher {}", T::NAME), e))?;
+        let notifier = if T::QOS.event {
+            Some(
+                self.event(T::NAME)?
+                    .notifier_builder()
+                    .create()
+                    .map_err(|e| err(format!("create notifier {}", T::NAME), e))?,
+            )
+        } else {
+            None
+        };
+        Ok(TopicPublisher {
+            publisher,
+            notifier,
+            seq: 0,
+        })
+    }
+
+    /// A subscriber for `T`.
+    pub fn subscriber<T: Topic>(&self) -> Result<TopicSubscriber<T>, IpcError> {
+        let subscriber = self
+            .pubsub::<T>()?
+            .subscriber_builder()
+            .buffer_size(T::QOS.buffer)
+            .create()
+            .map_err(|e| err(format!("create subscriber {}", T::NAME), e))?;
+        Ok(TopicSubscriber {
+            subscriber,
+            latest: None,
+            received: 0,
+        })
+    }
+
+    /// A waiter that sleeps until a publisher of `T` notifies (or a deadline passes).
+    pub fn waiter<T: Topic>(&self) -> Result<TopicWaiter<T>, IpcError> {
+        if !T::QOS.event {
+            return Err(err(
+                format!("create listener {}", T::NAME),
+                "topic has no event service: poll it",
+            ));
+        }
+        let listener = self
+            .event(T::NAME)?
+            .listener_builder()
+            .create()
+            .map_err(|e| err(format!("create listener {}", T::NAME), e))?;
+        Ok(TopicWaiter {
+            listener,
+            _topic: PhantomData,
+        })
+    }
+}
+
+fn service_name(name: &str) -> Result<ServiceName, IpcError> {
+    ServiceName::new(name).map_err(|e| err(format!("service name {name}"), e))
+}
+
+/// Removes the stale resources of every dead node of this instance; returns how many.
+pub fn remove_dead_nodes(config: &Config) -> usize {
+    let mut removed = 0;
+    let _ = Node::<Svc>::list(config, |state| {
+        if let NodeState::Dead(view) = state {
+            if view.try_remove_stale_resources().is_ok() {
+                removed += 1;
+            }
+        }
+        CallbackProgression::Continue
+    });
+    removed
+}
+
+/// Why a publish failed. Small and allocation-free: it is built inside the servo's cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PublishError {
+    /// No sample could be loaned (all in use by slow subscribers).
+    Loan,
+    /// The sample could not be delivered.
+    Send,
+}
+
+/// A typed publisher that stamps `seq` and `stamp_ns`.
+pub struct TopicPublisher<T: Topic> {
+    publisher: Publisher<Svc, T, ()>,
+    notifier: Option<Notifier<Svc>>,
+    seq: u64,
+}
+
+impl<T: Topic> TopicPublisher<T> {
+    /// Stamps `value` with the next sequence number and the current time, and sends it.
+    pub fn publish(&mut self, mut value: T) -> Result<u64, PublishError> {
+        self.seq += 1;
+        value.set_header(self.seq, monotonic_ns());
+        let sample = self.publisher.loan_uninit().map_err(|_| PublishError::Loan)?;
+        sample
+            .write_payload(value)
+            .send()
+            .map_err(|_| PublishError::Send)?;
+        self.notify();
+        Ok(self.seq)
+    }
+
+    /// Fills a default-initialised sample in shared memory (for payloads too large for the
+    /// stack, such as stereo frames), stamps and sends it.
+    pub fn publish_in_place(&mut self, fill: impl FnOnce(&mut T)) -> Result<u64, PublishError>
+    where
+        T: PlacementDefault,
+    {
+        self.seq += 1;
+        let mut sample = self.publisher.loan_uninit().map_err(|_| PublishError::Loan)?;
+        // SAFETY: placement_default initialises every byte of the loaned payload in place.
+        let mut sample = unsafe {
+            T::placement_default(sample.payload_mut().as_mut_ptr());
+            sample.assume_init()
+        };
+        let payload = sample.payload_mut();
+        fill(payload);
+        payload.set_header(self.seq, monotonic_ns());
+        sample.send().map_err(|_| PublishError::Send)?;
+        self.notify();
+        Ok(self.seq)
+    }
+
+    fn notify(&self) {
+        if let Some(n) = &self.notifier {
+            // A missing listener is not an error; a failed notify only delays a waiter until
+            // its deadline.
+            let _ = n.notify();
+        }
+    }
+
+    /// The sequence number of the last sample sent (0 before the first).
+    pub fn last_seq(&self) -> u64 {
+        self.seq
+    }
+}
+
+/// A typed subscriber that keeps the newest sample for pollers.
+pub struct TopicSubscriber<T: Topic> {
+    subscriber: Subscriber<Svc, T, ()>,
+    latest: Option<T>,
+    received: u64,
+}
+
+/// The newest sample of a topic and how old it is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Latest<T> {
+    pub sample: T,
+    /// `now - stamp_ns`, ns (0 if the stamp is in the future).
+    pub age_ns: u64,
+    /// Whether this sample arrived in this call (false: kept from an earlier call).
+    pub fresh: bool,
+}
+
+impl<T: Topic + Copy> TopicSubscriber<T> {
+    /// Takes every waiting sample without blocking and returns the newest one seen so far, with
+    /// its age at `now_ns`. Never waits; the caller decides what "too old" means.
+    pub fn latest(&mut self, now_ns: u64) -> Option<Latest<T>> {
+        let mut fresh = false;
+        // A bounded drain: the buffer holds at most QOS.buffer samples.
+        for _ in 0..=T::QOS.buffer {
+            match self.subscriber.receive() {
+                Ok(Some(sample)) => {
+                    self.latest = Some(*sample);
+                    self.received += 1;
+                    fresh = true;
+                }
+                _ => break,
+            }
+        }
+        self.latest.map(|sample| Latest {
+            sample,
+            age_ns: now_ns.saturating_sub(sample.stamp_ns()),
+            fresh,
+        })
+    }
+
+    /// Takes every waiting sample without blocking and hands each to `f` in order (for topics
+    /// where every sample matters, such as e-stop requests). Returns how many.
+    pub fn drain(&mut self, mut f: impl FnMut(&T)) -> usize {
+        let mut n = 0;
+        for _ in 0..=T::QOS.buffer {
+            match self.subscriber.receive() {
+                Ok(Some(sample)) => {
+                    f(&sample);
+                    self.latest = Some(*sample);
+                    self.received += 1;
+                    n += 1;
+                }
+                _ => break,
+            }
+        }
+        n
+    }
+
+    /// Samples received since this subscriber was made.
+    pub fn received(&self) -> u64 {
+        self.received
+    }
+}
+
+impl<T: Topic> TopicSubscriber<T> {
+    /// Borrows each waiting sample in turn without copying it (for large payloads).
+    pub fn drain_ref(&mut self, mut f: impl FnMut(&T)) -> usize {
+        let mut n = 0;
+        while let Ok(Some(sample)) = self.subscriber.receive() {
+            f(&sample);
+            self.received += 1;
+            n += 1;
+        }
+        n
+    }
+}
+
+/// Sleeps until a publisher of `T` notifies; see [`Ipc::waiter`].
+pub struct TopicWaiter<T: Topic> {
+    listener: Listener<Svc>,
+    _topic: PhantomData<T>,
+}
+
+impl<T: Topic> TopicWaiter<T> {
+    /// Blocks for at most `timeout`; true if a publisher notified. Never spins.
+    pub fn wait(&self, timeout: Duration) -> Result<bool, IpcError> {
+        let mut notified = false;
+        self.listener
+            .timed_wait(|_| notified = true, timeout)
+            .map_err(|e| err(format!("wait on {}", T::NAME), e))?;
+        Ok(notified)
+    }
+}
