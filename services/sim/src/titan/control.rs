@@ -1,0 +1,89 @@
+//! Fault-injection commands of the `--control` unix datagram socket.
+//!
+//! One command per datagram, ASCII, surrounding whitespace ignored:
+//!
+//! | command      | effect                                                          |
+//! |--------------|-----------------------------------------------------------------|
+//! | `drop N`     | ignore the next N valid setpoints (not applied, no reply)        |
+//! | `garbage N`  | send N random bytes to the host just before the next reply      |
+//! | `stall MS`   | stop reading and replying for MS ms (the model keeps running)   |
+//! | `corrupt N`  | flip a payload bit in the next N replies so their CRC fails     |
+//! | `status`     | reply with the counters and the current q in degrees            |
+//!
+//! The sim answers `ok` (or `ok <counters>` for `status`) or `error: …` to
+//! the sender if the sender's socket is bound to a path; otherwise it just
+//! applies the command.
+
+/// Upper bound of `garbage N`, so a typo cannot make the sim write megabytes.
+pub const MAX_GARBAGE: usize = 65_536;
+/// Upper bound of `stall MS`.
+pub const MAX_STALL_MS: u64 = 60_000;
+
+/// A parsed control command.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Command {
+    Drop(u32),
+    Garbage(usize),
+    Stall(u64),
+    Corrupt(u32),
+    Status,
+}
+
+/// Parse one datagram. The error text is sent back after `error: `.
+pub fn parse(text: &str) -> Result<Command, String> {
+    let mut words = text.split_whitespace();
+    let verb = words.next().ok_or("empty command")?;
+    let arg = words.next();
+    if words.next().is_some() {
+        return Err(format!("too many arguments to `{verb}`"));
+    }
+    let number = |max: u64| -> Result<u64, String> {
+        let a = arg.ok_or_else(|| format!("`{verb}` needs a number"))?;
+        let n: u64 = a
+            .parse()
+            .map_err(|_| format!("`{verb}`: `{a}` is not a non-negative integer"))?;
+        if n > max {
+            return Err(format!("`{verb}`: {n} exceeds the maximum {max}"));
+        }
+        Ok(n)
+    };
+    let cmd = match verb {
+        "drop" => Command::Drop(number(u64::from(u32::MAX))? as u32),
+        "garbage" => Command::Garbage(number(MAX_GARBAGE as u64)? as usize),
+        "stall" => Command::Stall(number(MAX_STALL_MS)?),
+        "corrupt" => Command::Corrupt(number(u64::from(u32::MAX))? as u32),
+        "status" => {
+            if arg.is_some() {
+                return Err("`status` takes no argument".into());
+            }
+            Command::Status
+        }
+        other => return Err(format!("unknown command `{other}`")),
+    };
+    Ok(cmd)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_commands() {
+        assert_eq!(parse("drop 3"), Ok(Command::Drop(3)));
+        assert_eq!(parse(" garbage 100\n"), Ok(Command::Garbage(100)));
+        assert_eq!(parse("stall 250"), Ok(Command::Stall(250)));
+        assert_eq!(parse("corrupt 1"), Ok(Command::Corrupt(1)));
+        assert_eq!(parse("status"), Ok(Command::Status));
+    }
+
+    #[test]
+    fn rejects_bad_commands() {
+        assert!(parse("").is_err());
+        assert!(parse("explode").unwrap_err().contains("explode"));
+        assert!(parse("drop").is_err());
+        assert!(parse("drop -1").is_err());
+        assert!(parse("drop 1 2").is_err());
+        assert!(parse("garbage 1000000").is_err());
+        assert!(parse("status now").is_err());
+    }
+}

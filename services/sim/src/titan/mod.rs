@@ -1,0 +1,15 @@
+//! Simulated Titan II arm controller.
+//!
+//! * [`config`] — the simulated plant's numbers (`config/sim-titan.toml`).
+//! * [`model`] — [`HydraulicArm`], the pure plant + controller model.
+//! * [`control`] — fault-injection command language of the `--control` socket.
+//! * [`server`] — the pty loop tying it together ([`run`]).
+
+pub mod config;
+pub mod control;
+pub mod model;
+pub mod server;
+
+pub use config::{ConfigError, JointConfig, TitanConfig};
+pub use model::{HydraulicArm, JointLimits, Plant};
+pub use server::{run, Counters, TitanOptions};

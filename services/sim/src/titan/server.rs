@@ -1,0 +1,485 @@
+//! The simulated controller's I/O loop: pty + optional control socket.
+//!
+//! One thread, one `poll()` with a 2 ms timeout over the pty master, the
+//! control socket and (when replies are queued) master writability. Each
+//! valid setpoint advances the [`HydraulicArm`] to "now" (`Instant`, which is
+//! CLOCK_MONOTONIC on Linux), is applied, and is answered immediately with one
+//! feedback frame. When the host is silent the timeout still advances the
+//! model so the watchdog trips on time.
+//!
+//! Replies go through a small transmit queue: the master is non-blocking and
+//! a host that stops reading fills the pty buffer; then whole replies are
+//! dropped (counted as `replies_lost`) rather than half-written.
+
+use std::io::{self, Write};
+use std::os::fd::{AsFd, AsRawFd};
+use std::os::unix::net::UnixDatagram;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use hmctr_titan_link::{
+    encode_feedback, Decoder, DecoderStats, Frame, Setpoint, HEADER_LEN, MAX_FRAME,
+};
+use nix::errno::Errno;
+use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
+use tracing::{debug, info, warn};
+
+use super::control::{self, Command};
+use super::{HydraulicArm, TitanConfig};
+use crate::pty::{Link, Pty};
+use crate::signals;
+
+/// Poll timeout while idle: model advance and watchdog resolution.
+const IDLE_POLL: Duration = Duration::from_millis(2);
+
+/// Transmit queue limit: a few dozen replies. Beyond it the host is not
+/// reading and new replies are dropped.
+const TX_LIMIT: usize = 64 * MAX_FRAME;
+
+/// Bytes read from the master per read() call.
+const READ_CHUNK: usize = 4096;
+
+/// Bound on read() calls per poll round, so a flooding host cannot starve
+/// the control socket.
+const MAX_READS_PER_ROUND: usize = 16;
+
+/// What `hmctr-sim titan` was asked to do.
+#[derive(Clone, Debug)]
+pub struct TitanOptions {
+    pub config: TitanConfig,
+    /// Symlink to create to the pty slave.
+    pub link: PathBuf,
+    /// Optional unix datagram socket for fault injection.
+    pub control: Option<PathBuf>,
+}
+
+/// Counters, logged at exit and reported by the `status` command.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Valid setpoint frames received (including dropped ones).
+    pub setpoints_ok: u64,
+    /// Setpoints ignored because of `drop N`.
+    pub setpoints_dropped: u64,
+    /// Rejected frames: CRC errors, bad lengths, unknown types, and
+    /// feedback frames sent by the host.
+    pub bad_frames: u64,
+    /// Bytes the decoder skipped (garbage, rejected candidates).
+    pub bytes_skipped: u64,
+    /// Replies queued for the host.
+    pub replies_sent: u64,
+    /// Replies dropped because the host was not reading (pty full).
+    pub replies_lost: u64,
+    /// Replies corrupted on purpose (`corrupt N`).
+    pub replies_corrupted: u64,
+    /// Random bytes sent on purpose (`garbage N`).
+    pub garbage_bytes_sent: u64,
+}
+
+/// Pending fault injections.
+#[derive(Debug, Default)]
+struct Faults {
+    drop: u32,
+    garbage: usize,
+    corrupt: u32,
+    stall_until: Option<Instant>,
+}
+
+/// xorshift64* — good enough for garbage bytes, no dependency.
+struct Rng(u64);
+
+impl Rng {
+    fn seeded() -> Self {
+        let t = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64);
+        Self((t ^ (u64::from(std::process::id()) << 32)) | 1)
+    }
+    fn next_u8(&mut self) -> u8 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 56) as u8
+    }
+}
+
+/// The control socket; its file is removed on drop.
+struct ControlSocket {
+    sock: UnixDatagram,
+    path: PathBuf,
+}
+
+impl ControlSocket {
+    fn bind(path: &Path) -> io::Result<Self> {
+        use std::os::unix::fs::FileTypeExt;
+        // Replace a stale socket left by a killed sim, but nothing else.
+        if let Ok(m) = std::fs::symlink_metadata(path) {
+            if m.file_type().is_socket() {
+                std::fs::remove_file(path)?;
+            }
+        }
+        let sock = UnixDatagram::bind(path)?;
+        sock.set_nonblocking(true)?;
+        Ok(Self {
+            sock,
+            path: path.to_owned(),
+        })
+    }
+}
+
+impl Drop for ControlSocket {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
+struct Server {
+    pty: Pty,
+    arm: HydraulicArm,
+    dec: Decoder,
+    start: Instant,
+    faults: Faults,
+    counters: Counters,
+    unexpected_feedback: u64,
+    last_stats: DecoderStats,
+    tx: Vec<u8>,
+    reply_seq: u16,
+    rng: Rng,
+    timed_out: bool,
+}
+
+/// Run the simulator until SIGTERM/SIGINT. Prints `TITAN_SIM_READY <slave>`
+/// on stdout once the pty, the symlink and the control socket exist.
+pub fn run(opts: &TitanOptions) -> Result<Counters, Box<dyn std::error::Error>> {
+    signals::install()?;
+    let pty = Pty::open_raw()?;
+    let slave = pty.slave_path().to_owned();
+    let link = Link::create(&opts.link, &slave)
+        .map_err(|e| format!("cannot create link {}: {e}", opts.link.display()))?;
+    let control = match &opts.control {
+        Some(p) => Some(
+            ControlSocket::bind(p)
+                .map_err(|e| format!("cannot bind control socket {}: {e}", p.display()))?,
+        ),
+        None => None,
+    };
+    info!(slave = %slave.display(), link = %link.path().display(), "titan sim ready");
+    {
+        let mut out = io::stdout().lock();
+        writeln!(out, "TITAN_SIM_READY {}", slave.display())?;
+        out.flush()?;
+    }
+
+    let mut server = Server {
+        pty,
+        arm: HydraulicArm::new(opts.config.plant()),
+        dec: Decoder::new(),
+        start: Instant::now(),
+        faults: Faults::default(),
+        counters: Counters::default(),
+        unexpected_feedback: 0,
+        last_stats: DecoderStats::default(),
+        tx: Vec::with_capacity(TX_LIMIT),
+        reply_seq: 0,
+        rng: Rng::seeded(),
+        timed_out: false,
+    };
+    let result = server.run_loop(control.as_ref());
+    let c = server.counters();
+    info!(
+        setpoints_ok = c.setpoints_ok,
+        setpoints_dropped = c.setpoints_dropped,
+        bad_frames = c.bad_frames,
+        bytes_skipped = c.bytes_skipped,
+        replies_sent = c.replies_sent,
+        replies_lost = c.replies_lost,
+        replies_corrupted = c.replies_corrupted,
+        garbage_bytes_sent = c.garbage_bytes_sent,
+        "titan sim exiting"
+    );
+    drop(control);
+    drop(link);
+    result.map(|()| c)
+}
+
+impl Server {
+    fn run_loop(
+        &mut self,
+        control: Option<&ControlSocket>,
+    ) -> Result<(), Box<dyn std::error::Error>> {
+        let mut readbuf = [0u8; READ_CHUNK];
+        while !signals::stop_requested() {
+            let now = Instant::now();
+            let stalled = match self.faults.stall_until {
+                Some(t) if now < t => true,
+                Some(_) => {
+                    self.faults.stall_until = None;
+                    info!("stall over");
+                    false
+                }
+                None => false,
+            };
+            let timeout = match self.faults.stall_until {
+                Some(t) => (t - now).min(IDLE_POLL),
+                None => IDLE_POLL,
+            };
+            // Round up so a sub-millisecond remainder does not busy-spin.
+            let timeout_ms = timeout.as_micros().div_ceil(1000) as u16;
+
+            let (master_ready, writable, control_ready) = {
+                let mut fds = Vec::with_capacity(2);
+                if !stalled {
+                    let mut ev = PollFlags::POLLIN;
+                    if !self.tx.is_empty() {
+                        ev |= PollFlags::POLLOUT;
+                    }
+                    fds.push(PollFd::new(self.pty.master().as_fd(), ev));
+                }
+                if let Some(c) = control {
+                    fds.push(PollFd::new(c.sock.as_fd(), PollFlags::POLLIN));
+                }
+                match poll(&mut fds, PollTimeout::from(timeout_ms)) {
+                    Ok(_) => {}
+                    Err(Errno::EINTR) => continue,
+                    Err(e) => return Err(e.into()),
+                }
+                let ev = |i: usize| {
+                    fds.get(i)
+                        .and_then(|f| f.revents())
+                        .unwrap_or(PollFlags::empty())
+                };
+                let (m, c) = if stalled {
+                    (PollFlags::empty(), ev(0))
+                } else {
+                    (ev(0), ev(1))
+                };
+                (
+                    m.intersects(PollFlags::POLLIN | PollFlags::POLLHUP | PollFlags::POLLERR),
+                    m.contains(PollFlags::POLLOUT),
+                    !c.is_empty(),
+                )
+            };
+
+            if master_ready {
+                self.read_master(&mut readbuf)?;
+            }
+            if !stalled && (writable || !self.tx.is_empty()) {
+                self.flush_tx()?;
+            }
+            if control_ready {
+                if let Some(c) = control {
+                    self.serve_control(c);
+                }
+            }
+            self.arm.advance_to(self.start.elapsed());
+            self.watch_host();
+        }
+        Ok(())
+    }
+
+    fn read_master(&mut self, buf: &mut [u8]) -> Result<(), Errno> {
+        for _ in 0..MAX_READS_PER_ROUND {
+            match nix::unistd::read(self.pty.master().as_raw_fd(), buf) {
+                Ok(0) => break,
+                Ok(n) => {
+                    self.feed(&buf[..n]);
+                    // Answer right away (and keep the queue short when a
+                    // backlog arrives after a stall).
+                    self.flush_tx()?;
+                }
+                Err(Errno::EAGAIN) => break,
+                Err(Errno::EINTR) => continue,
+                // No slave fd open. Cannot happen while we hold ours, but
+                // wait rather than die if it does.
+                Err(Errno::EIO) => {
+                    std::thread::sleep(Duration::from_millis(1));
+                    break;
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        self.log_decoder_errors();
+        Ok(())
+    }
+
+    fn feed(&mut self, mut bytes: &[u8]) {
+        while !bytes.is_empty() {
+            let n = self.dec.push(bytes);
+            bytes = &bytes[n..];
+            while let Some(frame) = self.dec.next_frame() {
+                match frame {
+                    Frame::Setpoint { seq, setpoint } => self.on_setpoint(&setpoint, seq),
+                    Frame::Feedback { seq, .. } => {
+                        self.unexpected_feedback += 1;
+                        debug!(seq, "host sent a feedback frame; ignored");
+                    }
+                }
+            }
+        }
+    }
+
+    fn on_setpoint(&mut self, sp: &Setpoint, seq: u16) {
+        self.counters.setpoints_ok += 1;
+        if self.faults.drop > 0 {
+            self.faults.drop -= 1;
+            self.counters.setpoints_dropped += 1;
+            debug!(seq, "setpoint dropped (fault injection)");
+            return;
+        }
+        self.arm.apply_setpoint(sp, seq, self.start.elapsed());
+
+        if self.faults.garbage > 0 {
+            let n = std::mem::take(&mut self.faults.garbage);
+            if self.tx.len() + n <= TX_LIMIT {
+                for _ in 0..n {
+                    let b = self.rng.next_u8();
+                    self.tx.push(b);
+                }
+                self.counters.garbage_bytes_sent += n as u64;
+            }
+        }
+
+        let mut frame = [0u8; MAX_FRAME];
+        let len = encode_feedback(&self.arm.feedback(), self.reply_seq, &mut frame);
+        self.reply_seq = self.reply_seq.wrapping_add(1);
+        if self.faults.corrupt > 0 {
+            self.faults.corrupt -= 1;
+            // A payload bit: the header stays plausible, so the host's
+            // decoder counts a CRC error (not just garbage).
+            frame[HEADER_LEN + 3] ^= 0x01;
+            self.counters.replies_corrupted += 1;
+        }
+        if self.tx.len() + len <= TX_LIMIT {
+            self.tx.extend_from_slice(&frame[..len]);
+            self.counters.replies_sent += 1;
+        } else {
+            self.counters.replies_lost += 1;
+            debug!(seq, "host not reading; reply dropped");
+        }
+    }
+
+    fn flush_tx(&mut self) -> Result<(), Errno> {
+        while !self.tx.is_empty() {
+            match nix::unistd::write(self.pty.master(), &self.tx) {
+                Ok(n) => {
+                    self.tx.drain(..n);
+                }
+                Err(Errno::EAGAIN) => break,
+                Err(Errno::EINTR) => continue,
+                Err(Errno::EIO) => break,
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(())
+    }
+
+    fn log_decoder_errors(&mut self) {
+        let s = self.dec.stats();
+        let l = self.last_stats;
+        if (s.crc_errors, s.bad_length, s.unknown_type, s.bytes_skipped)
+            != (l.crc_errors, l.bad_length, l.unknown_type, l.bytes_skipped)
+        {
+            debug!(
+                crc_errors = s.crc_errors - l.crc_errors,
+                bad_length = s.bad_length - l.bad_length,
+                unknown_type = s.unknown_type - l.unknown_type,
+                bytes_skipped = s.bytes_skipped - l.bytes_skipped,
+                "bad bytes from host"
+            );
+        }
+        self.last_stats = s;
+    }
+
+    /// Log watchdog transitions; on a trip, clear a stale TIOCEXCL so a
+    /// restarting host can reopen the port.
+    fn watch_host(&mut self) {
+        let timed_out = self.arm.setpoint_timed_out();
+        if timed_out != self.timed_out {
+            self.timed_out = timed_out;
+            if timed_out {
+                warn!("setpoint timeout: host silent, brakes engaged");
+                self.pty.clear_exclusive();
+            } else {
+                info!("setpoints resumed");
+            }
+        }
+    }
+
+    fn counters(&self) -> Counters {
+        let s = self.dec.stats();
+        Counters {
+            bad_frames: s.crc_errors + s.bad_length + s.unknown_type + self.unexpected_feedback,
+            bytes_skipped: s.bytes_skipped,
+            ..self.counters
+        }
+    }
+
+    fn serve_control(&mut self, control: &ControlSocket) {
+        let mut buf = [0u8; 256];
+        loop {
+            let (n, from) = match control.sock.recv_from(&mut buf) {
+                Ok(x) => x,
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => return,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+                Err(e) => {
+                    warn!("control socket: {e}");
+                    return;
+                }
+            };
+            let text = String::from_utf8_lossy(&buf[..n]);
+            let reply = match control::parse(&text) {
+                Ok(Command::Status) => self.status_line(),
+                Ok(cmd) => {
+                    info!(command = %text.trim(), "control");
+                    self.apply(cmd)
+                }
+                Err(e) => {
+                    warn!(command = %text.trim(), "control: {e}");
+                    format!("error: {e}")
+                }
+            };
+            if let Some(path) = from.as_pathname() {
+                if let Err(e) = control.sock.send_to(reply.as_bytes(), path) {
+                    debug!("control reply to {}: {e}", path.display());
+                }
+            }
+        }
+    }
+
+    fn apply(&mut self, cmd: Command) -> String {
+        match cmd {
+            Command::Drop(n) => self.faults.drop = n,
+            Command::Garbage(n) => self.faults.garbage = n,
+            Command::Corrupt(n) => self.faults.corrupt = n,
+            Command::Stall(ms) => {
+                self.faults.stall_until = Some(Instant::now() + Duration::from_millis(ms))
+            }
+            Command::Status => return self.status_line(),
+        }
+        "ok".into()
+    }
+
+    fn status_line(&self) -> String {
+        let c = self.counters();
+        let q: Vec<String> = self
+            .arm
+            .q()
+            .iter()
+            .map(|q| format!("{:.3}", q.to_degrees()))
+            .collect();
+        format!(
+            "ok setpoints_ok={} setpoints_dropped={} bad_frames={} bytes_skipped={} \
+             replies_sent={} replies_lost={} replies_corrupted={} garbage_bytes_sent={} \
+             status=0x{:04x} q_deg={}",
+            c.setpoints_ok,
+            c.setpoints_dropped,
+            c.bad_frames,
+            c.bytes_skipped,
+            c.replies_sent,
+            c.replies_lost,
+            c.replies_corrupted,
+            c.garbage_bytes_sent,
+            self.arm.status().bits(),
+            q.join(","),
+        )
+    }
+}
