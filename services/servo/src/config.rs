@@ -1,0 +1,271 @@
+//! `config/servo.toml`: everything the servo can be told. SI units except keys ending in
+//! `_deg` / `_ms`, which say their unit.
+
+use std::path::{Path, PathBuf};
+
+use hmctr_kinematics::DlsParams;
+use serde::Deserialize;
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServoConfig {
+    /// Cycle rate, Hz.
+    #[serde(default = "default_rate")]
+    pub rate_hz: f64,
+    /// The arm model; relative paths are relative to this file's directory.
+    #[serde(default = "default_kinematics")]
+    pub kinematics: PathBuf,
+    pub link: LinkConfig,
+    #[serde(default)]
+    pub realtime: RealtimeConfig,
+    #[serde(default)]
+    pub timeouts: TimeoutConfig,
+    #[serde(default)]
+    pub motion: MotionConfig,
+    #[serde(default)]
+    pub dls: DlsConfig,
+}
+
+fn default_rate() -> f64 {
+    1000.0
+}
+fn default_kinematics() -> PathBuf {
+    PathBuf::from("titan2.toml")
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinkConfig {
+    /// Serial device of the arm controller (the simulator's pty symlink in the lab).
+    pub device: PathBuf,
+    /// Line rate. A 1 kHz exchange of ~60-byte frames needs about 1.2 Mbit/s.
+    #[serde(default = "default_baud")]
+    pub baud: u32,
+    /// Feedback older than this makes the link stale: brake and hold.
+    #[serde(default = "default_link_timeout")]
+    pub timeout_ms: f64,
+    /// How often to try reopening a lost device.
+    #[serde(default = "default_reconnect")]
+    pub reconnect_ms: f64,
+}
+fn default_baud() -> u32 {
+    2_000_000
+}
+fn default_link_timeout() -> f64 {
+    20.0
+}
+fn default_reconnect() -> f64 {
+    500.0
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RealtimeConfig {
+    /// SCHED_FIFO priority 1–99; 0 keeps the default scheduler.
+    pub fifo_priority: i32,
+    /// CPU to pin the cycle thread to; negative = no affinity.
+    pub cpu: i32,
+    /// Lock all memory (no page faults in the cycle).
+    pub mlockall: bool,
+}
+impl Default for RealtimeConfig {
+    fn default() -> Self {
+        Self {
+            fifo_priority: 0,
+            cpu: -1,
+            mlockall: false,
+        }
+    }
+}
+
+/// Staleness limits per input: older than this counts as absent.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TimeoutConfig {
+    /// `hmctr/executive/mode` (published on change and as a heartbeat).
+    pub mode_ms: f64,
+    /// `hmctr/assist/twist` (TELEOPAS source).
+    pub twist_ms: f64,
+    /// `hmctr/master/state` (TELEOP source).
+    pub master_ms: f64,
+}
+impl Default for TimeoutConfig {
+    fn default() -> Self {
+        Self {
+            mode_ms: 300.0,
+            twist_ms: 50.0,
+            master_ms: 50.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MotionConfig {
+    /// A stale source brings the arm to rest within this time, s.
+    pub stop_time_s: f64,
+    /// Commands stay this far inside each joint's range.
+    pub position_margin_deg: f64,
+    /// A segment is done when every joint is within this of its goal.
+    pub settle_tolerance_deg: f64,
+    /// TELEOP: slave joint increment per master joint increment.
+    pub teleop_scale: [f64; 6],
+    /// TELEOPAS: twists faster than this are rejected as implausible, m/s.
+    pub max_linear_speed: f64,
+    /// TELEOPAS: likewise, rad/s.
+    pub max_angular_speed: f64,
+    /// Segments longer than this are rejected as implausible, s.
+    pub max_segment_s: f64,
+}
+impl Default for MotionConfig {
+    fn default() -> Self {
+        Self {
+            stop_time_s: 0.3,
+            position_margin_deg: 2.0,
+            settle_tolerance_deg: 0.5,
+            teleop_scale: [1.0; 6],
+            max_linear_speed: 1.0,
+            max_angular_speed: 2.0,
+            max_segment_s: 3600.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DlsConfig {
+    pub sigma_damping: f64,
+    pub lambda_max: f64,
+    pub sigma_slowdown: f64,
+    pub sigma_stop: f64,
+}
+impl Default for DlsConfig {
+    fn default() -> Self {
+        let d = DlsParams::default();
+        Self {
+            sigma_damping: d.sigma_damping,
+            lambda_max: d.lambda_max,
+            sigma_slowdown: d.sigma_slowdown,
+            sigma_stop: d.sigma_stop,
+        }
+    }
+}
+impl DlsConfig {
+    pub fn params(&self) -> DlsParams {
+        DlsParams {
+            sigma_damping: self.sigma_damping,
+            lambda_max: self.lambda_max,
+            sigma_slowdown: self.sigma_slowdown,
+            sigma_stop: self.sigma_stop,
+        }
+    }
+}
+
+/// A config file that could not be used, with where and why.
+#[derive(Debug)]
+pub struct ConfigError(pub String);
+impl std::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+impl std::error::Error for ConfigError {}
+
+impl ServoConfig {
+    /// Parses and checks `text`; `origin` names the file in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let cfg: ServoConfig =
+            toml::from_str(text).map_err(|e| ConfigError(format!("{origin}: {e}")))?;
+        cfg.check().map_err(|e| ConfigError(format!("{origin}: {e}")))?;
+        Ok(cfg)
+    }
+
+    /// Reads `path`; the kinematics path becomes relative to its directory.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError(format!("{}: {e}", path.display())))?;
+        let mut cfg = Self::parse(&text, &path.display().to_string())?;
+        if cfg.kinematics.is_relative() {
+            let dir = path.parent().unwrap_or(Path::new("."));
+            cfg.kinematics = dir.join(&cfg.kinematics);
+        }
+        Ok(cfg)
+    }
+
+    fn check(&self) -> Result<(), String> {
+        let positive = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("{name} must be a positive number, got {v}"))
+            }
+        };
+        positive("rate_hz", self.rate_hz)?;
+        if self.rate_hz > 10_000.0 {
+            return Err(format!("rate_hz {} is above 10 kHz", self.rate_hz));
+        }
+        positive("link.timeout_ms", self.link.timeout_ms)?;
+        positive("link.reconnect_ms", self.link.reconnect_ms)?;
+        positive("timeouts.mode_ms", self.timeouts.mode_ms)?;
+        positive("timeouts.twist_ms", self.timeouts.twist_ms)?;
+        positive("timeouts.master_ms", self.timeouts.master_ms)?;
+        positive("motion.stop_time_s", self.motion.stop_time_s)?;
+        positive("motion.settle_tolerance_deg", self.motion.settle_tolerance_deg)?;
+        positive("motion.max_linear_speed", self.motion.max_linear_speed)?;
+        positive("motion.max_angular_speed", self.motion.max_angular_speed)?;
+        positive("motion.max_segment_s", self.motion.max_segment_s)?;
+        let m = self.motion.position_margin_deg;
+        if !(m.is_finite() && m >= 0.0) {
+            return Err(format!("motion.position_margin_deg must be ≥ 0, got {m}"));
+        }
+        for (i, s) in self.motion.teleop_scale.iter().enumerate() {
+            if !s.is_finite() || s.abs() > 10.0 {
+                return Err(format!("motion.teleop_scale[{i}] = {s} is not a plausible scale"));
+            }
+        }
+        if !(1..=99).contains(&self.realtime.fifo_priority) && self.realtime.fifo_priority != 0 {
+            return Err(format!(
+                "realtime.fifo_priority must be 0 (off) or 1–99, got {}",
+                self.realtime.fifo_priority
+            ));
+        }
+        let d = &self.dls;
+        if !(d.sigma_stop >= 0.0 && d.sigma_stop < d.sigma_slowdown && d.lambda_max >= 0.0) {
+            return Err("dls: need 0 ≤ sigma_stop < sigma_slowdown and lambda_max ≥ 0".into());
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MIN: &str = "[link]\ndevice = \"/dev/null\"\n";
+
+    #[test]
+    fn defaults_fill_in() {
+        let c = ServoConfig::parse(MIN, "t.toml").unwrap();
+        assert_eq!(c.rate_hz, 1000.0);
+        assert_eq!(c.link.baud, 2_000_000);
+        assert_eq!(c.timeouts.twist_ms, 50.0);
+    }
+
+    #[test]
+    fn errors_name_file_and_field() {
+        let e = ServoConfig::parse(&format!("rate_hz = -5\n{MIN}"), "servo.toml").unwrap_err();
+        assert!(e.0.contains("servo.toml") && e.0.contains("rate_hz"), "{e}");
+        let e = ServoConfig::parse(&format!("{MIN}[motion]\nstop_tme_s = 1\n"), "s.toml").unwrap_err();
+        assert!(e.0.contains("stop_tme_s"), "{e}");
+        let e = ServoConfig::parse(&format!("{MIN}[realtime]\nfifo_priority = 120\n"), "s").unwrap_err();
+        assert!(e.0.contains("fifo_priority"), "{e}");
+    }
+
+    #[test]
+    fn shipped_config_parses() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/servo.toml");
+        let c = ServoConfig::load(&path).unwrap();
+        assert!(c.kinematics.ends_with("titan2.toml"));
+        hmctr_kinematics::Titan2::load(&c.kinematics).unwrap();
+    }
+}

@@ -1,0 +1,90 @@
+//! A perfect plant for core tests: the measured pose is the last setpoint.
+
+use hmctr_kinematics::Titan2;
+use hmctr_servo::core::{Input, Inputs, ServoCore};
+use hmctr_servo::ServoConfig;
+use hmctr_titan_link::{Feedback, Setpoint, SetpointFlags, StatusFlags};
+use shared_types::{ControllerMode, ExecutiveMode, Segment};
+
+pub const DT_NS: u64 = 1_000_000;
+
+pub fn config() -> ServoConfig {
+    ServoConfig::parse("[link]\ndevice = \"/dev/null\"\n", "test").unwrap()
+}
+
+pub struct Bench {
+    pub core: ServoCore,
+    pub now: u64,
+    pub fb: Feedback,
+    pub last: Setpoint,
+}
+
+impl Bench {
+    pub fn new(q0: [f64; 6]) -> Self {
+        let core = ServoCore::new(Titan2::nominal(), &config());
+        let fb = Feedback {
+            status: StatusFlags::HYDRAULICS_ON,
+            q: q0,
+            gripper: 0.5,
+            ..Feedback::default()
+        };
+        Self {
+            core,
+            now: 1_000_000_000,
+            fb,
+            last: Setpoint::default(),
+        }
+    }
+
+    /// One cycle with `inputs` (now and feedback filled in); the plant follows the setpoint.
+    pub fn step(&mut self, mut inputs: Inputs) -> Setpoint {
+        self.now += DT_NS;
+        inputs.now_ns = self.now;
+        if inputs.feedback.is_none() {
+            inputs.feedback = Some(self.fb);
+        }
+        let sp = self.core.step(&inputs);
+        if sp.flags.contains(SetpointFlags::DRIVE) {
+            self.fb.q = sp.q;
+            self.fb.qd = sp.qd;
+            self.fb.gripper = sp.gripper;
+        }
+        self.last = sp;
+        sp
+    }
+
+    pub fn mode(&self, mode: ControllerMode, segment_id: u64) -> Option<Input<ExecutiveMode>> {
+        Some(Input {
+            sample: ExecutiveMode {
+                seq: 1,
+                stamp_ns: self.now,
+                segment_id,
+                controller_mode: mode as u8,
+                ..Default::default()
+            },
+            age_ns: 0,
+        })
+    }
+}
+
+pub fn segment(id: u64, q_goal: [f64; 6], duration_s: f64) -> Option<Input<Segment>> {
+    Some(Input {
+        sample: Segment {
+            seq: id,
+            segment_id: id,
+            q_goal,
+            duration_s,
+            gripper: 0.7,
+            ..Default::default()
+        },
+        age_ns: 0,
+    })
+}
+
+/// The simulator's home pose: well inside every range and away from singularities (the
+/// mid-range elbow would be the stretched, singular one).
+pub fn home(model: &Titan2) -> [f64; 6] {
+    let q = [0.0f64, 45.0, -90.0, 45.0, 0.0, 0.0].map(f64::to_radians);
+    assert!(model.within_limits(&q.into()));
+    q
+}
