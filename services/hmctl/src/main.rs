@@ -1,1 +1,195 @@
-fn main() {}
+//! hmctl: the operator's command-line tool.
+
+mod lab;
+mod servo;
+
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use clap::{Parser, Subcommand};
+use hmctr_ipc::Ipc;
+use shared_types::EstopAction;
+
+#[derive(Parser)]
+#[command(name = "hmctl", version, about = "Operate an HMCTR lab: status, e-stop, motion, the simulated lab")]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Show the servo's state; exit 1 if it is absent, 2 if degraded.
+    Status {
+        /// One JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Latch the e-stop (goes straight to the servo).
+    Estop {
+        #[arg(long, default_value = "operator e-stop (hmctl)")]
+        reason: String,
+    },
+    /// Clear a latched e-stop.
+    Reset,
+    /// Move the arm to a joint goal, in degrees (stands in for the executive).
+    Goto {
+        /// Six joint angles, degrees.
+        #[arg(num_args = 6, allow_negative_numbers = true)]
+        joints_deg: Vec<f64>,
+        /// Move duration, s.
+        #[arg(long, default_value_t = 4.0)]
+        duration: f64,
+    },
+    /// Start the simulated lab and keep it running until Ctrl-C.
+    Up,
+    /// Run the main job on the simulated lab (starting one if none is running).
+    Demo,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli.command) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("hmctl: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn open() -> Result<Ipc, String> {
+    Ipc::open("hmctl").map_err(|e| format!("cannot reach the lab: {e}"))
+}
+
+fn run(cmd: Cmd) -> Result<ExitCode, String> {
+    match cmd {
+        Cmd::Status { json } => {
+            let ipc = open()?;
+            let s = match servo::wait_state(&ipc, Duration::from_millis(500)) {
+                Ok(s) => s,
+                Err(e) if json => {
+                    println!("{{\"servo\":null,\"error\":\"{e}\"}}");
+                    return Ok(ExitCode::from(1));
+                }
+                Err(e) => return Err(e),
+            };
+            if json {
+                println!("{}", servo::to_json(&s));
+            } else {
+                println!("{}", servo::describe(&s));
+            }
+            let degraded = s.link_healthy == 0 || s.estop_latched == 1;
+            Ok(if degraded { ExitCode::from(2) } else { ExitCode::SUCCESS })
+        }
+        Cmd::Estop { reason } => {
+            let ipc = open()?;
+            servo::estop(&ipc, EstopAction::Stop, &reason)?;
+            let s = servo::wait_state(&ipc, Duration::from_millis(500))?;
+            println!("e-stop {}", if s.estop_latched == 1 { "latched" } else { "sent (servo has not confirmed yet)" });
+            Ok(ExitCode::SUCCESS)
+        }
+        Cmd::Reset => {
+            let ipc = open()?;
+            servo::estop(&ipc, EstopAction::Reset, "operator reset (hmctl)")?;
+            let s = servo::wait_state(&ipc, Duration::from_millis(500))?;
+            println!("e-stop {}", if s.estop_latched == 1 { "still latched" } else { "clear: the arm holds until a mode is requested" });
+            Ok(ExitCode::SUCCESS)
+        }
+        Cmd::Goto { joints_deg, duration } => {
+            let ipc = open()?;
+            servo::wait_state(&ipc, Duration::from_millis(500))?;
+            let mut q = [0.0; 6];
+            for (qi, d) in q.iter_mut().zip(&joints_deg) {
+                *qi = d.to_radians();
+            }
+            let id = shared_types::monotonic_ns();
+            let timeout = Duration::from_secs_f64(duration * 3.0 + 10.0);
+            let r = servo::run_segment(&ipc, id, q, duration, timeout, &mut |s| {
+                println!("  {:5.1}%  q [deg] {}", s.segment_progress * 100.0, fmt_deg(&s.q));
+            })?;
+            if !r.done {
+                return Err(format!("the move did not finish within {timeout:?} (see `hmctl status`)"));
+            }
+            println!("reached in {:.2} s, final error {:.3} deg", r.elapsed.as_secs_f64(), r.final_error_rad.to_degrees());
+            Ok(ExitCode::SUCCESS)
+        }
+        Cmd::Up => {
+            let paths = lab::LabPaths::discover(&hmctr_ipc::instance())?;
+            hmctr_ipc::shutdown::install().map_err(|e| e.to_string())?;
+            let mut lab = lab::Lab::start(paths, &mut |m| println!("[lab] {m}"))?;
+            let ipc = open()?;
+            servo::wait_state(&ipc, Duration::from_secs(10))?;
+            println!("[lab] up (logs in {}). Ctrl-C stops it.", lab.paths().run_dir.display());
+            while !hmctr_ipc::shutdown::requested() {
+                lab.supervise(&mut |m| println!("[lab] {m}"));
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            println!("[lab] stopping");
+            lab.stop();
+            Ok(ExitCode::SUCCESS)
+        }
+        Cmd::Demo => demo(),
+    }
+}
+
+fn fmt_deg(q: &[f64]) -> String {
+    q.iter().map(|x| format!("{:7.2}", x.to_degrees())).collect::<Vec<_>>().join(" ")
+}
+
+/// The main job, for now: the arm holds, then moves to a joint goal and back.
+fn demo() -> Result<ExitCode, String> {
+    let ipc = open()?;
+    let mut own_lab = None;
+    if servo::wait_state(&ipc, Duration::from_millis(300)).is_err() {
+        let paths = lab::LabPaths::discover(&hmctr_ipc::instance())?;
+        println!("[demo] no lab running: starting one");
+        own_lab = Some(lab::Lab::start(paths, &mut |m| println!("[lab] {m}"))?);
+    }
+    let started = Instant::now();
+    let s = loop {
+        let s = servo::wait_state(&ipc, Duration::from_secs(10))?;
+        if s.link_healthy == 1 {
+            break s;
+        }
+        if started.elapsed() > Duration::from_secs(10) {
+            return Err("the servo has no link to the arm controller (see the lab logs)".into());
+        }
+    };
+    println!("[demo] arm holding at q [deg] {}", fmt_deg(&s.q));
+    std::thread::sleep(Duration::from_secs(1));
+    let s1 = servo::wait_state(&ipc, Duration::from_secs(1))?;
+    let drift = s.q.iter().zip(&s1.q).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    println!("[demo] held for 1 s: drift {:.4} deg", drift.to_degrees());
+
+    let home = s.q;
+    let mut goal = home;
+    for (g, d) in goal.iter_mut().zip([30.0f64, 10.0, 20.0, -15.0, 20.0, 90.0]) {
+        *g += d.to_radians();
+    }
+    let mut total = servo::SegmentRun::default();
+    for (i, (name, target)) in [("goal", goal), ("home", home)].into_iter().enumerate() {
+        println!("[demo] moving to {name}: q [deg] {}", fmt_deg(&target));
+        let r = servo::run_segment(&ipc, 1000 + i as u64, target, 4.0, Duration::from_secs(30), &mut |s| {
+            println!("  {:5.1}%  q [deg] {}  tool [mm] {:7.1} {:7.1} {:7.1}", s.segment_progress * 100.0, fmt_deg(&s.q), s.tool_position[0] * 1e3, s.tool_position[1] * 1e3, s.tool_position[2] * 1e3);
+        })?;
+        if !r.done {
+            return Err(format!("move to {name} did not finish (see `hmctl status`)"));
+        }
+        total.elapsed += r.elapsed;
+        total.worst_tracking_rad = total.worst_tracking_rad.max(r.worst_tracking_rad);
+        total.final_error_rad = total.final_error_rad.max(r.final_error_rad);
+        total.overruns += r.overruns;
+    }
+    let s = servo::wait_state(&ipc, Duration::from_secs(1))?;
+    println!(
+        "[demo] summary: 2 moves in {:.1} s, worst tracking error {:.2} deg, worst final error {:.3} deg, servo overruns {}, inputs rejected {}",
+        total.elapsed.as_secs_f64(),
+        total.worst_tracking_rad.to_degrees(),
+        total.final_error_rad.to_degrees(),
+        total.overruns,
+        s.rejected_inputs
+    );
+    drop(own_lab);
+    Ok(ExitCode::SUCCESS)
+}
