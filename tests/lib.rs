@@ -154,3 +154,103 @@ macro_rules! for_each_topic {
         $m!(9, shared_types::PartList);
     };
 }
+
+/// A workspace binary (sim, servo, …), built next to the test binaries by `cargo test
+/// --workspace` (the README's test command).
+pub fn bin_path(name: &str) -> std::path::PathBuf {
+    let exe = std::env::current_exe().expect("current exe");
+    // target/<profile>/deps/<test> → target/<profile>/<name>
+    let dir = exe.parent().and_then(|d| d.parent()).expect("target dir");
+    let p = dir.join(name);
+    assert!(
+        p.exists(),
+        "{} is not built: run the tests with `cargo test --workspace` (it builds every binary)",
+        p.display()
+    );
+    p
+}
+
+/// The repository's config directory.
+pub fn config_dir() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config")
+}
+
+/// A Titan II simulator and a servo, in their own instance and run directory.
+pub struct ArmLab {
+    pub instance: String,
+    pub dir: std::path::PathBuf,
+    pub sim: Proc,
+    pub servo: Option<Proc>,
+}
+
+impl ArmLab {
+    pub fn start(tag: &str) -> ArmLab {
+        let instance = unique_instance(tag);
+        let dir = std::env::temp_dir().join(format!("hmctr-test-{instance}"));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut cmd = Command::new(bin_path("hmctr-sim"));
+        cmd.arg("titan")
+            .arg("--config")
+            .arg(config_dir().join("sim-titan.toml"))
+            .arg("--link")
+            .arg(dir.join("titan.tty"))
+            .arg("--control")
+            .arg(dir.join("titan.ctl"))
+            .env(hmctr_ipc::INSTANCE_ENV, &instance)
+            .stderr(std::fs::File::create(dir.join("sim.log")).unwrap());
+        let mut sim = Proc::spawn("hmctr-sim", cmd);
+        sim.wait_line("TITAN_SIM_READY", Duration::from_secs(10));
+        let mut lab = ArmLab {
+            instance,
+            dir,
+            sim,
+            servo: None,
+        };
+        lab.start_servo();
+        lab
+    }
+
+    /// Starts (or restarts) the servo.
+    pub fn start_servo(&mut self) {
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(self.dir.join("servo.log"))
+            .unwrap();
+        let mut cmd = Command::new(bin_path("hmctr-servo"));
+        cmd.arg("--config")
+            .arg(config_dir().join("servo.toml"))
+            .arg("--device")
+            .arg(self.dir.join("titan.tty"))
+            .env(hmctr_ipc::INSTANCE_ENV, &self.instance)
+            .stderr(log);
+        self.servo = Some(Proc::spawn("hmctr-servo", cmd));
+    }
+
+    pub fn servo(&mut self) -> &mut Proc {
+        self.servo.as_mut().expect("servo running")
+    }
+
+    pub fn ipc(&self, name: &str) -> hmctr_ipc::Ipc {
+        hmctr_ipc::Ipc::open_instance(name, &self.instance).unwrap()
+    }
+
+    /// Sends a fault-injection command to the simulator.
+    pub fn sim_control(&self, command: &str) {
+        let sock = std::os::unix::net::UnixDatagram::unbound().unwrap();
+        sock.send_to(command.as_bytes(), self.dir.join("titan.ctl"))
+            .unwrap_or_else(|e| panic!("sim control {command:?}: {e}"));
+    }
+
+    /// The servo's log so far (for assertion messages).
+    pub fn servo_log(&self) -> String {
+        std::fs::read_to_string(self.dir.join("servo.log")).unwrap_or_default()
+    }
+}
+
+impl Drop for ArmLab {
+    fn drop(&mut self) {
+        self.servo = None;
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}

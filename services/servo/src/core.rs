@@ -131,6 +131,11 @@ pub struct ServoCore {
     link_healthy: bool,
     // Safety latch and re-arming.
     estop: bool,
+    /// After an operator reset, RESET_FAULT goes to the controller until this time (ns), and
+    /// the controller's own e-stop status does not re-latch meanwhile.
+    controller_reset_until_ns: u64,
+    reset_pending: bool,
+    resetting: bool,
     armed: bool,
     disarmed_at: (u8, u64),
     mode_in_force: ControllerMode,
@@ -143,6 +148,11 @@ pub struct ServoCore {
     events: u32,
     rejected_inputs: u64,
 }
+
+/// How long RESET_FAULT is sent after an operator reset while the controller still reports its
+/// e-stop (it answers within a cycle or two; this leaves room for a slow one). A controller
+/// that still reports ESTOP after this re-latches ours: it refused the reset.
+const CONTROLLER_RESET_NS: u64 = 1_000_000_000;
 
 /// Closer than this to a still target counts as there (rad).
 const SNAP_RAD: f64 = 1e-6;
@@ -183,6 +193,9 @@ impl ServoCore {
             have_fb: false,
             link_healthy: false,
             estop: false,
+            controller_reset_until_ns: 0,
+            reset_pending: false,
+            resetting: false,
             armed: true,
             disarmed_at: (u8::MAX, 0),
             mode_in_force: ControllerMode::Pause,
@@ -209,6 +222,7 @@ impl ServoCore {
             Some(EstopAction::Reset) => {
                 if self.estop {
                     self.estop = false;
+                    self.reset_pending = true;
                     self.events |= event::ESTOP_RESET;
                 }
             }
@@ -266,7 +280,21 @@ impl ServoCore {
             self.events |= if link_ok { event::LINK_UP } else { event::LINK_LOST };
             self.link_healthy = link_ok;
         }
+        if self.reset_pending {
+            // The controller latched its e-stop with ours; clear it along with ours.
+            self.reset_pending = false;
+            self.controller_reset_until_ns = now + CONTROLLER_RESET_NS;
+        }
         let st = self.fb.status;
+        // Resetting lasts until the controller confirms (no ESTOP in its feedback) or gives up.
+        self.resetting = now < self.controller_reset_until_ns && st.contains(StatusFlags::ESTOP);
+        if !st.contains(StatusFlags::ESTOP) {
+            self.controller_reset_until_ns = 0;
+        }
+        if link_ok && !self.resetting && st.contains(StatusFlags::ESTOP) {
+            // The controller's own e-stop (its button, its fault logic) is ours too.
+            self.latch_estop();
+        }
         if st.contains(StatusFlags::FAULT)
             || st.contains(StatusFlags::SETPOINT_TIMEOUT)
             || st.contains(StatusFlags::JOINT_LIMIT)
@@ -585,6 +613,7 @@ impl ServoCore {
             self.motion = MotionState::Stopping;
         }
         let dt = self.p.dt;
+        let q_prev = self.q_cmd;
         for i in 0..6 {
             let v0 = self.qd_cmd[i];
             let dv = self.stop_decel[i] * dt;
@@ -592,12 +621,13 @@ impl ServoCore {
             self.q_cmd[i] += 0.5 * (v0 + v1) * dt;
             self.qd_cmd[i] = v1;
         }
-        self.clamp_positions();
+        self.clamp_positions(&q_prev);
     }
 
     /// Track a joint velocity within the velocity, acceleration and stopping-distance limits.
     fn follow_velocity(&mut self, qd_des: &[f64; 6]) {
         let dt = self.p.dt;
+        let q_prev = self.q_cmd;
         for (i, l) in self.model.limits.iter().enumerate() {
             let (lo, hi) = (l.min + self.p.margin, l.max - self.p.margin);
             let mut v = qd_des[i].clamp(-l.max_vel, l.max_vel);
@@ -616,7 +646,7 @@ impl ServoCore {
             self.qd_cmd[i] = v1;
         }
         self.motion = MotionState::Following;
-        self.clamp_positions();
+        self.clamp_positions(&q_prev);
     }
 
     /// Track a joint position (with velocity feed-forward). A still target (no feed-forward)
@@ -650,9 +680,13 @@ impl ServoCore {
         }
     }
 
-    fn clamp_positions(&mut self) {
+    /// Keeps commands inside each joint's range less the margin. A joint that is already
+    /// outside (measured there at start-up or after a link loss) is held where it is and may
+    /// only move back in: snapping it to the limit would be a jump.
+    fn clamp_positions(&mut self, q_prev: &[f64; 6]) {
         for (i, l) in self.model.limits.iter().enumerate() {
-            let (lo, hi) = (l.min + self.p.margin, l.max - self.p.margin);
+            let lo = (l.min + self.p.margin).min(q_prev[i]);
+            let hi = (l.max - self.p.margin).max(q_prev[i]);
             let q = self.q_cmd[i];
             if q < lo || q > hi {
                 self.q_cmd[i] = q.clamp(lo, hi);
@@ -668,8 +702,12 @@ impl ServoCore {
     }
 
     fn setpoint_drive(&self) -> Setpoint {
+        let mut flags = SetpointFlags::DRIVE;
+        if self.resetting {
+            flags |= SetpointFlags::RESET_FAULT;
+        }
         Setpoint {
-            flags: SetpointFlags::DRIVE,
+            flags,
             q: self.q_cmd,
             qd: self.qd_cmd,
             gripper: self.gripper_cmd,

@@ -306,3 +306,32 @@ fn teleopas_moves_the_tool_along_the_twist() {
     assert!(d.z > 0.04 && d.z < 0.051, "moved {d:?}");
     assert!(d.x.abs() < 2e-3 && d.y.abs() < 2e-3, "drift {d:?}");
 }
+
+#[test]
+fn the_controllers_own_estop_latches_ours_and_a_reset_clears_both() {
+    use hmctr_titan_link::StatusFlags;
+    let mut b = Bench::new(home(&Titan2::nominal()));
+    b.step(Inputs::default());
+    b.fb.status = StatusFlags::ESTOP;
+    let sp = b.step(Inputs::default());
+    assert!(b.core.estop_latched() && sp.flags.contains(SetpointFlags::ESTOP));
+    b.core.estop_request(EstopAction::Reset as u8);
+    // The controller still reports ESTOP for a few cycles: RESET_FAULT goes out, no re-latch.
+    for _ in 0..5 {
+        let sp = b.step(Inputs::default());
+        assert!(!b.core.estop_latched());
+        assert!(sp.flags.contains(SetpointFlags::RESET_FAULT) && !sp.flags.contains(SetpointFlags::ESTOP));
+    }
+    b.fb.status = StatusFlags::HYDRAULICS_ON;
+    let sp = b.step(Inputs::default());
+    assert!(!sp.flags.contains(SetpointFlags::RESET_FAULT));
+    // A controller that refuses the reset (ESTOP for over a second) re-latches ours.
+    b.fb.status = StatusFlags::ESTOP;
+    b.step(Inputs::default());
+    assert!(b.core.estop_latched());
+    b.core.estop_request(EstopAction::Reset as u8);
+    for _ in 0..1100 {
+        b.step(Inputs::default());
+    }
+    assert!(b.core.estop_latched(), "a refused reset must not leave the arm driven");
+}

@@ -1,0 +1,345 @@
+//! The servo against the Titan II simulator: real processes, a real pseudo-terminal, real
+//! signals. Each test runs its own lab instance.
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use hmctr_ipc::{Ipc, TopicPublisher, TopicSubscriber};
+use hmctr_system_tests::{bin_path, ArmLab, Proc};
+use nix::sys::signal::Signal;
+use shared_types::{
+    monotonic_ns, servo_fault, ControllerMode, EstopAction, EstopRequest, EstopSource,
+    ExecutiveMode, MotionState, Segment, ServoState,
+};
+
+/// The test plays the executive: it publishes the mode heartbeat and segments.
+struct Exec {
+    mode: TopicPublisher<ExecutiveMode>,
+    seg: TopicPublisher<Segment>,
+    state: TopicSubscriber<ServoState>,
+    estop: TopicPublisher<EstopRequest>,
+    current: ExecutiveMode,
+    last_beat: Instant,
+}
+
+impl Exec {
+    fn new(ipc: &Ipc) -> Exec {
+        Exec {
+            mode: ipc.publisher().unwrap(),
+            seg: ipc.publisher().unwrap(),
+            state: ipc.subscriber().unwrap(),
+            estop: ipc.publisher().unwrap(),
+            current: ExecutiveMode::default(),
+            last_beat: Instant::now() - Duration::from_secs(1),
+        }
+    }
+
+    fn set_mode(&mut self, mode: ControllerMode, segment_id: u64) {
+        self.current.controller_mode = mode as u8;
+        self.current.segment_id = segment_id;
+        self.mode.publish(self.current).unwrap();
+        self.last_beat = Instant::now();
+    }
+
+    fn send_segment(&mut self, id: u64, q_goal: [f64; 6], duration_s: f64) {
+        self.seg
+            .publish(Segment { segment_id: id, q_goal, duration_s, gripper: 0.7, ..Default::default() })
+            .unwrap();
+    }
+
+    fn estop(&mut self, action: EstopAction) {
+        self.estop
+            .publish(EstopRequest { action: action as u8, source: EstopSource::Test as u8, ..Default::default() })
+            .unwrap();
+    }
+
+    /// Polls for `d`, keeping the mode heartbeat; calls `f` with every fresh state sample.
+    /// Stops early when `f` returns true; returns whether it did.
+    fn watch(&mut self, d: Duration, mut f: impl FnMut(&ServoState) -> bool) -> bool {
+        let end = Instant::now() + d;
+        while Instant::now() < end {
+            if self.last_beat.elapsed() >= Duration::from_millis(50) {
+                self.mode.publish(self.current).unwrap();
+                self.last_beat = Instant::now();
+            }
+            if let Some(l) = self.state.latest(monotonic_ns()).filter(|l| l.fresh) {
+                if f(&l.sample) {
+                    return true;
+                }
+            }
+            std::thread::sleep(Duration::from_micros(500));
+        }
+        false
+    }
+
+    /// The newest state (waits for a fresh one).
+    fn state(&mut self) -> ServoState {
+        let mut out = None;
+        assert!(self.watch(Duration::from_secs(5), |s| {
+            out = Some(*s);
+            true
+        }), "no servo state");
+        out.unwrap()
+    }
+
+    fn wait_link(&mut self) -> ServoState {
+        let mut out = None;
+        assert!(
+            self.watch(Duration::from_secs(10), |s| {
+                out = Some(*s);
+                s.link_healthy == 1
+            }),
+            "servo never got a link to the simulator"
+        );
+        out.unwrap()
+    }
+}
+
+fn offset(q: [f64; 6], deg: [f64; 6]) -> [f64; 6] {
+    let mut g = q;
+    for (gi, d) in g.iter_mut().zip(deg) {
+        *gi += d.to_radians();
+    }
+    g
+}
+
+fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+}
+
+#[test]
+fn a_joint_goal_is_reached_within_tolerance_and_limits() {
+    let mut lab = ArmLab::start("goal");
+    let ipc = lab.ipc("test_exec");
+    let mut exec = Exec::new(&ipc);
+    let s0 = exec.wait_link();
+    let model = hmctr_kinematics::Titan2::nominal();
+    let goal = offset(s0.q, [25.0, 10.0, 15.0, -10.0, 15.0, 60.0]);
+    exec.send_segment(1, goal, 3.0);
+    exec.set_mode(ControllerMode::Traj, 1);
+    let start = Instant::now();
+    let mut worst_speed = [0.0f64; 6];
+    let mut last = s0;
+    let done = exec.watch(Duration::from_secs(15), |s| {
+        for i in 0..6 {
+            worst_speed[i] = worst_speed[i].max(s.qd[i].abs());
+            let l = model.limits[i];
+            assert!(s.q[i] >= l.min && s.q[i] <= l.max, "joint {i} left its range");
+        }
+        last = *s;
+        s.segment_id == 1 && s.segment_done == 1
+    });
+    assert!(done, "segment not done; last state {last:?}\n{}", lab.servo_log());
+    let t = start.elapsed().as_secs_f64();
+    assert!((2.9..5.0).contains(&t), "3 s segment took {t:.2} s");
+    assert!(max_abs_diff(&last.q, &goal) <= 0.5f64.to_radians() + 1e-9);
+    for i in 0..6 {
+        // Measured speed may exceed the command briefly through the valve lag; not by much.
+        assert!(
+            worst_speed[i] <= model.limits[i].max_vel * 1.1,
+            "joint {i}: {:.1} deg/s over its limit {:.1}",
+            worst_speed[i].to_degrees(),
+            model.limits[i].max_vel.to_degrees()
+        );
+    }
+    assert_eq!(last.faults & servo_fault::JOINT_LIMIT, 0);
+    let _ = &mut lab;
+}
+
+fn twist_peer(lab: &ArmLab, v: &[&str]) -> Proc {
+    let mut cmd = Command::new(bin_path("hmctr-test-peer"));
+    cmd.arg("twist").args(v).env(hmctr_ipc::INSTANCE_ENV, &lab.instance);
+    let mut p = Proc::spawn("twist-peer", cmd);
+    p.wait_line("READY", Duration::from_secs(10));
+    p
+}
+
+#[test]
+fn killing_the_twist_publisher_stops_the_arm_within_the_stop_time() {
+    let mut lab = ArmLab::start("killtw");
+    let ipc = lab.ipc("test_exec");
+    let mut exec = Exec::new(&ipc);
+    exec.wait_link();
+    let peer = twist_peer(&lab, &["0", "0", "0.05", "0", "0", "0"]);
+    exec.set_mode(ControllerMode::Teleopas, 0);
+    let moving = exec.watch(Duration::from_secs(3), |s| {
+        s.motion == MotionState::Following as u8 && s.qd.iter().any(|v| v.abs() > 0.01)
+    });
+    assert!(moving, "the arm never followed the twist\n{}", lab.servo_log());
+    exec.watch(Duration::from_millis(300), |_| false);
+
+    peer.signal(Signal::SIGKILL);
+    let killed = Instant::now();
+    let mut rest_after = None;
+    let mut cycles_at_rest = 0;
+    exec.watch(Duration::from_secs(2), |s| {
+        if s.motion == MotionState::Holding as u8 && rest_after.is_none() {
+            rest_after = Some(killed.elapsed());
+            cycles_at_rest = s.cycles;
+        }
+        false
+    });
+    let rest_after = rest_after.expect("the arm never came to rest");
+    // twist timeout (50 ms) + stop time (300 ms) + polling slack.
+    assert!(rest_after < Duration::from_millis(450), "at rest after {rest_after:?}");
+    let s = exec.state();
+    assert!(s.cycles > cycles_at_rest + 500, "the servo stopped cycling");
+    assert_eq!(s.motion, MotionState::Holding as u8);
+    // Holding: the command does not move any more.
+    let q_cmd = s.q_cmd;
+    exec.watch(Duration::from_millis(300), |_| false);
+    assert_eq!(exec.state().q_cmd, q_cmd);
+    let _ = &mut lab;
+}
+
+#[test]
+fn a_nan_twist_is_rejected_and_counted() {
+    let mut lab = ArmLab::start("nantw");
+    let ipc = lab.ipc("test_exec");
+    let mut exec = Exec::new(&ipc);
+    let s0 = exec.wait_link();
+    let _peer = twist_peer(&lab, &["NaN", "0", "0", "0", "0", "0"]);
+    exec.set_mode(ControllerMode::Teleopas, 0);
+    let counted = exec.watch(Duration::from_secs(3), |s| s.rejected_inputs >= 50);
+    assert!(counted, "NaN twists not counted\n{}", lab.servo_log());
+    let s = exec.state();
+    assert!(s.q_cmd.iter().all(|v| v.is_finite()));
+    assert!(max_abs_diff(&s.q_cmd, &s0.q) < 1e-3, "the arm moved on NaN input");
+    let _ = &mut lab;
+}
+
+#[test]
+fn estop_latches_and_holds_until_reset() {
+    let mut lab = ArmLab::start("estop");
+    let ipc = lab.ipc("test_exec");
+    let mut exec = Exec::new(&ipc);
+    let s0 = exec.wait_link();
+    let goal = offset(s0.q, [40.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    exec.send_segment(5, goal, 4.0);
+    exec.set_mode(ControllerMode::Traj, 5);
+    assert!(exec.watch(Duration::from_secs(5), |s| s.segment_progress > 0.3));
+    exec.estop(EstopAction::Stop);
+    assert!(exec.watch(Duration::from_millis(200), |s| s.estop_latched == 1), "not latched");
+    // Braked to rest, and held for a second although TRAJ is still requested.
+    exec.watch(Duration::from_millis(500), |_| false);
+    let held = exec.state();
+    assert_eq!(held.estop_latched, 1);
+    assert!(held.faults & servo_fault::ESTOP != 0);
+    exec.watch(Duration::from_secs(1), |s| {
+        assert_eq!(s.estop_latched, 1);
+        assert!(max_abs_diff(&s.q, &held.q) < 0.2f64.to_radians(), "moved while e-stopped");
+        false
+    });
+    exec.estop(EstopAction::Reset);
+    assert!(exec.watch(Duration::from_millis(200), |s| s.estop_latched == 0), "reset ignored");
+    // Still holding: a reset alone never restarts motion.
+    exec.watch(Duration::from_millis(500), |s| {
+        assert!(max_abs_diff(&s.q, &held.q) < 0.2f64.to_radians(), "moved after reset alone");
+        false
+    });
+    exec.set_mode(ControllerMode::Pause, 0);
+    exec.watch(Duration::from_millis(100), |_| false);
+    exec.set_mode(ControllerMode::Traj, 5);
+    let done = exec.watch(Duration::from_secs(10), |s| s.segment_id == 5 && s.segment_done == 1);
+    assert!(done, "the interrupted move did not finish after re-arming\n{}", lab.servo_log());
+    let _ = &mut lab;
+}
+
+#[test]
+fn a_stalled_link_faults_and_holds() {
+    let mut lab = ArmLab::start("stall");
+    let ipc = lab.ipc("test_exec");
+    let mut exec = Exec::new(&ipc);
+    let s0 = exec.wait_link();
+    let goal = offset(s0.q, [0.0, 0.0, 30.0, 0.0, 0.0, 0.0]);
+    exec.send_segment(2, goal, 4.0);
+    exec.set_mode(ControllerMode::Traj, 2);
+    assert!(exec.watch(Duration::from_secs(5), |s| s.segment_progress > 0.2));
+    lab.sim_control("stall 800");
+    let stalled = Instant::now();
+    assert!(
+        exec.watch(Duration::from_millis(300), |s| s.faults & servo_fault::LINK_STALE != 0
+            && s.link_healthy == 0),
+        "link stall not detected"
+    );
+    assert!(stalled.elapsed() < Duration::from_millis(200));
+    // The link comes back; the servo re-arms only on a fresh request, then finishes the move.
+    assert!(exec.watch(Duration::from_secs(3), |s| s.link_healthy == 1), "link never recovered");
+    let back = exec.state();
+    exec.watch(Duration::from_millis(300), |s| {
+        assert!(max_abs_diff(&s.q_cmd, &back.q_cmd) < 1e-9, "resumed without a fresh request");
+        false
+    });
+    exec.set_mode(ControllerMode::Pause, 0);
+    exec.watch(Duration::from_millis(100), |_| false);
+    exec.set_mode(ControllerMode::Traj, 2);
+    assert!(exec.watch(Duration::from_secs(10), |s| s.segment_id == 2 && s.segment_done == 1));
+    let _ = &mut lab;
+}
+
+#[test]
+fn a_stopped_or_killed_state_subscriber_costs_the_servo_nothing() {
+    let mut lab = ArmLab::start("slowsub");
+    let ipc = lab.ipc("test_exec");
+    let mut exec = Exec::new(&ipc);
+    exec.wait_link();
+    let mut cmd = Command::new(bin_path("hmctr-test-peer"));
+    cmd.arg("subscribe-state").env(hmctr_ipc::INSTANCE_ENV, &lab.instance);
+    let mut sub = Proc::spawn("state-sub", cmd);
+    sub.wait_line("READY", Duration::from_secs(10));
+    exec.watch(Duration::from_millis(300), |_| false);
+
+    for (what, sig) in [("SIGSTOP", Signal::SIGSTOP), ("SIGKILL", Signal::SIGKILL)] {
+        let before = exec.state();
+        sub.signal(sig);
+        let t0 = Instant::now();
+        let mut worst_cycle_ns = 0;
+        exec.watch(Duration::from_secs(2), |s| {
+            worst_cycle_ns = worst_cycle_ns.max(s.cycle_ns);
+            false
+        });
+        let after = exec.state();
+        let expected = t0.elapsed().as_secs_f64() * 1000.0;
+        let ran = (after.cycles - before.cycles) as f64;
+        // The servo kept its rate, and no cycle blocked: a publisher waiting on a stopped or dead
+        // subscriber stalls for about 2 s (DESIGN.md §6). The bound is 20 ms, not one period,
+        // because this VM stalls every process now and then by a few ms (cyclictest shows the
+        // same); the benchmark measures lateness properly.
+        assert!(ran > 0.9 * expected, "{what}: {ran} cycles in {expected:.0} ms");
+        assert!(worst_cycle_ns < 20_000_000, "{what}: a cycle took {worst_cycle_ns} ns");
+    }
+    let _ = &mut lab;
+}
+
+#[test]
+fn a_servo_restarted_after_sigkill_comes_back_without_cleaning() {
+    let mut lab = ArmLab::start("restart");
+    {
+        let ipc = lab.ipc("test_exec");
+        let mut exec = Exec::new(&ipc);
+        exec.wait_link();
+    }
+    lab.servo().signal(Signal::SIGKILL);
+    lab.servo().wait_exit(Duration::from_secs(5));
+    lab.start_servo();
+    let ipc = lab.ipc("test_exec2");
+    let mut exec = Exec::new(&ipc);
+    let s = exec.wait_link();
+    assert!(s.cycles < 20_000, "state from the new servo, not a stale sample");
+    let goal = offset(s.q, [10.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    exec.send_segment(3, goal, 1.0);
+    exec.set_mode(ControllerMode::Traj, 3);
+    assert!(exec.watch(Duration::from_secs(8), |s| s.segment_id == 3 && s.segment_done == 1), "{}", lab.servo_log());
+}
+
+#[test]
+fn the_servo_exits_cleanly_on_sigterm_with_a_timing_summary() {
+    let mut lab = ArmLab::start("term");
+    let ipc = lab.ipc("test_exec");
+    let mut exec = Exec::new(&ipc);
+    exec.wait_link();
+    lab.servo().signal(Signal::SIGTERM);
+    let line = lab.servo().wait_line("SERVO_TIMING", Duration::from_secs(5));
+    assert!(line.contains("cycles=") && line.contains("p999_us="), "{line}");
+    assert_eq!(lab.servo().wait_exit(Duration::from_secs(5)), Some(0));
+}
