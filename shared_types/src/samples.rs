@@ -146,6 +146,9 @@ pub mod servo_fault {
     pub const SEGMENT_REJECTED: u32 = 1 << 6;
     /// Resolved rate is scaling down near a singularity.
     pub const NEAR_SINGULAR: u32 = 1 << 7;
+    /// Holding after an e-stop reset or a link loss: motion resumes only when the executive
+    /// asks for PAUSE, or for another mode or segment than the one interrupted.
+    pub const NOT_ARMED: u32 = 1 << 8;
 }
 
 /// Bits of [`MasterState::buttons`]: the mini-master's 12 function keys, key `k` at bit `k`.

@@ -40,6 +40,7 @@ fn fault_names(f: u32) -> String {
         (servo_fault::CONTROLLER, "controller"),
         (servo_fault::SEGMENT_REJECTED, "segment-rejected"),
         (servo_fault::NEAR_SINGULAR, "near-singular"),
+        (servo_fault::NOT_ARMED, "not-armed"),
     ];
     let v: Vec<&str> = names.iter().filter(|(b, _)| f & b != 0).map(|(_, n)| *n).collect();
     if v.is_empty() { "none".into() } else { v.join(",") }
@@ -188,6 +189,13 @@ pub fn run_segment(
             }
             if s.estop_latched == 1 {
                 break;
+            }
+            if s.faults & servo_fault::NOT_ARMED != 0 && s.link_healthy == 1 {
+                // A link glitch interrupted the move: acknowledge with PAUSE, then continue.
+                let pause = ExecutiveMode { controller_mode: ControllerMode::Pause as u8, ..traj };
+                mode.publish(pause).map_err(|e| format!("{e:?}"))?;
+                std::thread::sleep(Duration::from_millis(5));
+                mode.publish(traj).map_err(|e| format!("{e:?}"))?;
             }
         }
         std::thread::sleep(Duration::from_millis(2));

@@ -358,6 +358,9 @@ impl ServoCore {
                 _ => {}
             }
         }
+        if !self.armed {
+            self.faults |= servo_fault::NOT_ARMED;
+        }
         let mode = match requested {
             Some(m) if self.armed => m,
             _ => ControllerMode::Pause,

@@ -12,6 +12,7 @@ pub mod cycle;
 pub mod events;
 pub mod link;
 pub mod rt;
+pub mod rt_alloc;
 pub mod supervisor;
 pub mod trajectory;
 

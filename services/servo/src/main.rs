@@ -12,6 +12,11 @@ use hmctr_servo::link::{open_device, TitanLink};
 use hmctr_servo::supervisor::{self, Notifier, SupervisorConfig};
 use hmctr_servo::{rt, ServoConfig};
 
+/// Small allocations on the cycle thread come from a fixed pool (see `rt_alloc`).
+#[global_allocator]
+static ALLOC: hmctr_servo::rt_alloc::RtAllocator<std::alloc::System> =
+    hmctr_servo::rt_alloc::RtAllocator(std::alloc::System);
+
 fn usage() -> ! {
     eprintln!("usage: hmctr-servo [--config FILE] [--device PATH]");
     std::process::exit(2);
@@ -79,6 +84,7 @@ fn run(config: &std::path::Path, device: Option<PathBuf>) -> Result<(), String> 
     for w in rt::setup(&cfg.realtime) {
         tracing::warn!("{w}");
     }
+    hmctr_servo::rt_alloc::enter_rt_thread();
     let period_ns = (1e9 / cfg.rate_hz) as u64;
     tracing::info!(rate_hz = cfg.rate_hz, device = %cfg.link.device.display(), "servo cycling");
     let timing = servo.run_until_stopped(period_ns);
@@ -100,6 +106,7 @@ fn run(config: &std::path::Path, device: Option<PathBuf>) -> Result<(), String> 
         bad_frames = servo.link.bad_frames(),
         rejected_inputs = servo.core.rejected_inputs(),
         publish_failures = servo.publish_failures(),
+        rt_pool_misses = hmctr_servo::rt_alloc::rt_pool_misses(),
         "servo stopped"
     );
     Ok(())

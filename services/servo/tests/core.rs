@@ -188,6 +188,7 @@ fn estop_latches_holds_until_reset_and_needs_a_fresh_request() {
         let sp = b.step(Inputs { mode: m, segment: segment(1, goal, 2.0), ..Default::default() });
         assert!(sp.flags.contains(SetpointFlags::DRIVE));
         assert_eq!(sp.q, held);
+        assert!(b.core.faults() & servo_fault::NOT_ARMED != 0, "the hold says why");
     }
     // PAUSE acknowledges; TRAJ again resumes toward the same goal.
     let m = b.mode(ControllerMode::Pause, 0);
