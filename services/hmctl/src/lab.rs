@@ -113,7 +113,10 @@ impl Lab {
     }
 
     fn spawn(&mut self, i: usize) -> Result<(), String> {
-        let log = self.paths.run_dir.join(format!("{}.log", self.members[i].name.replace(' ', "-")));
+        let log = self
+            .paths
+            .run_dir
+            .join(format!("{}.log", self.members[i].name.replace(' ', "-")));
         let m = &mut self.members[i];
         let log_file = std::fs::OpenOptions::new()
             .create(true)
@@ -125,8 +128,14 @@ impl Lab {
             .env(hmctr_ipc::INSTANCE_ENV, &self.paths.instance)
             .stdin(Stdio::null())
             .stderr(log_file)
-            .stdout(if m.ready_line.is_some() { Stdio::piped() } else { Stdio::null() });
-        let mut child = cmd.spawn().map_err(|e| format!("cannot start {}: {e} ({})", m.name, m.args[0]))?;
+            .stdout(if m.ready_line.is_some() {
+                Stdio::piped()
+            } else {
+                Stdio::null()
+            });
+        let mut child = cmd
+            .spawn()
+            .map_err(|e| format!("cannot start {}: {e} ({})", m.name, m.args[0]))?;
         if let Some(ready) = m.ready_line {
             use std::io::BufRead;
             let out = child.stdout.take().expect("piped");
@@ -155,12 +164,15 @@ impl Lab {
                     m.died_at = Some(Instant::now());
                 }
             }
-            if m.child.is_none() && m.died_at.is_some_and(|t| t.elapsed() >= Duration::from_secs(1)) {
+            if m.child.is_none()
+                && m.died_at
+                    .is_some_and(|t| t.elapsed() >= Duration::from_secs(1))
+            {
                 m.restarts += 1;
                 let name = m.name;
                 match self.spawn(i) {
                     Ok(()) => progress(&format!("{name} restarted")),
-                    Err(e) => progress(&format!("{e}")),
+                    Err(e) => progress(&e),
                 }
             }
         }

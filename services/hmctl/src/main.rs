@@ -11,7 +11,11 @@ use hmctr_ipc::Ipc;
 use shared_types::EstopAction;
 
 #[derive(Parser)]
-#[command(name = "hmctl", version, about = "Operate an HMCTR lab: status, e-stop, motion, the simulated lab")]
+#[command(
+    name = "hmctl",
+    version,
+    about = "Operate an HMCTR lab: status, e-stop, motion, the simulated lab"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Cmd,
@@ -80,23 +84,44 @@ fn run(cmd: Cmd) -> Result<ExitCode, String> {
                 println!("{}", servo::describe(&s));
             }
             let degraded = s.link_healthy == 0 || s.estop_latched == 1;
-            Ok(if degraded { ExitCode::from(2) } else { ExitCode::SUCCESS })
+            Ok(if degraded {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            })
         }
         Cmd::Estop { reason } => {
             let ipc = open()?;
             servo::estop(&ipc, EstopAction::Stop, &reason)?;
             let s = servo::wait_state(&ipc, Duration::from_millis(500))?;
-            println!("e-stop {}", if s.estop_latched == 1 { "latched" } else { "sent (servo has not confirmed yet)" });
+            println!(
+                "e-stop {}",
+                if s.estop_latched == 1 {
+                    "latched"
+                } else {
+                    "sent (servo has not confirmed yet)"
+                }
+            );
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Reset => {
             let ipc = open()?;
             servo::estop(&ipc, EstopAction::Reset, "operator reset (hmctl)")?;
             let s = servo::wait_state(&ipc, Duration::from_millis(500))?;
-            println!("e-stop {}", if s.estop_latched == 1 { "still latched" } else { "clear: the arm holds until a mode is requested" });
+            println!(
+                "e-stop {}",
+                if s.estop_latched == 1 {
+                    "still latched"
+                } else {
+                    "clear: the arm holds until a mode is requested"
+                }
+            );
             Ok(ExitCode::SUCCESS)
         }
-        Cmd::Goto { joints_deg, duration } => {
+        Cmd::Goto {
+            joints_deg,
+            duration,
+        } => {
             let ipc = open()?;
             servo::wait_state(&ipc, Duration::from_millis(500))?;
             let mut q = [0.0; 6];
@@ -106,12 +131,22 @@ fn run(cmd: Cmd) -> Result<ExitCode, String> {
             let id = shared_types::monotonic_ns();
             let timeout = Duration::from_secs_f64(duration * 3.0 + 10.0);
             let r = servo::run_segment(&ipc, id, q, duration, timeout, &mut |s| {
-                println!("  {:5.1}%  q [deg] {}", s.segment_progress * 100.0, fmt_deg(&s.q));
+                println!(
+                    "  {:5.1}%  q [deg] {}",
+                    s.segment_progress * 100.0,
+                    fmt_deg(&s.q)
+                );
             })?;
             if !r.done {
-                return Err(format!("the move did not finish within {timeout:?} (see `hmctl status`)"));
+                return Err(format!(
+                    "the move did not finish within {timeout:?} (see `hmctl status`)"
+                ));
             }
-            println!("reached in {:.2} s, final error {:.3} deg", r.elapsed.as_secs_f64(), r.final_error_rad.to_degrees());
+            println!(
+                "reached in {:.2} s, final error {:.3} deg",
+                r.elapsed.as_secs_f64(),
+                r.final_error_rad.to_degrees()
+            );
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Up => {
@@ -120,7 +155,10 @@ fn run(cmd: Cmd) -> Result<ExitCode, String> {
             let mut lab = lab::Lab::start(paths, &mut |m| println!("[lab] {m}"))?;
             let ipc = open()?;
             servo::wait_state(&ipc, Duration::from_secs(10))?;
-            println!("[lab] up (logs in {}). Ctrl-C stops it.", lab.paths().run_dir.display());
+            println!(
+                "[lab] up (logs in {}). Ctrl-C stops it.",
+                lab.paths().run_dir.display()
+            );
             while !hmctr_ipc::shutdown::requested() {
                 lab.supervise(&mut |m| println!("[lab] {m}"));
                 std::thread::sleep(Duration::from_millis(100));
@@ -134,7 +172,10 @@ fn run(cmd: Cmd) -> Result<ExitCode, String> {
 }
 
 fn fmt_deg(q: &[f64]) -> String {
-    q.iter().map(|x| format!("{:7.2}", x.to_degrees())).collect::<Vec<_>>().join(" ")
+    q.iter()
+        .map(|x| format!("{:7.2}", x.to_degrees()))
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 /// The main job, for now: the arm holds, then moves to a joint goal and back.
@@ -159,22 +200,45 @@ fn demo() -> Result<ExitCode, String> {
     println!("[demo] arm holding at q [deg] {}", fmt_deg(&s.q));
     std::thread::sleep(Duration::from_secs(1));
     let s1 = servo::wait_state(&ipc, Duration::from_secs(1))?;
-    let drift = s.q.iter().zip(&s1.q).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let drift =
+        s.q.iter()
+            .zip(&s1.q)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
     println!("[demo] held for 1 s: drift {:.4} deg", drift.to_degrees());
 
     let home = s.q;
     let mut goal = home;
-    for (g, d) in goal.iter_mut().zip([30.0f64, 10.0, 20.0, -15.0, 20.0, 90.0]) {
+    for (g, d) in goal
+        .iter_mut()
+        .zip([30.0f64, 10.0, 20.0, -15.0, 20.0, 90.0])
+    {
         *g += d.to_radians();
     }
     let mut total = servo::SegmentRun::default();
     for (i, (name, target)) in [("goal", goal), ("home", home)].into_iter().enumerate() {
         println!("[demo] moving to {name}: q [deg] {}", fmt_deg(&target));
-        let r = servo::run_segment(&ipc, 1000 + i as u64, target, 4.0, Duration::from_secs(30), &mut |s| {
-            println!("  {:5.1}%  q [deg] {}  tool [mm] {:7.1} {:7.1} {:7.1}", s.segment_progress * 100.0, fmt_deg(&s.q), s.tool_position[0] * 1e3, s.tool_position[1] * 1e3, s.tool_position[2] * 1e3);
-        })?;
+        let r = servo::run_segment(
+            &ipc,
+            1000 + i as u64,
+            target,
+            4.0,
+            Duration::from_secs(30),
+            &mut |s| {
+                println!(
+                    "  {:5.1}%  q [deg] {}  tool [mm] {:7.1} {:7.1} {:7.1}",
+                    s.segment_progress * 100.0,
+                    fmt_deg(&s.q),
+                    s.tool_position[0] * 1e3,
+                    s.tool_position[1] * 1e3,
+                    s.tool_position[2] * 1e3
+                );
+            },
+        )?;
         if !r.done {
-            return Err(format!("move to {name} did not finish (see `hmctl status`)"));
+            return Err(format!(
+                "move to {name} did not finish (see `hmctl status`)"
+            ));
         }
         total.elapsed += r.elapsed;
         total.worst_tracking_rad = total.worst_tracking_rad.max(r.worst_tracking_rad);

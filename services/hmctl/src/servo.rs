@@ -27,7 +27,10 @@ pub fn wait_state(ipc: &Ipc, timeout: Duration) -> Result<ServoState, String> {
 }
 
 fn deg(v: &[f64]) -> String {
-    v.iter().map(|x| format!("{:7.2}", x.to_degrees())).collect::<Vec<_>>().join(" ")
+    v.iter()
+        .map(|x| format!("{:7.2}", x.to_degrees()))
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 fn fault_names(f: u32) -> String {
@@ -42,8 +45,16 @@ fn fault_names(f: u32) -> String {
         (servo_fault::NEAR_SINGULAR, "near-singular"),
         (servo_fault::NOT_ARMED, "not-armed"),
     ];
-    let v: Vec<&str> = names.iter().filter(|(b, _)| f & b != 0).map(|(_, n)| *n).collect();
-    if v.is_empty() { "none".into() } else { v.join(",") }
+    let v: Vec<&str> = names
+        .iter()
+        .filter(|(b, _)| f & b != 0)
+        .map(|(_, n)| *n)
+        .collect();
+    if v.is_empty() {
+        "none".into()
+    } else {
+        v.join(",")
+    }
 }
 
 fn mode_name(m: u8) -> &'static str {
@@ -83,7 +94,12 @@ pub fn describe(s: &ServoState) -> String {
 
 /// The same, as one JSON object for scripts.
 pub fn to_json(s: &ServoState) -> String {
-    let arr = |v: &[f64]| v.iter().map(|x| format!("{x}")).collect::<Vec<_>>().join(",");
+    let arr = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x}"))
+            .collect::<Vec<_>>()
+            .join(",")
+    };
     format!(
         "{{\"mode\":\"{}\",\"motion\":\"{}\",\"link_healthy\":{},\"estop_latched\":{},\"faults\":\"{}\",\"q\":[{}],\"q_cmd\":[{}],\"tool_position\":[{}],\"segment_id\":{},\"segment_progress\":{},\"segment_done\":{},\"cycles\":{},\"overruns\":{},\"worst_period_error_ns\":{},\"rejected_inputs\":{},\"bad_frames\":{}}}",
         mode_name(s.mode),
@@ -141,7 +157,9 @@ pub fn run_segment(
     timeout: Duration,
     report: &mut dyn FnMut(&ServoState),
 ) -> Result<SegmentRun, String> {
-    let mut mode = ipc.publisher::<ExecutiveMode>().map_err(|e| e.to_string())?;
+    let mut mode = ipc
+        .publisher::<ExecutiveMode>()
+        .map_err(|e| e.to_string())?;
     let mut seg = ipc.publisher::<Segment>().map_err(|e| e.to_string())?;
     let mut state = ipc.subscriber::<ServoState>().map_err(|e| e.to_string())?;
     let traj = ExecutiveMode {
@@ -173,10 +191,17 @@ pub fn run_segment(
             let o = *first_overruns.get_or_insert(s.overruns);
             run.overruns = s.overruns - o;
             if s.segment_id == segment_id {
-                let track = s.q.iter().zip(&s.q_cmd).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                let track =
+                    s.q.iter()
+                        .zip(&s.q_cmd)
+                        .map(|(a, b)| (a - b).abs())
+                        .fold(0.0, f64::max);
                 run.worst_tracking_rad = run.worst_tracking_rad.max(track);
                 run.final_error_rad =
-                    s.q.iter().zip(&q_goal).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                    s.q.iter()
+                        .zip(&q_goal)
+                        .map(|(a, b)| (a - b).abs())
+                        .fold(0.0, f64::max);
                 if last_report.elapsed() >= Duration::from_millis(500) {
                     report(&s);
                     last_report = Instant::now();
@@ -192,7 +217,10 @@ pub fn run_segment(
             }
             if s.faults & servo_fault::NOT_ARMED != 0 && s.link_healthy == 1 {
                 // A link glitch interrupted the move: acknowledge with PAUSE, then continue.
-                let pause = ExecutiveMode { controller_mode: ControllerMode::Pause as u8, ..traj };
+                let pause = ExecutiveMode {
+                    controller_mode: ControllerMode::Pause as u8,
+                    ..traj
+                };
                 mode.publish(pause).map_err(|e| format!("{e:?}"))?;
                 std::thread::sleep(Duration::from_millis(5));
                 mode.publish(traj).map_err(|e| format!("{e:?}"))?;

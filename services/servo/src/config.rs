@@ -38,7 +38,7 @@ fn default_kinematics() -> PathBuf {
 pub struct LinkConfig {
     /// Serial device of the arm controller (the simulator's pty symlink in the lab).
     pub device: PathBuf,
-    /// Line rate. A 1 kHz exchange of ~60-byte frames needs about 1.2 Mbit/s.
+    /// Line rate. An 86-byte feedback frame every millisecond is 0.86 Mbit/s on 8N1.
     #[serde(default = "default_baud")]
     pub baud: u32,
     /// Feedback older than this makes the link stale: brake and hold.
@@ -176,7 +176,8 @@ impl ServoConfig {
     pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigError> {
         let cfg: ServoConfig =
             toml::from_str(text).map_err(|e| ConfigError(format!("{origin}: {e}")))?;
-        cfg.check().map_err(|e| ConfigError(format!("{origin}: {e}")))?;
+        cfg.check()
+            .map_err(|e| ConfigError(format!("{origin}: {e}")))?;
         Ok(cfg)
     }
 
@@ -210,7 +211,10 @@ impl ServoConfig {
         positive("timeouts.twist_ms", self.timeouts.twist_ms)?;
         positive("timeouts.master_ms", self.timeouts.master_ms)?;
         positive("motion.stop_time_s", self.motion.stop_time_s)?;
-        positive("motion.settle_tolerance_deg", self.motion.settle_tolerance_deg)?;
+        positive(
+            "motion.settle_tolerance_deg",
+            self.motion.settle_tolerance_deg,
+        )?;
         positive("motion.max_linear_speed", self.motion.max_linear_speed)?;
         positive("motion.max_angular_speed", self.motion.max_angular_speed)?;
         positive("motion.max_segment_s", self.motion.max_segment_s)?;
@@ -220,7 +224,9 @@ impl ServoConfig {
         }
         for (i, s) in self.motion.teleop_scale.iter().enumerate() {
             if !s.is_finite() || s.abs() > 10.0 {
-                return Err(format!("motion.teleop_scale[{i}] = {s} is not a plausible scale"));
+                return Err(format!(
+                    "motion.teleop_scale[{i}] = {s} is not a plausible scale"
+                ));
             }
         }
         if !(1..=99).contains(&self.realtime.fifo_priority) && self.realtime.fifo_priority != 0 {
@@ -255,9 +261,11 @@ mod tests {
     fn errors_name_file_and_field() {
         let e = ServoConfig::parse(&format!("rate_hz = -5\n{MIN}"), "servo.toml").unwrap_err();
         assert!(e.0.contains("servo.toml") && e.0.contains("rate_hz"), "{e}");
-        let e = ServoConfig::parse(&format!("{MIN}[motion]\nstop_tme_s = 1\n"), "s.toml").unwrap_err();
+        let e =
+            ServoConfig::parse(&format!("{MIN}[motion]\nstop_tme_s = 1\n"), "s.toml").unwrap_err();
         assert!(e.0.contains("stop_tme_s"), "{e}");
-        let e = ServoConfig::parse(&format!("{MIN}[realtime]\nfifo_priority = 120\n"), "s").unwrap_err();
+        let e = ServoConfig::parse(&format!("{MIN}[realtime]\nfifo_priority = 120\n"), "s")
+            .unwrap_err();
         assert!(e.0.contains("fifo_priority"), "{e}");
     }
 

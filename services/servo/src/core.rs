@@ -275,9 +275,14 @@ impl ServoCore {
                 self.reject();
             }
         }
-        let link_ok = self.have_fb && now.saturating_sub(self.fb_stamp_ns) <= self.p.link_timeout_ns;
+        let link_ok =
+            self.have_fb && now.saturating_sub(self.fb_stamp_ns) <= self.p.link_timeout_ns;
         if link_ok != self.link_healthy {
-            self.events |= if link_ok { event::LINK_UP } else { event::LINK_LOST };
+            self.events |= if link_ok {
+                event::LINK_UP
+            } else {
+                event::LINK_LOST
+            };
             self.link_healthy = link_ok;
         }
         if self.reset_pending {
@@ -452,11 +457,7 @@ impl ServoCore {
         Desire::Position { q, qd: [0.0; 6] }
     }
 
-    fn teleopas_desire(
-        &mut self,
-        inp: &Inputs,
-        master: Option<Input<MasterState>>,
-    ) -> Desire {
+    fn teleopas_desire(&mut self, inp: &Inputs, master: Option<Input<MasterState>>) -> Desire {
         let Some(t) = inp.twist.filter(|t| t.age_ns <= self.p.twist_timeout_ns) else {
             if self.motion == MotionState::Following {
                 self.faults |= servo_fault::SOURCE_STALE;
@@ -496,7 +497,10 @@ impl ServoCore {
 
     fn traj_desire(&mut self, inp: &Inputs) -> Desire {
         let wanted = inp.mode.map(|m| m.sample.segment_id).unwrap_or(0);
-        let Some(seg) = inp.segment.map(|s| s.sample).filter(|s| s.segment_id == wanted && wanted != 0)
+        let Some(seg) = inp
+            .segment
+            .map(|s| s.sample)
+            .filter(|s| s.segment_id == wanted && wanted != 0)
         else {
             // The executive names a segment that has not arrived (yet): hold.
             return Desire::Hold;
@@ -531,7 +535,10 @@ impl ServoCore {
             self.start_profile(inp.now_ns, p0);
         }
         if self.seg.done {
-            return Desire::Position { q: self.seg.goal, qd: [0.0; 6] };
+            return Desire::Position {
+                q: self.seg.goal,
+                qd: [0.0; 6],
+            };
         }
         let t = inp.now_ns.saturating_sub(self.seg.t0_ns) as f64 * 1e-9;
         let frac = (t / self.seg.profile_duration).clamp(0.0, 1.0);
@@ -620,7 +627,11 @@ impl ServoCore {
         for i in 0..6 {
             let v0 = self.qd_cmd[i];
             let dv = self.stop_decel[i] * dt;
-            let v1 = if v0.abs() <= dv { 0.0 } else { v0 - dv * v0.signum() };
+            let v1 = if v0.abs() <= dv {
+                0.0
+            } else {
+                v0 - dv * v0.signum()
+            };
             self.q_cmd[i] += 0.5 * (v0 + v1) * dt;
             self.qd_cmd[i] = v1;
         }
@@ -678,7 +689,11 @@ impl ServoCore {
                 self.q_cmd[i] = q_des[i];
             }
         }
-        if arrived.iter().zip(&self.qd_cmd).all(|(a, v)| *a && *v == 0.0) {
+        if arrived
+            .iter()
+            .zip(&self.qd_cmd)
+            .all(|(a, v)| *a && *v == 0.0)
+        {
             self.motion = MotionState::Holding;
         }
     }

@@ -103,7 +103,9 @@ impl Servo {
             .link_healthy
             .store(self.core.link_healthy(), Ordering::Relaxed);
         self.shared.cycles.store(timing.cycles, Ordering::Relaxed);
-        self.shared.overruns.store(timing.overruns, Ordering::Relaxed);
+        self.shared
+            .overruns
+            .store(timing.overruns, Ordering::Relaxed);
     }
 
     pub fn publish_failures(&self) -> u64 {

@@ -29,6 +29,7 @@ fn main() {
                 .unwrap_or_else(|_| "info".into()),
         )
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
 
     let mut config = PathBuf::from("config/servo.toml");
@@ -52,7 +53,8 @@ fn run(config: &std::path::Path, device: Option<PathBuf>) -> Result<(), String> 
     if let Some(d) = device {
         cfg.link.device = d;
     }
-    let model = Titan2::load(&cfg.kinematics).map_err(|e| format!("{}: {e}", cfg.kinematics.display()))?;
+    let model =
+        Titan2::load(&cfg.kinematics).map_err(|e| format!("{}: {e}", cfg.kinematics.display()))?;
     hmctr_ipc::shutdown::install().map_err(|e| format!("signal handlers: {e}"))?;
     let ipc = hmctr_ipc::Ipc::open("hmctr_servo").map_err(|e| e.to_string())?;
 
@@ -64,8 +66,13 @@ fn run(config: &std::path::Path, device: Option<PathBuf>) -> Result<(), String> 
         }
     };
     let shared = Arc::new(Shared::new());
-    let mut servo = Servo::new(ServoCore::new(model, &cfg), TitanLink::new(fd), &ipc, shared.clone())
-        .map_err(|e| e.to_string())?;
+    let mut servo = Servo::new(
+        ServoCore::new(model, &cfg),
+        TitanLink::new(fd),
+        &ipc,
+        shared.clone(),
+    )
+    .map_err(|e| e.to_string())?;
 
     let sup_cfg = SupervisorConfig {
         device: cfg.link.device.clone(),
@@ -89,7 +96,9 @@ fn run(config: &std::path::Path, device: Option<PathBuf>) -> Result<(), String> 
     tracing::info!(rate_hz = cfg.rate_hz, device = %cfg.link.device.display(), "servo cycling");
     let timing = servo.run_until_stopped(period_ns);
 
-    shared.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    shared
+        .stop
+        .store(true, std::sync::atomic::Ordering::Relaxed);
     let _ = supervisor.join();
     let s = timing.summary();
     let link = servo.link.stats();

@@ -12,7 +12,9 @@ pub fn setup(cfg: &RealtimeConfig) -> Vec<String> {
     if cfg.mlockall {
         use nix::sys::mman::{mlockall, MlockAllFlags};
         if let Err(e) = mlockall(MlockAllFlags::MCL_CURRENT | MlockAllFlags::MCL_FUTURE) {
-            warnings.push(format!("mlockall refused ({e}): page faults may delay cycles"));
+            warnings.push(format!(
+                "mlockall refused ({e}): page faults may delay cycles"
+            ));
         }
     }
     if cfg.cpu >= 0 {
@@ -21,7 +23,10 @@ pub fn setup(cfg: &RealtimeConfig) -> Vec<String> {
             .set(cfg.cpu as usize)
             .and_then(|_| nix::sched::sched_setaffinity(nix::unistd::Pid::from_raw(0), &set));
         if let Err(e) = pinned {
-            warnings.push(format!("CPU affinity to CPU {} refused ({e}): running unpinned", cfg.cpu));
+            warnings.push(format!(
+                "CPU affinity to CPU {} refused ({e}): running unpinned",
+                cfg.cpu
+            ));
         }
     }
     if cfg.fifo_priority > 0 {
@@ -53,9 +58,11 @@ pub fn sleep_until(deadline_ns: u64) {
         (deadline_ns % 1_000_000_000) as i64,
     );
     // EINTR: sleep again toward the same absolute deadline.
-    while let Err(nix::errno::Errno::EINTR) =
-        clock_nanosleep(ClockId::CLOCK_MONOTONIC, ClockNanosleepFlags::TIMER_ABSTIME, &ts)
-    {}
+    while let Err(nix::errno::Errno::EINTR) = clock_nanosleep(
+        ClockId::CLOCK_MONOTONIC,
+        ClockNanosleepFlags::TIMER_ABSTIME,
+        &ts,
+    ) {}
 }
 
 /// Histogram resolution and range of wake-up lateness: 1 µs bins up to 20 ms.

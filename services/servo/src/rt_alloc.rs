@@ -61,7 +61,12 @@ impl<A> RtAllocator<A> {
                 return None;
             }
             let i = free.trailing_zeros() as usize;
-            match FREE.compare_exchange_weak(free, free & !(1 << i), Ordering::Acquire, Ordering::Relaxed) {
+            match FREE.compare_exchange_weak(
+                free,
+                free & !(1 << i),
+                Ordering::Acquire,
+                Ordering::Relaxed,
+            ) {
                 Ok(_) => return Some((pool_base() + i * BLOCK) as *mut u8),
                 Err(now) => free = now,
             }

@@ -61,16 +61,37 @@ pub struct SupervisorConfig {
 }
 
 const EVENT_NAMES: &[(u32, &str)] = &[
-    (event::ESTOP_LATCHED, "e-stop latched: brakes on, holding until reset"),
-    (event::ESTOP_RESET, "e-stop reset: holding until the executive asks for a mode"),
-    (event::LINK_LOST, "arm controller link lost: braking and holding"),
+    (
+        event::ESTOP_LATCHED,
+        "e-stop latched: brakes on, holding until reset",
+    ),
+    (
+        event::ESTOP_RESET,
+        "e-stop reset: holding until the executive asks for a mode",
+    ),
+    (
+        event::LINK_LOST,
+        "arm controller link lost: braking and holding",
+    ),
     (event::LINK_UP, "arm controller link up"),
-    (event::SOURCE_STALE, "the selected input went stale: decelerating to rest"),
+    (
+        event::SOURCE_STALE,
+        "the selected input went stale: decelerating to rest",
+    ),
     (event::SEGMENT_STARTED, "segment started"),
     (event::SEGMENT_DONE, "segment done"),
-    (event::SEGMENT_REJECTED, "segment rejected (non-finite, outside limits or bad duration)"),
-    (event::SEGMENT_STRETCHED, "segment too fast for joint limits: duration stretched"),
-    (event::INPUT_REJECTED, "input rejected (non-finite or out of range)"),
+    (
+        event::SEGMENT_REJECTED,
+        "segment rejected (non-finite, outside limits or bad duration)",
+    ),
+    (
+        event::SEGMENT_STRETCHED,
+        "segment too fast for joint limits: duration stretched",
+    ),
+    (
+        event::INPUT_REJECTED,
+        "input rejected (non-finite or out of range)",
+    ),
     (event::MODE_CHANGED, "controller mode changed"),
 ];
 

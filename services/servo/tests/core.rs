@@ -1,5 +1,7 @@
 //! The servo core's behaviour, cycle by cycle, against a perfect plant (no processes).
 
+#![allow(clippy::needless_range_loop)] // joint loops index several arrays at once
+
 mod common;
 
 use common::*;
@@ -28,7 +30,10 @@ fn pause_holds_where_the_arm_is() {
     let mut b = Bench::new(q0);
     for _ in 0..100 {
         let m = b.mode(ControllerMode::Pause, 0);
-        let sp = b.step(Inputs { mode: m, ..Default::default() });
+        let sp = b.step(Inputs {
+            mode: m,
+            ..Default::default()
+        });
         assert!(sp.flags.contains(SetpointFlags::DRIVE));
         assert_eq!(sp.q, q0);
     }
@@ -49,11 +54,22 @@ fn traj_reaches_the_goal_within_limits_and_reports_done() {
     let mut done_at = None;
     for k in 0..6000 {
         let m = b.mode(ControllerMode::Traj, 7);
-        let sp = b.step(Inputs { mode: m, segment: segment(7, goal, 2.0), ..Default::default() });
+        let sp = b.step(Inputs {
+            mode: m,
+            segment: segment(7, goal, 2.0),
+            ..Default::default()
+        });
         for (i, l) in model.limits.iter().enumerate() {
-            assert!(sp.qd[i].abs() <= l.max_vel + 1e-9, "joint {i} speed {}", sp.qd[i]);
+            assert!(
+                sp.qd[i].abs() <= l.max_vel + 1e-9,
+                "joint {i} speed {}",
+                sp.qd[i]
+            );
             let acc = (sp.qd[i] - prev_qd[i]) / 1e-3;
-            assert!(acc.abs() <= l.max_acc + 1e-6, "joint {i} acceleration {acc} at {k}");
+            assert!(
+                acc.abs() <= l.max_acc + 1e-6,
+                "joint {i} acceleration {acc} at {k}"
+            );
             assert!(sp.q[i] >= l.min && sp.q[i] <= l.max);
         }
         prev_qd = sp.qd;
@@ -66,7 +82,10 @@ fn traj_reaches_the_goal_within_limits_and_reports_done() {
         }
     }
     let k = done_at.expect("segment never reported done");
-    assert!((1990..2200).contains(&k), "done after {k} cycles for a 2 s segment");
+    assert!(
+        (1990..2200).contains(&k),
+        "done after {k} cycles for a 2 s segment"
+    );
     for i in 0..6 {
         assert!((b.fb.q[i] - goal[i]).abs() < 1e-3);
     }
@@ -82,7 +101,11 @@ fn a_segment_too_fast_for_the_joints_is_stretched_not_forced() {
     let mut peak: f64 = 0.0;
     for _ in 0..20_000 {
         let m = b.mode(ControllerMode::Traj, 3);
-        let sp = b.step(Inputs { mode: m, segment: segment(3, goal, 0.05), ..Default::default() });
+        let sp = b.step(Inputs {
+            mode: m,
+            segment: segment(3, goal, 0.05),
+            ..Default::default()
+        });
         peak = peak.max(sp.qd[0].abs());
         if b.core.segment().2 {
             break;
@@ -97,18 +120,41 @@ fn bad_segments_are_rejected_and_the_arm_holds() {
     let model = Titan2::nominal();
     let q0 = home(&model);
     for (name, goal, dur) in [
-        ("NaN goal", { let mut g = q0; g[2] = f64::NAN; g }, 1.0),
-        ("outside limits", { let mut g = q0; g[1] = model.limits[1].max + 0.1; g }, 1.0),
+        (
+            "NaN goal",
+            {
+                let mut g = q0;
+                g[2] = f64::NAN;
+                g
+            },
+            1.0,
+        ),
+        (
+            "outside limits",
+            {
+                let mut g = q0;
+                g[1] = model.limits[1].max + 0.1;
+                g
+            },
+            1.0,
+        ),
         ("zero duration", q0, 0.0),
         ("infinite duration", q0, f64::INFINITY),
     ] {
         let mut b = Bench::new(q0);
         for _ in 0..50 {
             let m = b.mode(ControllerMode::Traj, 9);
-            let sp = b.step(Inputs { mode: m, segment: segment(9, goal, dur), ..Default::default() });
+            let sp = b.step(Inputs {
+                mode: m,
+                segment: segment(9, goal, dur),
+                ..Default::default()
+            });
             assert_eq!(sp.q, q0, "{name}");
         }
-        assert!(b.core.faults() & servo_fault::SEGMENT_REJECTED != 0, "{name}");
+        assert!(
+            b.core.faults() & servo_fault::SEGMENT_REJECTED != 0,
+            "{name}"
+        );
         assert_eq!(b.core.rejected_inputs(), 1, "{name}: counted once");
     }
 }
@@ -121,7 +167,11 @@ fn stale_twist_decelerates_to_rest_within_stop_time_and_holds() {
     let v = [0.15, 0.0, 0.0, 0.0, 0.0, 0.0];
     for _ in 0..500 {
         let m = b.mode(ControllerMode::Teleopas, 0);
-        b.step(Inputs { mode: m, twist: twist(v, 0), ..Default::default() });
+        b.step(Inputs {
+            mode: m,
+            twist: twist(v, 0),
+            ..Default::default()
+        });
     }
     assert_eq!(b.core.motion(), MotionState::Following);
     assert!(b.last.qd.iter().any(|v| v.abs() > 1e-3));
@@ -130,16 +180,26 @@ fn stale_twist_decelerates_to_rest_within_stop_time_and_holds() {
     let mut rest_at = None;
     for k in 0..1000u64 {
         let m = b.mode(ControllerMode::Teleopas, 0);
-        let sp = b.step(Inputs { mode: m, twist: twist(v, 60_000_000 + k * DT_NS), ..Default::default() });
+        let sp = b.step(Inputs {
+            mode: m,
+            twist: twist(v, 60_000_000 + k * DT_NS),
+            ..Default::default()
+        });
         if sp.qd.iter().all(|v| *v == 0.0) && rest_at.is_none() {
             rest_at = Some(k);
         }
         if let Some(r) = rest_at {
-            assert!(sp.qd.iter().all(|v| *v == 0.0), "moved again at {k} after rest at {r}");
+            assert!(
+                sp.qd.iter().all(|v| *v == 0.0),
+                "moved again at {k} after rest at {r}"
+            );
         }
     }
     let r = rest_at.expect("never came to rest");
-    assert!(r <= stop_time_cycles + 1, "rest after {r} cycles, stop time is {stop_time_cycles}");
+    assert!(
+        r <= stop_time_cycles + 1,
+        "rest after {r} cycles, stop time is {stop_time_cycles}"
+    );
     assert_eq!(b.core.motion(), MotionState::Holding);
 }
 
@@ -154,7 +214,11 @@ fn nan_and_implausible_twists_are_rejected_and_counted() {
         [5.0, 0.0, 0.0, 0.0, 0.0, 0.0],
     ] {
         let m = b.mode(ControllerMode::Teleopas, 0);
-        let sp = b.step(Inputs { mode: m, twist: twist(bad, 0), ..Default::default() });
+        let sp = b.step(Inputs {
+            mode: m,
+            twist: twist(bad, 0),
+            ..Default::default()
+        });
         assert!(sp.q.iter().chain(&sp.qd).all(|v| v.is_finite()));
         assert_eq!(sp.q, q0);
     }
@@ -170,12 +234,20 @@ fn estop_latches_holds_until_reset_and_needs_a_fresh_request() {
     let mut b = Bench::new(q0);
     for _ in 0..300 {
         let m = b.mode(ControllerMode::Traj, 1);
-        b.step(Inputs { mode: m, segment: segment(1, goal, 2.0), ..Default::default() });
+        b.step(Inputs {
+            mode: m,
+            segment: segment(1, goal, 2.0),
+            ..Default::default()
+        });
     }
     b.core.estop_request(EstopAction::Stop as u8);
     for _ in 0..500 {
         let m = b.mode(ControllerMode::Traj, 1);
-        let sp = b.step(Inputs { mode: m, segment: segment(1, goal, 2.0), ..Default::default() });
+        let sp = b.step(Inputs {
+            mode: m,
+            segment: segment(1, goal, 2.0),
+            ..Default::default()
+        });
         assert!(sp.flags.contains(SetpointFlags::ESTOP) && sp.flags.contains(SetpointFlags::BRAKE));
         assert!(!sp.flags.contains(SetpointFlags::DRIVE));
     }
@@ -185,17 +257,31 @@ fn estop_latches_holds_until_reset_and_needs_a_fresh_request() {
     // Reset alone does not resume the interrupted move.
     for _ in 0..200 {
         let m = b.mode(ControllerMode::Traj, 1);
-        let sp = b.step(Inputs { mode: m, segment: segment(1, goal, 2.0), ..Default::default() });
+        let sp = b.step(Inputs {
+            mode: m,
+            segment: segment(1, goal, 2.0),
+            ..Default::default()
+        });
         assert!(sp.flags.contains(SetpointFlags::DRIVE));
         assert_eq!(sp.q, held);
-        assert!(b.core.faults() & servo_fault::NOT_ARMED != 0, "the hold says why");
+        assert!(
+            b.core.faults() & servo_fault::NOT_ARMED != 0,
+            "the hold says why"
+        );
     }
     // PAUSE acknowledges; TRAJ again resumes toward the same goal.
     let m = b.mode(ControllerMode::Pause, 0);
-    b.step(Inputs { mode: m, ..Default::default() });
+    b.step(Inputs {
+        mode: m,
+        ..Default::default()
+    });
     for _ in 0..5000 {
         let m = b.mode(ControllerMode::Traj, 1);
-        b.step(Inputs { mode: m, segment: segment(1, goal, 2.0), ..Default::default() });
+        b.step(Inputs {
+            mode: m,
+            segment: segment(1, goal, 2.0),
+            ..Default::default()
+        });
         if b.core.segment().2 {
             break;
         }
@@ -217,10 +303,17 @@ fn unreadable_estop_requests_stop_too() {
 fn the_master_estop_key_latches() {
     let mut b = Bench::new(home(&Titan2::nominal()));
     let master = Some(Input {
-        sample: MasterState { buttons: master_button::ESTOP, link_healthy: 1, ..Default::default() },
+        sample: MasterState {
+            buttons: master_button::ESTOP,
+            link_healthy: 1,
+            ..Default::default()
+        },
         age_ns: 0,
     });
-    let sp = b.step(Inputs { master, ..Default::default() });
+    let sp = b.step(Inputs {
+        master,
+        ..Default::default()
+    });
     assert!(sp.flags.contains(SetpointFlags::ESTOP));
 }
 
@@ -236,7 +329,10 @@ fn stale_link_brakes_and_restarts_from_the_measured_pose() {
     let mut sp = b.last;
     for _ in 0..30 {
         now += DT_NS;
-        sp = b.core.step(&Inputs { now_ns: now, ..Default::default() });
+        sp = b.core.step(&Inputs {
+            now_ns: now,
+            ..Default::default()
+        });
     }
     assert!(sp.flags.contains(SetpointFlags::BRAKE) && !sp.flags.contains(SetpointFlags::DRIVE));
     assert!(b.core.faults() & servo_fault::LINK_STALE != 0);
@@ -257,7 +353,13 @@ fn teleop_is_position_indexed_and_freeze_reindexes_without_a_jump() {
     let mut b = Bench::new(q0);
     let master = |joints: [f64; 6], freeze: u8| {
         Some(Input {
-            sample: MasterState { joints, freeze, link_healthy: 1, gripper: 0.5, ..Default::default() },
+            sample: MasterState {
+                joints,
+                freeze,
+                link_healthy: 1,
+                gripper: 0.5,
+                ..Default::default()
+            },
             age_ns: 0,
         })
     };
@@ -265,7 +367,11 @@ fn teleop_is_position_indexed_and_freeze_reindexes_without_a_jump() {
     // Indexing: the slave does not jump to the master's absolute pose.
     for _ in 0..10 {
         let m = b.mode(ControllerMode::Teleop, 0);
-        let sp = b.step(Inputs { mode: m, master: master(m0, 0), ..Default::default() });
+        let sp = b.step(Inputs {
+            mode: m,
+            master: master(m0, 0),
+            ..Default::default()
+        });
         assert_eq!(sp.q, q0);
     }
     // The master moves joint 0 by +0.1 rad: the slave follows by +0.1.
@@ -273,19 +379,31 @@ fn teleop_is_position_indexed_and_freeze_reindexes_without_a_jump() {
     m1[0] += 0.1;
     for _ in 0..2000 {
         let m = b.mode(ControllerMode::Teleop, 0);
-        b.step(Inputs { mode: m, master: master(m1, 0), ..Default::default() });
+        b.step(Inputs {
+            mode: m,
+            master: master(m1, 0),
+            ..Default::default()
+        });
     }
     assert!((b.fb.q[0] - (q0[0] + 0.1)).abs() < 1e-6);
     let slave_before = b.fb.q;
     // Freeze, re-centre the master back to m0, release: the slave stays put.
     for _ in 0..100 {
         let m = b.mode(ControllerMode::Teleop, 0);
-        let sp = b.step(Inputs { mode: m, master: master(m0, 1), ..Default::default() });
+        let sp = b.step(Inputs {
+            mode: m,
+            master: master(m0, 1),
+            ..Default::default()
+        });
         assert_eq!(sp.q, slave_before);
     }
     for _ in 0..500 {
         let m = b.mode(ControllerMode::Teleop, 0);
-        let sp = b.step(Inputs { mode: m, master: master(m0, 0), ..Default::default() });
+        let sp = b.step(Inputs {
+            mode: m,
+            master: master(m0, 0),
+            ..Default::default()
+        });
         assert_eq!(sp.q, slave_before, "re-indexed: no jump");
     }
 }
@@ -299,7 +417,11 @@ fn teleopas_moves_the_tool_along_the_twist() {
     let v = [0.0, 0.0, 0.05, 0.0, 0.0, 0.0];
     for _ in 0..1000 {
         let m = b.mode(ControllerMode::Teleopas, 0);
-        b.step(Inputs { mode: m, twist: twist(v, 0), ..Default::default() });
+        b.step(Inputs {
+            mode: m,
+            twist: twist(v, 0),
+            ..Default::default()
+        });
     }
     let p1 = model.fk(&b.fb.q.into()).translation.vector;
     let d = p1 - p0;
@@ -321,7 +443,10 @@ fn the_controllers_own_estop_latches_ours_and_a_reset_clears_both() {
     for _ in 0..5 {
         let sp = b.step(Inputs::default());
         assert!(!b.core.estop_latched());
-        assert!(sp.flags.contains(SetpointFlags::RESET_FAULT) && !sp.flags.contains(SetpointFlags::ESTOP));
+        assert!(
+            sp.flags.contains(SetpointFlags::RESET_FAULT)
+                && !sp.flags.contains(SetpointFlags::ESTOP)
+        );
     }
     b.fb.status = StatusFlags::HYDRAULICS_ON;
     let sp = b.step(Inputs::default());
@@ -334,5 +459,8 @@ fn the_controllers_own_estop_latches_ours_and_a_reset_clears_both() {
     for _ in 0..1100 {
         b.step(Inputs::default());
     }
-    assert!(b.core.estop_latched(), "a refused reset must not leave the arm driven");
+    assert!(
+        b.core.estop_latched(),
+        "a refused reset must not leave the arm driven"
+    );
 }

@@ -53,7 +53,8 @@ unsafe impl GlobalAlloc for Counting {
 }
 
 #[global_allocator]
-static GLOBAL: hmctr_servo::rt_alloc::RtAllocator<Counting> = hmctr_servo::rt_alloc::RtAllocator(Counting);
+static GLOBAL: hmctr_servo::rt_alloc::RtAllocator<Counting> =
+    hmctr_servo::rt_alloc::RtAllocator(Counting);
 
 #[test]
 fn a_cycle_never_allocates() {
@@ -62,7 +63,8 @@ fn a_cycle_never_allocates() {
     let mut t = nix::sys::termios::tcgetattr(&pty.slave).unwrap();
     nix::sys::termios::cfmakeraw(&mut t);
     nix::sys::termios::tcsetattr(&pty.slave, nix::sys::termios::SetArg::TCSANOW, &t).unwrap();
-    let slave_path = std::fs::read_link(format!("/proc/self/fd/{}", pty.slave.as_raw_fd())).unwrap();
+    let slave_path =
+        std::fs::read_link(format!("/proc/self/fd/{}", pty.slave.as_raw_fd())).unwrap();
     let fd = open_device(&slave_path, 2_000_000).unwrap();
     let master = pty.master;
     let mut flags = nix::fcntl::OFlag::from_bits_truncate(
@@ -86,7 +88,12 @@ fn a_cycle_never_allocates() {
     let mut estop = ipc.publisher::<EstopRequest>().unwrap();
 
     let mut decoder = Decoder::new();
-    let mut fb = Feedback { status: StatusFlags::HYDRAULICS_ON, q: q0, gripper: 0.5, ..Default::default() };
+    let mut fb = Feedback {
+        status: StatusFlags::HYDRAULICS_ON,
+        q: q0,
+        gripper: 0.5,
+        ..Default::default()
+    };
     let mut timing = CycleTiming::new(1_000_000);
     let mut buf = [0u8; 512];
     let mut out = [0u8; MAX_FRAME];
@@ -105,20 +112,54 @@ fn a_cycle_never_allocates() {
             2 => ControllerMode::Teleop,
             _ => ControllerMode::Pause,
         };
-        mode.publish(ExecutiveMode { controller_mode: m as u8, segment_id: 1 + phase, ..Default::default() }).unwrap();
+        mode.publish(ExecutiveMode {
+            controller_mode: m as u8,
+            segment_id: 1 + phase,
+            ..Default::default()
+        })
+        .unwrap();
         if k % 500 == 0 {
-            seg.publish(Segment { segment_id: 1 + phase, q_goal: goal, duration_s: 0.3, gripper: 0.4, ..Default::default() }).unwrap();
+            seg.publish(Segment {
+                segment_id: 1 + phase,
+                q_goal: goal,
+                duration_s: 0.3,
+                gripper: 0.4,
+                ..Default::default()
+            })
+            .unwrap();
         }
         let v = if k % 97 == 0 { f64::NAN } else { 0.02 };
-        twist.publish(AssistedTwist { twist: [0.0, 0.0, v, 0.0, 0.0, 0.0], ..Default::default() }).unwrap();
+        twist
+            .publish(AssistedTwist {
+                twist: [0.0, 0.0, v, 0.0, 0.0, 0.0],
+                ..Default::default()
+            })
+            .unwrap();
         let mut joints = [0.1; 6];
         joints[0] += k as f64 * 1e-4;
-        masterp.publish(MasterState { joints, link_healthy: 1, freeze: (k % 700 < 50) as u8, ..Default::default() }).unwrap();
+        masterp
+            .publish(MasterState {
+                joints,
+                link_healthy: 1,
+                freeze: (k % 700 < 50) as u8,
+                ..Default::default()
+            })
+            .unwrap();
         if k == 2100 {
-            estop.publish(EstopRequest { action: EstopAction::Stop as u8, ..Default::default() }).unwrap();
+            estop
+                .publish(EstopRequest {
+                    action: EstopAction::Stop as u8,
+                    ..Default::default()
+                })
+                .unwrap();
         }
         if k == 2300 {
-            estop.publish(EstopRequest { action: EstopAction::Reset as u8, ..Default::default() }).unwrap();
+            estop
+                .publish(EstopRequest {
+                    action: EstopAction::Reset as u8,
+                    ..Default::default()
+                })
+                .unwrap();
         }
         // The controller answers the last setpoint (perfect tracking), sometimes with garbage.
         while let Ok(n) = nix::unistd::read(master.as_raw_fd(), &mut buf) {
@@ -128,7 +169,10 @@ fn a_cycle_never_allocates() {
             decoder.push(&buf[..n]);
             while let Some(f) = decoder.next_frame() {
                 if let Frame::Setpoint { seq, setpoint } = f {
-                    if setpoint.flags.contains(hmctr_titan_link::SetpointFlags::DRIVE) {
+                    if setpoint
+                        .flags
+                        .contains(hmctr_titan_link::SetpointFlags::DRIVE)
+                    {
                         fb.q = setpoint.q;
                         fb.qd = setpoint.qd;
                         fb.gripper = setpoint.gripper;
@@ -160,8 +204,18 @@ fn a_cycle_never_allocates() {
     // The cycles did real work: the link and the e-stop were exercised.
     assert!(servo.link.stats().frames_sent > 3900);
     assert!(servo.link.bad_frames() > 0, "garbage was seen and counted");
-    assert!(servo.core.rejected_inputs() > 0, "NaN twists were seen and counted");
-    assert_eq!(hmctr_servo::rt_alloc::rt_pool_misses(), connect_allocs, "only connecting missed the pool");
-    assert!(hmctr_servo::rt_alloc::rt_pool_in_use() < 8, "pool blocks are returned");
+    assert!(
+        servo.core.rejected_inputs() > 0,
+        "NaN twists were seen and counted"
+    );
+    assert_eq!(
+        hmctr_servo::rt_alloc::rt_pool_misses(),
+        connect_allocs,
+        "only connecting missed the pool"
+    );
+    assert!(
+        hmctr_servo::rt_alloc::rt_pool_in_use() < 8,
+        "pool blocks are returned"
+    );
     eprintln!("worst cycle {worst} ns; connecting 5 publishers cost {connect_allocs} allocations");
 }

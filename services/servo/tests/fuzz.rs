@@ -40,7 +40,14 @@ fn cycle() -> impl Strategy<Value = Cycle> {
         proptest::option::weighted(0.9, (six(), any::<u16>())),
         proptest::option::of((0u8..6, 0u64..4, 0u64..400_000_000)),
         proptest::option::of((six(), 0u64..200_000_000)),
-        proptest::option::of((six(), any::<u16>(), 0u8..3, 0u8..3, wild_f64(), 0u64..200_000_000)),
+        proptest::option::of((
+            six(),
+            any::<u16>(),
+            0u8..3,
+            0u8..3,
+            wild_f64(),
+            0u64..200_000_000,
+        )),
         proptest::option::of((six(), wild_f64(), wild_f64(), 0u64..4)),
         proptest::option::weighted(0.02, 0u8..4),
     )

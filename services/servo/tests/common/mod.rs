@@ -1,4 +1,5 @@
 //! A perfect plant for core tests: the measured pose is the last setpoint.
+#![allow(dead_code)] // each test binary uses a different part of the bench
 
 use hmctr_kinematics::Titan2;
 use hmctr_servo::core::{Input, Inputs, ServoCore};
