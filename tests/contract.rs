@@ -23,7 +23,8 @@ fn every_topic_crosses_processes_unchanged() {
         ($i:expr, $t:ty) => {{
             let mut p = ipc.publisher::<$t>().unwrap();
             // SAFETY: samples are plain old data; any byte pattern is a valid value.
-            p.publish_in_place(|v| unsafe { fill_pattern(v, $i) }).unwrap();
+            p.publish_in_place(|v| unsafe { fill_pattern(v, $i) })
+                .unwrap();
             keep.push(Box::new(p));
         }};
     }
@@ -87,10 +88,16 @@ fn old_and_new_layouts_refuse_to_meet() {
     let ipc = Ipc::open_instance("layout_test", &instance).unwrap();
     let _current = ipc.publisher::<shared_types::ServoState>().unwrap();
 
-    let drifted = ipc.subscriber::<ServoStateDrifted>().err().expect("size drift must be refused");
+    let drifted = ipc
+        .subscriber::<ServoStateDrifted>()
+        .err()
+        .expect("size drift must be refused");
     assert!(drifted.reason.contains("IncompatibleTypes"), "{drifted}");
     assert!(drifted.context.contains("hmctr/servo/state"), "{drifted}");
 
-    let v2 = ipc.subscriber::<ServoStateV2>().err().expect("a new version must be refused");
+    let v2 = ipc
+        .subscriber::<ServoStateV2>()
+        .err()
+        .expect("a new version must be refused");
     assert!(v2.reason.contains("IncompatibleTypes"), "{v2}");
 }

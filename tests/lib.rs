@@ -13,8 +13,17 @@ use nix::unistd::Pid;
 /// A fresh `HMCTR_INSTANCE` value so concurrent tests never share iceoryx2 services.
 pub fn unique_instance(tag: &str) -> String {
     static N: AtomicU32 = AtomicU32::new(0);
-    let tag: String = tag.chars().filter(char::is_ascii_alphanumeric).take(8).collect();
-    format!("t{}{}{}", tag, std::process::id(), N.fetch_add(1, Ordering::Relaxed))
+    let tag: String = tag
+        .chars()
+        .filter(char::is_ascii_alphanumeric)
+        .take(8)
+        .collect();
+    format!(
+        "t{}{}{}",
+        tag,
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    )
 }
 
 /// A child process that is SIGKILLed when dropped (a failing test leaves nothing behind).
@@ -67,7 +76,10 @@ impl Proc {
                         return line;
                     }
                 }
-                Err(_) => panic!("{}: no line starting with {prefix:?} within {timeout:?}", self.name),
+                Err(_) => panic!(
+                    "{}: no line starting with {prefix:?} within {timeout:?}",
+                    self.name
+                ),
             }
         }
     }
@@ -133,9 +145,14 @@ pub unsafe fn fill_pattern<T>(v: &mut T, topic: usize) {
 /// Whether `v` carries exactly the pattern of [`fill_pattern`].
 pub fn has_pattern<T>(v: &T, topic: usize) -> bool {
     // SAFETY: reading the bytes of a plain-old-data value.
-    let bytes =
-        unsafe { core::slice::from_raw_parts(v as *const T as *const u8, core::mem::size_of::<T>()) };
-    bytes.iter().enumerate().skip(16).all(|(i, b)| *b == pattern_byte(topic, i))
+    let bytes = unsafe {
+        core::slice::from_raw_parts(v as *const T as *const u8, core::mem::size_of::<T>())
+    };
+    bytes
+        .iter()
+        .enumerate()
+        .skip(16)
+        .all(|(i, b)| *b == pattern_byte(topic, i))
 }
 
 /// Calls `$m!(index, Type)` for every topic type, in `shared_types::topic_table` order.

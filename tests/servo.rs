@@ -1,6 +1,8 @@
 //! The servo against the Titan II simulator: real processes, a real pseudo-terminal, real
 //! signals. Each test runs its own lab instance.
 
+#![allow(clippy::needless_range_loop)] // joint loops index several arrays at once
+
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -49,13 +51,23 @@ impl Exec {
 
     fn send_segment(&mut self, id: u64, q_goal: [f64; 6], duration_s: f64) {
         self.seg
-            .publish(Segment { segment_id: id, q_goal, duration_s, gripper: 0.7, ..Default::default() })
+            .publish(Segment {
+                segment_id: id,
+                q_goal,
+                duration_s,
+                gripper: 0.7,
+                ..Default::default()
+            })
             .unwrap();
     }
 
     fn estop(&mut self, action: EstopAction) {
         self.estop
-            .publish(EstopRequest { action: action as u8, source: EstopSource::Test as u8, ..Default::default() })
+            .publish(EstopRequest {
+                action: action as u8,
+                source: EstopSource::Test as u8,
+                ..Default::default()
+            })
             .unwrap();
     }
 
@@ -92,10 +104,13 @@ impl Exec {
     /// The newest state (waits for a fresh one).
     fn state(&mut self) -> ServoState {
         let mut out = None;
-        assert!(self.watch(Duration::from_secs(5), |s| {
-            out = Some(*s);
-            true
-        }), "no servo state");
+        assert!(
+            self.watch(Duration::from_secs(5), |s| {
+                out = Some(*s);
+                true
+            }),
+            "no servo state"
+        );
         out.unwrap()
     }
 
@@ -121,7 +136,10 @@ fn offset(q: [f64; 6], deg: [f64; 6]) -> [f64; 6] {
 }
 
 fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
 }
 
 #[test]
@@ -142,15 +160,25 @@ fn a_joint_goal_is_reached_within_tolerance_and_limits() {
         for i in 0..6 {
             worst_speed[i] = worst_speed[i].max(s.qd[i].abs());
             let l = model.limits[i];
-            assert!(s.q[i] >= l.min && s.q[i] <= l.max, "joint {i} left its range");
+            assert!(
+                s.q[i] >= l.min && s.q[i] <= l.max,
+                "joint {i} left its range"
+            );
         }
         last = *s;
         s.segment_id == 1 && s.segment_done == 1
     });
-    assert!(done, "segment not done; last state {last:?}\n{}", lab.servo_log());
+    assert!(
+        done,
+        "segment not done; last state {last:?}\n{}",
+        lab.servo_log()
+    );
     let t = start.elapsed().as_secs_f64();
     assert!(t >= 2.9, "3 s segment took {t:.2} s");
-    assert!(exec.rearms > 0 || t < 5.0, "3 s segment took {t:.2} s without a link glitch");
+    assert!(
+        exec.rearms > 0 || t < 5.0,
+        "3 s segment took {t:.2} s without a link glitch"
+    );
     assert!(max_abs_diff(&last.q, &goal) <= 0.5f64.to_radians() + 1e-9);
     for i in 0..6 {
         // Measured speed may exceed the command briefly through the valve lag; not by much.
@@ -167,7 +195,9 @@ fn a_joint_goal_is_reached_within_tolerance_and_limits() {
 
 fn twist_peer(lab: &ArmLab, v: &[&str]) -> Proc {
     let mut cmd = Command::new(bin_path("hmctr-test-peer"));
-    cmd.arg("twist").args(v).env(hmctr_ipc::INSTANCE_ENV, &lab.instance);
+    cmd.arg("twist")
+        .args(v)
+        .env(hmctr_ipc::INSTANCE_ENV, &lab.instance);
     let mut p = Proc::spawn("twist-peer", cmd);
     p.wait_line("READY", Duration::from_secs(10));
     p
@@ -184,7 +214,11 @@ fn killing_the_twist_publisher_stops_the_arm_within_the_stop_time() {
     let moving = exec.watch(Duration::from_secs(3), |s| {
         s.motion == MotionState::Following as u8 && s.qd.iter().any(|v| v.abs() > 0.01)
     });
-    assert!(moving, "the arm never followed the twist\n{}", lab.servo_log());
+    assert!(
+        moving,
+        "the arm never followed the twist\n{}",
+        lab.servo_log()
+    );
     exec.watch(Duration::from_millis(300), |_| false);
 
     peer.signal(Signal::SIGKILL);
@@ -200,7 +234,10 @@ fn killing_the_twist_publisher_stops_the_arm_within_the_stop_time() {
     });
     let rest_after = rest_after.expect("the arm never came to rest");
     // twist timeout (50 ms) + stop time (300 ms) + polling slack.
-    assert!(rest_after < Duration::from_millis(450), "at rest after {rest_after:?}");
+    assert!(
+        rest_after < Duration::from_millis(450),
+        "at rest after {rest_after:?}"
+    );
     let s = exec.state();
     assert!(s.cycles > cycles_at_rest + 500, "the servo stopped cycling");
     assert_eq!(s.motion, MotionState::Holding as u8);
@@ -223,7 +260,10 @@ fn a_nan_twist_is_rejected_and_counted() {
     assert!(counted, "NaN twists not counted\n{}", lab.servo_log());
     let s = exec.state();
     assert!(s.q_cmd.iter().all(|v| v.is_finite()));
-    assert!(max_abs_diff(&s.q_cmd, &s0.q) < 1e-3, "the arm moved on NaN input");
+    assert!(
+        max_abs_diff(&s.q_cmd, &s0.q) < 1e-3,
+        "the arm moved on NaN input"
+    );
     let _ = &mut lab;
 }
 
@@ -238,7 +278,10 @@ fn estop_latches_and_holds_until_reset() {
     exec.set_mode(ControllerMode::Traj, 5);
     assert!(exec.watch(Duration::from_secs(5), |s| s.segment_progress > 0.3));
     exec.estop(EstopAction::Stop);
-    assert!(exec.watch(Duration::from_millis(200), |s| s.estop_latched == 1), "not latched");
+    assert!(
+        exec.watch(Duration::from_millis(200), |s| s.estop_latched == 1),
+        "not latched"
+    );
     // Braked to rest, and held for a second although TRAJ is still requested.
     exec.watch(Duration::from_millis(500), |_| false);
     let held = exec.state();
@@ -246,21 +289,36 @@ fn estop_latches_and_holds_until_reset() {
     assert!(held.faults & servo_fault::ESTOP != 0);
     exec.watch(Duration::from_secs(1), |s| {
         assert_eq!(s.estop_latched, 1);
-        assert!(max_abs_diff(&s.q, &held.q) < 0.2f64.to_radians(), "moved while e-stopped");
+        assert!(
+            max_abs_diff(&s.q, &held.q) < 0.2f64.to_radians(),
+            "moved while e-stopped"
+        );
         false
     });
     exec.estop(EstopAction::Reset);
-    assert!(exec.watch(Duration::from_millis(200), |s| s.estop_latched == 0), "reset ignored");
+    assert!(
+        exec.watch(Duration::from_millis(200), |s| s.estop_latched == 0),
+        "reset ignored"
+    );
     // Still holding: a reset alone never restarts motion.
     exec.watch(Duration::from_millis(500), |s| {
-        assert!(max_abs_diff(&s.q, &held.q) < 0.2f64.to_radians(), "moved after reset alone");
+        assert!(
+            max_abs_diff(&s.q, &held.q) < 0.2f64.to_radians(),
+            "moved after reset alone"
+        );
         false
     });
     exec.set_mode(ControllerMode::Pause, 0);
     exec.watch(Duration::from_millis(100), |_| false);
     exec.set_mode(ControllerMode::Traj, 5);
-    let done = exec.watch(Duration::from_secs(10), |s| s.segment_id == 5 && s.segment_done == 1);
-    assert!(done, "the interrupted move did not finish after re-arming\n{}", lab.servo_log());
+    let done = exec.watch(Duration::from_secs(10), |s| {
+        s.segment_id == 5 && s.segment_done == 1
+    });
+    assert!(
+        done,
+        "the interrupted move did not finish after re-arming\n{}",
+        lab.servo_log()
+    );
     let _ = &mut lab;
 }
 
@@ -277,22 +335,31 @@ fn a_stalled_link_faults_and_holds() {
     lab.sim_control("stall 800");
     let stalled = Instant::now();
     assert!(
-        exec.watch(Duration::from_millis(300), |s| s.faults & servo_fault::LINK_STALE != 0
+        exec.watch(Duration::from_millis(300), |s| s.faults
+            & servo_fault::LINK_STALE
+            != 0
             && s.link_healthy == 0),
         "link stall not detected"
     );
     assert!(stalled.elapsed() < Duration::from_millis(200));
     // The link comes back; the servo re-arms only on a fresh request, then finishes the move.
-    assert!(exec.watch(Duration::from_secs(3), |s| s.link_healthy == 1), "link never recovered");
+    assert!(
+        exec.watch(Duration::from_secs(3), |s| s.link_healthy == 1),
+        "link never recovered"
+    );
     let back = exec.state();
     exec.watch(Duration::from_millis(300), |s| {
-        assert!(max_abs_diff(&s.q_cmd, &back.q_cmd) < 1e-9, "resumed without a fresh request");
+        assert!(
+            max_abs_diff(&s.q_cmd, &back.q_cmd) < 1e-9,
+            "resumed without a fresh request"
+        );
         false
     });
     exec.set_mode(ControllerMode::Pause, 0);
     exec.watch(Duration::from_millis(100), |_| false);
     exec.set_mode(ControllerMode::Traj, 2);
-    assert!(exec.watch(Duration::from_secs(10), |s| s.segment_id == 2 && s.segment_done == 1));
+    assert!(exec.watch(Duration::from_secs(10), |s| s.segment_id == 2
+        && s.segment_done == 1));
     let _ = &mut lab;
 }
 
@@ -303,7 +370,8 @@ fn a_stopped_or_killed_state_subscriber_costs_the_servo_nothing() {
     let mut exec = Exec::new(&ipc);
     exec.wait_link();
     let mut cmd = Command::new(bin_path("hmctr-test-peer"));
-    cmd.arg("subscribe-state").env(hmctr_ipc::INSTANCE_ENV, &lab.instance);
+    cmd.arg("subscribe-state")
+        .env(hmctr_ipc::INSTANCE_ENV, &lab.instance);
     let mut sub = Proc::spawn("state-sub", cmd);
     sub.wait_line("READY", Duration::from_secs(10));
     exec.watch(Duration::from_millis(300), |_| false);
@@ -324,8 +392,14 @@ fn a_stopped_or_killed_state_subscriber_costs_the_servo_nothing() {
         // subscriber stalls for about 2 s (DESIGN.md §6). The bound is 20 ms, not one period,
         // because this VM stalls every process now and then by a few ms (cyclictest shows the
         // same); the benchmark measures lateness properly.
-        assert!(ran > 0.9 * expected, "{what}: {ran} cycles in {expected:.0} ms");
-        assert!(worst_cycle_ns < 20_000_000, "{what}: a cycle took {worst_cycle_ns} ns");
+        assert!(
+            ran > 0.9 * expected,
+            "{what}: {ran} cycles in {expected:.0} ms"
+        );
+        assert!(
+            worst_cycle_ns < 20_000_000,
+            "{what}: a cycle took {worst_cycle_ns} ns"
+        );
     }
     let _ = &mut lab;
 }
@@ -345,11 +419,19 @@ fn a_servo_restarted_after_sigkill_comes_back_without_cleaning() {
     let mut exec = Exec::new(&ipc);
     exec.rearm = true;
     let s = exec.wait_link();
-    assert!(s.cycles < 20_000, "state from the new servo, not a stale sample");
+    assert!(
+        s.cycles < 20_000,
+        "state from the new servo, not a stale sample"
+    );
     let goal = offset(s.q, [10.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
     exec.send_segment(3, goal, 1.0);
     exec.set_mode(ControllerMode::Traj, 3);
-    assert!(exec.watch(Duration::from_secs(8), |s| s.segment_id == 3 && s.segment_done == 1), "{}", lab.servo_log());
+    assert!(
+        exec.watch(Duration::from_secs(8), |s| s.segment_id == 3
+            && s.segment_done == 1),
+        "{}",
+        lab.servo_log()
+    );
 }
 
 #[test]
@@ -359,8 +441,13 @@ fn the_servo_exits_cleanly_on_sigterm_with_a_timing_summary() {
     let mut exec = Exec::new(&ipc);
     exec.wait_link();
     lab.servo().signal(Signal::SIGTERM);
-    let line = lab.servo().wait_line("SERVO_TIMING", Duration::from_secs(5));
-    assert!(line.contains("cycles=") && line.contains("p999_us="), "{line}");
+    let line = lab
+        .servo()
+        .wait_line("SERVO_TIMING", Duration::from_secs(5));
+    assert!(
+        line.contains("cycles=") && line.contains("p999_us="),
+        "{line}"
+    );
     assert_eq!(lab.servo().wait_exit(Duration::from_secs(5)), Some(0));
 }
 
@@ -372,7 +459,9 @@ fn the_servo_runs_two_threads_sharing_only_atomics() {
     let ipc = lab.ipc("test_exec");
     Exec::new(&ipc).wait_link();
     let pid = lab.servo().pid();
-    let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).unwrap().count();
+    let tasks = std::fs::read_dir(format!("/proc/{pid}/task"))
+        .unwrap()
+        .count();
     assert_eq!(tasks, 2, "hmctr-servo runs {tasks} threads");
 }
 
@@ -384,7 +473,8 @@ fn sd_notify_ready_after_the_link_and_watchdog_only_while_cycling() {
     std::fs::create_dir_all(&dir).unwrap();
     let sock_path = dir.join("notify.sock");
     let sock = UnixDatagram::bind(&sock_path).unwrap();
-    sock.set_read_timeout(Some(Duration::from_millis(50))).unwrap();
+    sock.set_read_timeout(Some(Duration::from_millis(50)))
+        .unwrap();
     let recv_all = |d: Duration| {
         let end = Instant::now() + d;
         let mut got = Vec::new();
@@ -410,7 +500,10 @@ fn sd_notify_ready_after_the_link_and_watchdog_only_while_cycling() {
         .stderr(std::fs::File::create(dir.join("servo.log")).unwrap());
     let servo = Proc::spawn("hmctr-servo", cmd);
     let before = recv_all(Duration::from_millis(700));
-    assert!(!before.iter().any(|m| m.contains("READY=1")), "READY before the link: {before:?}");
+    assert!(
+        !before.iter().any(|m| m.contains("READY=1")),
+        "READY before the link: {before:?}"
+    );
 
     let mut cmd = Command::new(bin_path("hmctr-sim"));
     cmd.arg("titan")
@@ -423,17 +516,29 @@ fn sd_notify_ready_after_the_link_and_watchdog_only_while_cycling() {
     let mut sim = Proc::spawn("hmctr-sim", cmd);
     sim.wait_line("TITAN_SIM_READY", Duration::from_secs(10));
     let after = recv_all(Duration::from_millis(1500));
-    assert!(after.iter().any(|m| m.contains("READY=1")), "no READY once the link is up: {after:?}");
+    assert!(
+        after.iter().any(|m| m.contains("READY=1")),
+        "no READY once the link is up: {after:?}"
+    );
     let pings = after.iter().filter(|m| m.as_str() == "WATCHDOG=1").count();
-    assert!(pings >= 10, "{pings} watchdog pings in 1.5 s at a 50 ms interval");
+    assert!(
+        pings >= 10,
+        "{pings} watchdog pings in 1.5 s at a 50 ms interval"
+    );
 
     servo.signal(Signal::SIGSTOP);
     let _ = recv_all(Duration::from_millis(100));
     let stopped = recv_all(Duration::from_millis(500));
-    assert!(!stopped.iter().any(|m| m == "WATCHDOG=1"), "pinged while stopped");
+    assert!(
+        !stopped.iter().any(|m| m == "WATCHDOG=1"),
+        "pinged while stopped"
+    );
     servo.signal(Signal::SIGCONT);
     let resumed = recv_all(Duration::from_millis(500));
-    assert!(resumed.iter().any(|m| m == "WATCHDOG=1"), "no pings after SIGCONT");
+    assert!(
+        resumed.iter().any(|m| m == "WATCHDOG=1"),
+        "no pings after SIGCONT"
+    );
     drop(servo);
     drop(sim);
     let _ = std::fs::remove_dir_all(&dir);

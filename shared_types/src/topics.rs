@@ -77,7 +77,11 @@ topic!(ExecutiveMode, "hmctr/executive/mode", qos(1, 4, 4, true));
 topic!(Segment, "hmctr/executive/segment", qos(1, 4, 4, true));
 topic!(ServoState, "hmctr/servo/state", qos(1, 8, 1, true));
 topic!(EstopRequest, "hmctr/safety/estop", qos(0, 16, 8, true));
-topic!(SensorHeadState, "hmctr/sensor_head/state", qos(1, 4, 1, true));
+topic!(
+    SensorHeadState,
+    "hmctr/sensor_head/state",
+    qos(1, 4, 1, true)
+);
 topic!(StereoFrame, "hmctr/sensor_head/stereo", qos(0, 2, 1, true));
 topic!(PartList, "hmctr/autoscan/parts", qos(1, 2, 1, true));
 

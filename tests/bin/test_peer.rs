@@ -13,7 +13,10 @@ fn main() {
     let ipc = Ipc::open("test_peer").expect("open ipc");
     match args.first().map(String::as_str) {
         Some("twist") => {
-            let v: Vec<f64> = args[1..7].iter().map(|a| a.parse().expect("number")).collect();
+            let v: Vec<f64> = args[1..7]
+                .iter()
+                .map(|a| a.parse().expect("number"))
+                .collect();
             let rate: f64 = args.get(7).map(|r| r.parse().unwrap()).unwrap_or(200.0);
             let mut p = ipc.publisher::<AssistedTwist>().unwrap();
             println!("READY");

@@ -70,8 +70,8 @@ pub fn instance() -> String {
 pub fn instance_config(instance: &str) -> Result<Config, IpcError> {
     let mut config = Config::default();
     let prefix = format!("hmctr{instance}_");
-    config.global.prefix =
-        FileName::new(prefix.as_bytes()).map_err(|e| err(format!("instance prefix {prefix}"), e))?;
+    config.global.prefix = FileName::new(prefix.as_bytes())
+        .map_err(|e| err(format!("instance prefix {prefix}"), e))?;
     Ok(config)
 }
 
@@ -131,7 +131,10 @@ impl Ipc {
             .map_err(|e| err(format!("open topic {}", T::NAME), e))
     }
 
-    fn event(&self, name: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {
+    fn event(
+        &self,
+        name: &str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {
         self.node
             .service_builder(&service_name(name)?)
             .event()
@@ -241,7 +244,10 @@ impl<T: Topic> TopicPublisher<T> {
     pub fn publish(&mut self, mut value: T) -> Result<u64, PublishError> {
         self.seq += 1;
         value.set_header(self.seq, monotonic_ns());
-        let sample = self.publisher.loan_uninit().map_err(|_| PublishError::Loan)?;
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|_| PublishError::Loan)?;
         sample
             .write_payload(value)
             .send()
@@ -257,7 +263,10 @@ impl<T: Topic> TopicPublisher<T> {
         T: PlacementDefault,
     {
         self.seq += 1;
-        let mut sample = self.publisher.loan_uninit().map_err(|_| PublishError::Loan)?;
+        let mut sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|_| PublishError::Loan)?;
         // SAFETY: placement_default initialises every byte of the loaned payload in place.
         let mut sample = unsafe {
             T::placement_default(sample.payload_mut().as_mut_ptr());

@@ -13,7 +13,11 @@ extern "C" fn on_signal(_: nix::libc::c_int) {
 /// Installs the handler for SIGTERM and SIGINT.
 pub fn install() -> Result<(), nix::Error> {
     use nix::sys::signal::{sigaction, SaFlags, SigAction, SigHandler, SigSet, Signal};
-    let action = SigAction::new(SigHandler::Handler(on_signal), SaFlags::SA_RESTART, SigSet::empty());
+    let action = SigAction::new(
+        SigHandler::Handler(on_signal),
+        SaFlags::SA_RESTART,
+        SigSet::empty(),
+    );
     for sig in [Signal::SIGTERM, Signal::SIGINT] {
         // SAFETY: the handler only stores to an atomic.
         unsafe { sigaction(sig, &action)? };
