@@ -75,7 +75,9 @@ topic!(AssistedTwist, "hmctr/assist/twist", qos(1, 4, 2, true));
 topic!(AssistConfig, "hmctr/assist/config", qos(1, 4, 4, true));
 topic!(ExecutiveMode, "hmctr/executive/mode", qos(1, 4, 4, true));
 topic!(Segment, "hmctr/executive/segment", qos(1, 4, 4, true));
-topic!(ServoState, "hmctr/servo/state", qos(1, 8, 1, true));
+// The servo publishes every cycle and never notifies: no extra syscall in the hard-real-time
+// loop. Its readers poll (at 1 kHz there is always a fresh sample).
+topic!(ServoState, "hmctr/servo/state", qos(1, 8, 1, false));
 topic!(EstopRequest, "hmctr/safety/estop", qos(0, 16, 8, true));
 topic!(
     SensorHeadState,

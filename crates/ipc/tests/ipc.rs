@@ -1,0 +1,83 @@
+//! The IPC layer's promises, in one process with several nodes.
+
+use std::time::{Duration, Instant};
+
+use hmctr_ipc::Ipc;
+use shared_types::{monotonic_ns, ExecutiveMode, MasterState, ServoState};
+
+fn instance(tag: &str) -> String {
+    format!("ipc{tag}{}", std::process::id())
+}
+
+#[test]
+fn latest_gives_the_newest_sample_and_its_age_without_waiting() {
+    let i = instance("latest");
+    let a = Ipc::open_instance("pub", &i).unwrap();
+    let b = Ipc::open_instance("sub", &i).unwrap();
+    let mut p = a.publisher::<MasterState>().unwrap();
+    let mut s = b.subscriber::<MasterState>().unwrap();
+    assert!(s.latest(monotonic_ns()).is_none(), "nothing published yet");
+    for k in 1..=3 {
+        p.publish(MasterState { buttons: k, ..Default::default() }).unwrap();
+    }
+    let l = s.latest(monotonic_ns()).unwrap();
+    assert_eq!(l.sample.buttons, 3);
+    assert_eq!(l.sample.seq, 3);
+    assert!(l.fresh);
+    assert!(l.age_ns < 1_000_000_000);
+    std::thread::sleep(Duration::from_millis(20));
+    // No new sample: the same one, older, not fresh.
+    let again = s.latest(monotonic_ns()).unwrap();
+    assert_eq!(again.sample.seq, 3);
+    assert!(!again.fresh);
+    assert!(again.age_ns >= 20_000_000);
+}
+
+#[test]
+fn a_waiter_sleeps_until_a_publisher_notifies_or_the_deadline() {
+    let i = instance("wait");
+    let a = Ipc::open_instance("pub", &i).unwrap();
+    let b = Ipc::open_instance("sub", &i).unwrap();
+    let waiter = b.waiter::<ExecutiveMode>().unwrap();
+    let t = Instant::now();
+    assert!(!waiter.wait(Duration::from_millis(100)).unwrap(), "woke without a publish");
+    assert!(t.elapsed() >= Duration::from_millis(90));
+
+    let publisher = std::thread::spawn(move || {
+        let mut p = a.publisher::<ExecutiveMode>().unwrap();
+        std::thread::sleep(Duration::from_millis(50));
+        p.publish(ExecutiveMode::default()).unwrap();
+        std::thread::sleep(Duration::from_millis(200));
+    });
+    let t = Instant::now();
+    assert!(waiter.wait(Duration::from_secs(5)).unwrap(), "not woken by the publish");
+    assert!(t.elapsed() < Duration::from_secs(2));
+    publisher.join().unwrap();
+}
+
+#[test]
+fn polled_only_topics_refuse_a_waiter() {
+    // servo/state has no event service: the servo never makes a syscall to notify.
+    let b = Ipc::open_instance("sub", &instance("noevent")).unwrap();
+    let e = b.waiter::<ServoState>().err().expect("refused");
+    assert!(e.reason.contains("poll"), "{e}");
+}
+
+#[test]
+fn instances_never_meet() {
+    let a = Ipc::open_instance("pub", &instance("left")).unwrap();
+    let b = Ipc::open_instance("sub", &instance("right")).unwrap();
+    let mut p = a.publisher::<MasterState>().unwrap();
+    let mut s = b.subscriber::<MasterState>().unwrap();
+    p.publish(MasterState::default()).unwrap();
+    std::thread::sleep(Duration::from_millis(20));
+    assert!(s.latest(monotonic_ns()).is_none(), "a sample crossed instances");
+}
+
+#[test]
+fn instance_names_are_sanitised_for_file_names() {
+    std::env::set_var(hmctr_ipc::INSTANCE_ENV, "lab-1/../x y");
+    assert_eq!(hmctr_ipc::instance(), "lab1xy");
+    std::env::remove_var(hmctr_ipc::INSTANCE_ENV);
+    assert_eq!(hmctr_ipc::instance(), "");
+}
