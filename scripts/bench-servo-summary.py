@@ -84,16 +84,16 @@ def servo_run(d):
     r["skipped"] = None
     cycling = next((l for l in log.splitlines() if "servo cycling" in l), "")
     m = re.match(r"^(\S+Z)\s", cycling)
-    if m and "term_ns" in proc:
+    if m and "term_us" in proc:
         try:
-            start_ns = datetime.fromisoformat(m.group(1).replace("Z", "+00:00")).timestamp() * 1e9
-            expected = int((int(proc["term_ns"]) - start_ns) // (PERIOD_US * 1000))
+            start_us = datetime.fromisoformat(m.group(1).replace("Z", "+00:00")).timestamp() * 1e6
+            expected = int((int(proc["term_us"]) - start_us) // PERIOD_US)
             r["skipped"] = expected - r["samples"]
         except ValueError:
             pass
     r["link"] = fields(stopped)
-    r["refused"] = [l.split("  ")[-1].strip() for l in log.splitlines() if "refused" in l]
-    r["warnings"] = sum(1 for l in log.splitlines() if " WARN " in l)
+    r["warnings"] = [re.sub(r"^\S+\s+", "", l).strip() for l in log.splitlines()
+                     if re.match(r"^\S+\s+(WARN|ERROR)\s", l)]
     sim = (d / "sim.log").read_text() if (d / "sim.log").exists() else ""
     exiting = next((l for l in sim.splitlines() if "titan sim exiting" in l), "")
     r["sim"] = fields(exiting)
@@ -222,7 +222,7 @@ def mib(kb):
 def cpu_share(r, clk_tck):
     p = r["proc"]
     try:
-        wall = (int(p["t1_ns"]) - int(p["t0_ns"])) / 1e9
+        wall = (int(p["t1_us"]) - int(p["t0_us"])) / 1e6
         cpu = (int(p["ticks1"]) - int(p["ticks0"])) / clk_tck
     except (KeyError, ValueError):
         return "?"
@@ -322,14 +322,16 @@ def main():
                  f"writes_dropped={link.get('writes_dropped', '?')} "
                  f"bad_frames={link.get('bad_frames', '?')}; sim setpoints_ok="
                  f"{sim.get('setpoints_ok', '?')} setpoints_dropped={sim.get('setpoints_dropped', '?')}"
-                 f" bad_frames={sim.get('bad_frames', '?')}; servo WARN lines: {r['warnings']}")
-        for w in r["refused"]:
-            o.append(f"  - servo said: {w}")
+                 f" bad_frames={sim.get('bad_frames', '?')}; servo warnings: {len(r['warnings'])}")
+        for w in r["warnings"][:5]:
+            o.append(f"  - `{w}`")
+        if len(r["warnings"]) > 5:
+            o.append(f"  - … and {len(r['warnings']) - 5} more")
     duration = int(meta["duration"])
     for name, r in (("servo alone", sa), ("servo + hog", sh)):
         if r["skipped"] is not None:
             o.append(f"- {name}: ≈ {max(r['skipped'], 0)} periods had no cycle (missed deadlines "
-                     "skipped after a stall in the sleep or in the compute; ±2); worst cycle "
+                     "skipped after a stall in the sleep or in the compute; ±2 from the clocks); worst cycle "
                      f"compute {r['worst_cycle_us']:g} µs")
     for name, r in (("cyclictest alone", ca), ("cyclictest + hog", ch)):
         o.append(f"- {name}: ≈ {max(duration * 1_000_000 // PERIOD_US - r['samples'], 0)} "

@@ -262,7 +262,7 @@ run_servo() { # NAME HOG(0|1)
     servo_pid=$started
     wait_for "$dir/servo.err" 'servo cycling' "$servo_pid" hmctr-servo
     local t0 ticks0 t1 ticks1 t_term status sched
-    t0=$(date +%s%N)
+    t0=${EPOCHREALTIME/[.,]/} # us, without a fork
     ticks0=$(proc_cpu_ticks "$servo_pid")
     snap "$dir/stat0"
 
@@ -272,10 +272,11 @@ run_servo() { # NAME HOG(0|1)
     sched=$(proc_sched "$servo_pid")
     nap 0.5
     ticks1=$(proc_cpu_ticks "$servo_pid")
-    t1=$(date +%s%N)
+    t1=${EPOCHREALTIME/[.,]/}
     snap "$dir/stat1"
 
-    t_term=$(date +%s%N)
+    t_term=${EPOCHREALTIME/[.,]/}
+    kill -TERM "$servo_pid" # builtin, right after the timestamp; stop_child waits for the exit
     stop_child "$servo_pid" || rc=$?
     ((rc == 0)) || { show_log "$dir/servo.err"; die "hmctr-servo exited with status $rc"; }
     grep -q '^SERVO_TIMING ' "$dir/servo.out" || { show_log "$dir/servo.err"; die "hmctr-servo printed no SERVO_TIMING line"; }
@@ -284,9 +285,9 @@ run_servo() { # NAME HOG(0|1)
     stop_hog
 
     {
-        echo "t0_ns=$t0"
-        echo "t1_ns=$t1"
-        echo "term_ns=$t_term"
+        echo "t0_us=$t0"
+        echo "t1_us=$t1"
+        echo "term_us=$t_term"
         echo "ticks0=$ticks0"
         echo "ticks1=$ticks1"
         echo "status=$status"
