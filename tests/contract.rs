@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use hmctr_ipc::Ipc;
 use hmctr_system_tests::{fill_pattern, for_each_topic, unique_instance, Proc};
-use shared_types::{topic_table, PlacementDefault, Topic, TopicQos, ZeroCopySend};
+use shared_types::{topic_table, PlacementDefault, ServoState, Stamped, Topic, ZeroCopySend};
 
 #[test]
 fn every_topic_crosses_processes_unchanged() {
@@ -61,26 +61,16 @@ struct ServoStateV2 {
     q: [f64; 6],
 }
 
-macro_rules! impostor {
-    ($t:ty) => {
-        impl Topic for $t {
-            const NAME: &'static str = <shared_types::ServoState as Topic>::NAME;
-            const QOS: TopicQos = <shared_types::ServoState as Topic>::QOS;
-            fn seq(&self) -> u64 {
-                self.seq
-            }
-            fn stamp_ns(&self) -> u64 {
-                self.stamp_ns
-            }
-            fn set_header(&mut self, seq: u64, stamp_ns: u64) {
-                self.seq = seq;
-                self.stamp_ns = stamp_ns;
-            }
-        }
-    };
-}
-impostor!(ServoStateDrifted);
-impostor!(ServoStateV2);
+shared_types::impl_topic!(
+    ServoStateDrifted,
+    <ServoState as Topic>::NAME,
+    <ServoState as Topic>::QOS
+);
+shared_types::impl_topic!(
+    ServoStateV2,
+    <ServoState as Topic>::NAME,
+    <ServoState as Topic>::QOS
+);
 
 #[test]
 fn old_and_new_layouts_refuse_to_meet() {

@@ -228,7 +228,7 @@ fn killing_the_twist_publisher_stops_the_arm_within_the_stop_time() {
     exec.watch(Duration::from_secs(2), |s| {
         if s.motion == MotionState::Holding as u8 && rest_after.is_none() {
             rest_after = Some(killed.elapsed());
-            cycles_at_rest = s.cycles;
+            cycles_at_rest = s.timing.cycles;
         }
         false
     });
@@ -239,7 +239,10 @@ fn killing_the_twist_publisher_stops_the_arm_within_the_stop_time() {
         "at rest after {rest_after:?}"
     );
     let s = exec.state();
-    assert!(s.cycles > cycles_at_rest + 500, "the servo stopped cycling");
+    assert!(
+        s.timing.cycles > cycles_at_rest + 500,
+        "the servo stopped cycling"
+    );
     assert_eq!(s.motion, MotionState::Holding as u8);
     // Holding: the command does not move any more.
     let q_cmd = s.q_cmd;
@@ -310,6 +313,7 @@ fn estop_latches_and_holds_until_reset() {
     });
     exec.set_mode(ControllerMode::Pause, 0);
     exec.watch(Duration::from_millis(100), |_| false);
+    exec.rearm = true;
     exec.set_mode(ControllerMode::Traj, 5);
     let done = exec.watch(Duration::from_secs(10), |s| {
         s.segment_id == 5 && s.segment_done == 1
@@ -357,6 +361,8 @@ fn a_stalled_link_faults_and_holds() {
     });
     exec.set_mode(ControllerMode::Pause, 0);
     exec.watch(Duration::from_millis(100), |_| false);
+    // From here on a further glitch on this loaded VM is not what the test is about.
+    exec.rearm = true;
     exec.set_mode(ControllerMode::Traj, 2);
     assert!(exec.watch(Duration::from_secs(10), |s| s.segment_id == 2
         && s.segment_done == 1));
@@ -382,12 +388,12 @@ fn a_stopped_or_killed_state_subscriber_costs_the_servo_nothing() {
         let t0 = Instant::now();
         let mut worst_cycle_ns = 0;
         exec.watch(Duration::from_secs(2), |s| {
-            worst_cycle_ns = worst_cycle_ns.max(s.cycle_ns);
+            worst_cycle_ns = worst_cycle_ns.max(s.timing.cycle_ns);
             false
         });
         let after = exec.state();
         let expected = t0.elapsed().as_secs_f64() * 1000.0;
-        let ran = (after.cycles - before.cycles) as f64;
+        let ran = (after.timing.cycles - before.timing.cycles) as f64;
         // The servo kept its rate, and no cycle blocked: a publisher waiting on a stopped or dead
         // subscriber stalls for about 2 s (DESIGN.md §6). The bound is 20 ms, not one period,
         // because this VM stalls every process now and then by a few ms (cyclictest shows the
@@ -420,7 +426,7 @@ fn a_servo_restarted_after_sigkill_comes_back_without_cleaning() {
     exec.rearm = true;
     let s = exec.wait_link();
     assert!(
-        s.cycles < 20_000,
+        s.timing.cycles < 20_000,
         "state from the new servo, not a stale sample"
     );
     let goal = offset(s.q, [10.0, 0.0, 0.0, 0.0, 0.0, 0.0]);

@@ -89,6 +89,37 @@ wire_enum!(
 );
 
 wire_enum!(
+    /// The stimuli of the main FSM and the AUTOEXEC subchain (seed B.2.3, B.2.3.1).
+    Stimulus {
+        Autoexec = 1, ManualTeleop = 2, Idle = 3, Estop = 4, Execute = 5, Pause = 6,
+        Continue = 7, Teleop = 8, Quit = 9, Next = 10,
+    }
+);
+
+wire_enum!(
+    /// What an `hmctr/executive/control` request asks for.
+    ControlKind {
+        /// Send `stimulus` to the FSM.
+        Stimulus = 1,
+        /// Check and load the plan in `text`.
+        LoadPlan = 2,
+        /// Check the plan in `text` only.
+        CheckPlan = 3,
+        /// The loaded plan with progress, in the reply's body.
+        ShowPlan = 4,
+        /// FSM and plan state, in the reply's body.
+        Status = 5,
+        /// Choose the assist functions (`assist_functions`) for operator teleoperation.
+        SelectAssist = 6,
+    }
+);
+
+wire_enum!(
+    /// Who sent a control request.
+    RequestSource { Master = 1, Hmctl = 2, Test = 3 }
+);
+
+wire_enum!(
     /// What an e-stop request asks for.
     EstopAction {
         /// Latch the e-stop: brake and hold until reset.
@@ -272,6 +303,24 @@ pub struct Segment {
     pub _pad: [u8; 4],
 }
 
+/// Timing of a fixed-rate loop, as the loop measured it.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
+#[repr(C)]
+pub struct LoopTiming {
+    /// Cycles run since start.
+    pub cycles: u64,
+    /// Cycles that woke more than one period late.
+    pub overruns: u64,
+    /// Wake-up lateness of this cycle, ns.
+    pub period_error_ns: i64,
+    /// Worst wake-up lateness since start, ns.
+    pub worst_period_error_ns: i64,
+    /// Compute time of the previous cycle, ns.
+    pub cycle_ns: u64,
+    /// Worst compute time since start, ns.
+    pub worst_cycle_ns: u64,
+}
+
 /// `hmctr/servo/state`: the arm as the servo sees it, every cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
 #[type_name("hmctr.ServoState.v1")]
@@ -299,18 +348,8 @@ pub struct ServoState {
     pub segment_progress: f64,
     /// Resolved-rate singularity scale 0 … 1 (1 = far from singular).
     pub singularity_scale: f64,
-    /// Cycles run since start.
-    pub cycles: u64,
-    /// Cycles that started more than one period late.
-    pub overruns: u64,
-    /// Wake-up lateness of this cycle, ns.
-    pub period_error_ns: i64,
-    /// Worst wake-up lateness since start, ns.
-    pub worst_period_error_ns: i64,
-    /// Compute time of the previous cycle, ns.
-    pub cycle_ns: u64,
-    /// Worst compute time since start, ns.
-    pub worst_cycle_ns: u64,
+    /// Loop timing of the cycle that published this sample.
+    pub timing: LoopTiming,
     /// Inputs rejected (non-finite, out of range) since start.
     pub rejected_inputs: u64,
     /// Link frames that failed CRC or framing, since start.
@@ -421,4 +460,47 @@ pub struct PartList {
     /// How many of `parts` are filled.
     pub count: u32,
     pub _pad: [u8; 4],
+}
+
+/// Longest plan text a request carries, bytes.
+pub const PLAN_TEXT_MAX: usize = 16 * 1024;
+
+/// A request on `hmctr/executive/control`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
+#[type_name("hmctr.ExecutiveRequest.v1")]
+#[repr(C)]
+pub struct ExecutiveRequest {
+    pub seq: u64,
+    pub stamp_ns: u64,
+    /// Plan text (LoadPlan, CheckPlan), UTF-8.
+    pub text: Text<PLAN_TEXT_MAX>,
+    /// [`ControlKind`] as u8.
+    pub kind: u8,
+    /// [`Stimulus`] as u8 (kind Stimulus).
+    pub stimulus: u8,
+    /// [`RequestSource`] as u8.
+    pub source: u8,
+    /// [`assist_fn`] bits (kind SelectAssist).
+    pub assist_functions: u8,
+    pub _pad: [u8; 4],
+}
+
+/// The executive's answer to one [`ExecutiveRequest`].
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
+#[type_name("hmctr.ExecutiveReply.v1")]
+#[repr(C)]
+pub struct ExecutiveReply {
+    pub seq: u64,
+    pub stamp_ns: u64,
+    /// One line for the operator: what happened or why not.
+    pub message: Text<128>,
+    /// Longer output (plan report, plan listing, status).
+    pub body: Text<8192>,
+    /// 1 accepted, 0 refused.
+    pub accepted: u8,
+    /// [`FsmState`] after the request.
+    pub fsm_state: u8,
+    /// [`SubchainState`] after the request.
+    pub subchain_state: u8,
+    pub _pad: [u8; 5],
 }

@@ -21,12 +21,8 @@ pub struct TopicQos {
     pub event: bool,
 }
 
-/// A topic of DESIGN.md §3: one sample type bound to one name and one QoS.
-pub trait Topic: ZeroCopySend + core::fmt::Debug + Sized + 'static {
-    /// The iceoryx2 service name.
-    const NAME: &'static str;
-    /// The QoS every process uses for it.
-    const QOS: TopicQos;
+/// A sample with the common header: `seq` and `stamp_ns`.
+pub trait Stamped {
     /// Sequence number of this sample.
     fn seq(&self) -> u64;
     /// CLOCK_MONOTONIC stamp of this sample, ns.
@@ -35,23 +31,19 @@ pub trait Topic: ZeroCopySend + core::fmt::Debug + Sized + 'static {
     fn set_header(&mut self, seq: u64, stamp_ns: u64);
 }
 
-const fn qos(history: usize, buffer: usize, max_publishers: usize, event: bool) -> TopicQos {
-    TopicQos {
-        history,
-        buffer,
-        max_publishers,
-        // Room for every service, hmctl's echo/record/watch and tests.
-        max_subscribers: 16,
-        max_nodes: 24,
-        event,
-    }
+/// A topic of DESIGN.md §3: one sample type bound to one name and one QoS.
+pub trait Topic: Stamped + ZeroCopySend + core::fmt::Debug + Sized + 'static {
+    /// The iceoryx2 service name.
+    const NAME: &'static str;
+    /// The QoS every process uses for it.
+    const QOS: TopicQos;
 }
 
-macro_rules! topic {
-    ($t:ty, $name:literal, $qos:expr) => {
-        impl Topic for $t {
-            const NAME: &'static str = $name;
-            const QOS: TopicQos = $qos;
+/// Implements [`Stamped`] for a type with `seq: u64` and `stamp_ns: u64` fields.
+#[macro_export]
+macro_rules! impl_stamped {
+    ($t:ty) => {
+        impl $crate::Stamped for $t {
             fn seq(&self) -> u64 {
                 self.seq
             }
@@ -66,31 +58,72 @@ macro_rules! topic {
     };
 }
 
+const fn qos(history: usize, buffer: usize, max_publishers: usize, event: bool) -> TopicQos {
+    TopicQos {
+        history,
+        buffer,
+        max_publishers,
+        // Room for every service, hmctl's echo/record/watch and tests.
+        max_subscribers: 16,
+        max_nodes: 24,
+        event,
+    }
+}
+
+/// Binds a sample type to a topic name and QoS (every type here; tests use it for impostor
+/// layouts). The type needs `seq: u64` and `stamp_ns: u64` fields.
+#[macro_export]
+macro_rules! impl_topic {
+    ($t:ty, $name:expr, $qos:expr) => {
+        impl $crate::Topic for $t {
+            const NAME: &'static str = $name;
+            const QOS: $crate::TopicQos = $qos;
+        }
+        $crate::impl_stamped!($t);
+    };
+}
+
 // Streams keep a short buffer (pollers take the latest); latched topics keep history 1 so a
 // process that starts late sees the current value at once. E-stop buffers deep so no request
 // is overwritten between two servo cycles, and allows several publishers (master, hmctl,
 // executive).
-topic!(MasterState, "hmctr/master/state", qos(1, 4, 2, true));
-topic!(AssistedTwist, "hmctr/assist/twist", qos(1, 4, 2, true));
-topic!(AssistConfig, "hmctr/assist/config", qos(1, 4, 4, true));
-topic!(ExecutiveMode, "hmctr/executive/mode", qos(1, 4, 4, true));
-topic!(Segment, "hmctr/executive/segment", qos(1, 4, 4, true));
+impl_topic!(MasterState, "hmctr/master/state", qos(1, 4, 2, true));
+impl_topic!(AssistedTwist, "hmctr/assist/twist", qos(1, 4, 2, true));
+impl_topic!(AssistConfig, "hmctr/assist/config", qos(1, 4, 4, true));
+impl_topic!(ExecutiveMode, "hmctr/executive/mode", qos(1, 4, 4, true));
+impl_topic!(Segment, "hmctr/executive/segment", qos(1, 4, 4, true));
 // The servo publishes every cycle and never notifies: no extra syscall in the hard-real-time
 // loop. Its readers poll (at 1 kHz there is always a fresh sample).
-topic!(ServoState, "hmctr/servo/state", qos(1, 8, 1, false));
-topic!(EstopRequest, "hmctr/safety/estop", qos(0, 16, 8, true));
-topic!(
+impl_topic!(ServoState, "hmctr/servo/state", qos(1, 8, 1, false));
+impl_topic!(EstopRequest, "hmctr/safety/estop", qos(0, 16, 8, true));
+impl_topic!(
     SensorHeadState,
     "hmctr/sensor_head/state",
     qos(1, 4, 1, true)
 );
-topic!(StereoFrame, "hmctr/sensor_head/stereo", qos(0, 2, 1, true));
-topic!(PartList, "hmctr/autoscan/parts", qos(1, 2, 1, true));
+impl_topic!(StereoFrame, "hmctr/sensor_head/stereo", qos(0, 2, 1, true));
+impl_topic!(PartList, "hmctr/autoscan/parts", qos(1, 2, 1, true));
 
-/// Request-response services (DESIGN.md §3); their payloads are defined by the issues that
-/// build them.
+/// A request-response service of DESIGN.md §3: its name and its two payloads.
+pub trait RequestService: 'static {
+    const NAME: &'static str;
+    type Request: Stamped + ZeroCopySend + core::fmt::Debug + Copy + 'static;
+    type Response: Stamped + ZeroCopySend + core::fmt::Debug + Copy + 'static;
+}
+
+crate::impl_stamped!(ExecutiveRequest);
+crate::impl_stamped!(ExecutiveReply);
+
+/// `hmctr/executive/control`: stimuli, plans, status.
+pub struct ExecutiveControl;
+impl RequestService for ExecutiveControl {
+    const NAME: &'static str = "hmctr/executive/control";
+    type Request = ExecutiveRequest;
+    type Response = ExecutiveReply;
+}
+
+/// Names of the request services whose payloads later issues define.
 pub mod request_service {
-    pub const EXECUTIVE_CONTROL: &str = "hmctr/executive/control";
     pub const SENSOR_HEAD_CONTROL: &str = "hmctr/sensor_head/control";
     pub const AUTOSCAN_CONTROL: &str = "hmctr/autoscan/control";
 }
@@ -166,6 +199,21 @@ mod tests {
             );
             assert!(t.type_name.ends_with(".v1") || t.type_name.contains(".v"));
         }
+    }
+
+    #[test]
+    fn request_layouts_are_pinned() {
+        fn check<T: ZeroCopySend>(name: &str, size: usize) {
+            // SAFETY: type_name returns the derive's string.
+            assert_eq!(unsafe { <T as ZeroCopySend>::type_name() }, name);
+            assert_eq!(
+                core::mem::size_of::<T>(),
+                size,
+                "{name} changed layout without a version bump"
+            );
+        }
+        check::<ExecutiveRequest>("hmctr.ExecutiveRequest.v1", 16_408);
+        check::<ExecutiveReply>("hmctr.ExecutiveReply.v1", 8_344);
     }
 
     #[test]

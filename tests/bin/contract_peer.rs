@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 
 use hmctr_ipc::Ipc;
 use hmctr_system_tests::{for_each_topic, has_pattern};
-use shared_types::{topic_table, Topic};
+use shared_types::{topic_table, Stamped};
 
 type Poll = Box<dyn FnMut() -> Option<bool>>;
 

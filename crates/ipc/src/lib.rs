@@ -22,7 +22,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use shared_types::{monotonic_ns, Topic};
+use shared_types::{monotonic_ns, Stamped, Topic};
 
 pub mod shutdown;
 
@@ -385,5 +385,145 @@ impl<T: Topic> TopicWaiter<T> {
             .timed_wait(|_| notified = true, timeout)
             .map_err(|e| err(format!("wait on {}", T::NAME), e))?;
         Ok(notified)
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Request-response (operator intent: stimuli, plans, model commands). Never on the servo path.
+// ---------------------------------------------------------------------------------------------
+
+use iceoryx2::port::client::Client;
+use iceoryx2::port::server::Server;
+use shared_types::RequestService;
+
+/// Why a request got no answer.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RequestError {
+    /// No server is running for the service.
+    NoServer(&'static str),
+    /// The server did not answer within the timeout.
+    Timeout(&'static str, Duration),
+    /// iceoryx2 failed to send or receive.
+    Ipc(String),
+}
+
+impl fmt::Display for RequestError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            RequestError::NoServer(s) => write!(f, "no process serves {s} (is it running?)"),
+            RequestError::Timeout(s, d) => write!(f, "{s} did not answer within {d:?}"),
+            RequestError::Ipc(e) => write!(f, "{e}"),
+        }
+    }
+}
+impl std::error::Error for RequestError {}
+
+type RrFactory<S> = iceoryx2::service::port_factory::request_response::PortFactory<
+    Svc,
+    <S as RequestService>::Request,
+    (),
+    <S as RequestService>::Response,
+    (),
+>;
+
+impl Ipc {
+    fn request_response<S: RequestService>(&self) -> Result<RrFactory<S>, IpcError> {
+        self.node
+            .service_builder(&service_name(S::NAME)?)
+            .request_response::<S::Request, S::Response>()
+            .max_clients(16)
+            .max_servers(2)
+            .max_nodes(24)
+            .max_active_requests_per_client(4)
+            .max_response_buffer_size(4)
+            .enable_safe_overflow_for_requests(true)
+            .enable_safe_overflow_for_responses(true)
+            .open_or_create()
+            .map_err(|e| err(format!("open service {}", S::NAME), e))
+    }
+
+    /// A client of the request service `S`.
+    pub fn client<S: RequestService>(&self) -> Result<ServiceClient<S>, IpcError> {
+        let client = self
+            .request_response::<S>()?
+            .client_builder()
+            .create()
+            .map_err(|e| err(format!("create client {}", S::NAME), e))?;
+        Ok(ServiceClient { client, seq: 0 })
+    }
+
+    /// The server of the request service `S`.
+    pub fn server<S: RequestService>(&self) -> Result<ServiceServer<S>, IpcError> {
+        let server = self
+            .request_response::<S>()?
+            .server_builder()
+            .create()
+            .map_err(|e| err(format!("create server {}", S::NAME), e))?;
+        Ok(ServiceServer { server })
+    }
+}
+
+/// Sends requests and waits (bounded) for their answers.
+pub struct ServiceClient<S: RequestService> {
+    client: Client<Svc, S::Request, (), S::Response, ()>,
+    seq: u64,
+}
+
+impl<S: RequestService> ServiceClient<S> {
+    /// Sends `request` (stamped) and waits up to `timeout` for the first answer.
+    pub fn request(
+        &mut self,
+        mut request: S::Request,
+        timeout: Duration,
+    ) -> Result<S::Response, RequestError> {
+        self.seq += 1;
+        request.set_header(self.seq, monotonic_ns());
+        let pending = self
+            .client
+            .send_copy(request)
+            .map_err(|e| RequestError::Ipc(format!("send to {}: {e:?}", S::NAME)))?;
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            match pending.receive() {
+                Ok(Some(response)) => return Ok(*response),
+                Ok(None) => {}
+                Err(e) => {
+                    return Err(RequestError::Ipc(format!(
+                        "receive from {}: {e:?}",
+                        S::NAME
+                    )))
+                }
+            }
+            if std::time::Instant::now() >= deadline {
+                return Err(if pending.number_of_server_connections() == 0 {
+                    RequestError::NoServer(S::NAME)
+                } else {
+                    RequestError::Timeout(S::NAME, timeout)
+                });
+            }
+            std::thread::sleep(Duration::from_micros(500));
+        }
+    }
+}
+
+/// Answers requests; polled by its owner's loop.
+pub struct ServiceServer<S: RequestService> {
+    server: Server<Svc, S::Request, (), S::Response, ()>,
+}
+
+impl<S: RequestService> ServiceServer<S> {
+    /// Answers every waiting request with `handle`; returns how many. Never waits.
+    pub fn serve(&self, mut handle: impl FnMut(&S::Request) -> S::Response) -> usize {
+        let mut n = 0;
+        while let Ok(Some(active)) = self.server.receive() {
+            let mut response = handle(&active);
+            // The answer carries the request's sequence number.
+            response.set_header(active.seq(), monotonic_ns());
+            if let Err(e) = active.send_copy(response) {
+                tracing::warn!("{}: answer not delivered: {e:?}", S::NAME);
+            }
+            n += 1;
+        }
+        n
     }
 }

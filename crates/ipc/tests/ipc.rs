@@ -18,7 +18,11 @@ fn latest_gives_the_newest_sample_and_its_age_without_waiting() {
     let mut s = b.subscriber::<MasterState>().unwrap();
     assert!(s.latest(monotonic_ns()).is_none(), "nothing published yet");
     for k in 1..=3 {
-        p.publish(MasterState { buttons: k, ..Default::default() }).unwrap();
+        p.publish(MasterState {
+            buttons: k,
+            ..Default::default()
+        })
+        .unwrap();
     }
     let l = s.latest(monotonic_ns()).unwrap();
     assert_eq!(l.sample.buttons, 3);
@@ -40,7 +44,10 @@ fn a_waiter_sleeps_until_a_publisher_notifies_or_the_deadline() {
     let b = Ipc::open_instance("sub", &i).unwrap();
     let waiter = b.waiter::<ExecutiveMode>().unwrap();
     let t = Instant::now();
-    assert!(!waiter.wait(Duration::from_millis(100)).unwrap(), "woke without a publish");
+    assert!(
+        !waiter.wait(Duration::from_millis(100)).unwrap(),
+        "woke without a publish"
+    );
     assert!(t.elapsed() >= Duration::from_millis(90));
 
     let publisher = std::thread::spawn(move || {
@@ -50,7 +57,10 @@ fn a_waiter_sleeps_until_a_publisher_notifies_or_the_deadline() {
         std::thread::sleep(Duration::from_millis(200));
     });
     let t = Instant::now();
-    assert!(waiter.wait(Duration::from_secs(5)).unwrap(), "not woken by the publish");
+    assert!(
+        waiter.wait(Duration::from_secs(5)).unwrap(),
+        "not woken by the publish"
+    );
     assert!(t.elapsed() < Duration::from_secs(2));
     publisher.join().unwrap();
 }
@@ -71,7 +81,10 @@ fn instances_never_meet() {
     let mut s = b.subscriber::<MasterState>().unwrap();
     p.publish(MasterState::default()).unwrap();
     std::thread::sleep(Duration::from_millis(20));
-    assert!(s.latest(monotonic_ns()).is_none(), "a sample crossed instances");
+    assert!(
+        s.latest(monotonic_ns()).is_none(),
+        "a sample crossed instances"
+    );
 }
 
 #[test]
@@ -80,4 +93,51 @@ fn instance_names_are_sanitised_for_file_names() {
     assert_eq!(hmctr_ipc::instance(), "lab1xy");
     std::env::remove_var(hmctr_ipc::INSTANCE_ENV);
     assert_eq!(hmctr_ipc::instance(), "");
+}
+
+#[test]
+fn a_request_gets_its_answer_and_a_missing_server_is_named() {
+    use shared_types::{ExecutiveControl, ExecutiveReply, ExecutiveRequest, Stamped, Text};
+    let i = instance("rr");
+    let client_node = Ipc::open_instance("client", &i).unwrap();
+    let mut client = client_node.client::<ExecutiveControl>().unwrap();
+    let e = client
+        .request(ExecutiveRequest::default(), Duration::from_millis(100))
+        .unwrap_err();
+    assert!(e.to_string().contains("hmctr/executive/control"), "{e}");
+
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let stop2 = stop.clone();
+    let i2 = i.clone();
+    let server = std::thread::spawn(move || {
+        let node = Ipc::open_instance("server", &i2).unwrap();
+        let server = node.server::<ExecutiveControl>().unwrap();
+        while !stop2.load(std::sync::atomic::Ordering::Relaxed) {
+            server.serve(|r| ExecutiveReply {
+                accepted: 1,
+                message: Text::new(&format!("stimulus {}", r.stimulus)),
+                ..Default::default()
+            });
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    });
+    std::thread::sleep(Duration::from_millis(100));
+    let reply = client
+        .request(
+            ExecutiveRequest {
+                stimulus: 5,
+                ..Default::default()
+            },
+            Duration::from_secs(2),
+        )
+        .unwrap();
+    assert_eq!(reply.accepted, 1);
+    assert_eq!(reply.message.as_str(), "stimulus 5");
+    assert_eq!(
+        reply.seq(),
+        2,
+        "the answer carries the request's sequence number"
+    );
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    server.join().unwrap();
 }

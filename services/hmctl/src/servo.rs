@@ -81,12 +81,12 @@ pub fn describe(s: &ServoState) -> String {
         s.segment_id,
         s.segment_progress * 100.0,
         if s.segment_done == 1 { "done" } else { "" },
-        s.cycles,
-        s.overruns,
-        s.period_error_ns as f64 / 1e3,
-        s.worst_period_error_ns as f64 / 1e3,
-        s.cycle_ns as f64 / 1e3,
-        s.worst_cycle_ns as f64 / 1e3,
+        s.timing.cycles,
+        s.timing.overruns,
+        s.timing.period_error_ns as f64 / 1e3,
+        s.timing.worst_period_error_ns as f64 / 1e3,
+        s.timing.cycle_ns as f64 / 1e3,
+        s.timing.worst_cycle_ns as f64 / 1e3,
         s.rejected_inputs,
         s.bad_frames,
     )
@@ -113,9 +113,9 @@ pub fn to_json(s: &ServoState) -> String {
         s.segment_id,
         s.segment_progress,
         s.segment_done == 1,
-        s.cycles,
-        s.overruns,
-        s.worst_period_error_ns,
+        s.timing.cycles,
+        s.timing.overruns,
+        s.timing.worst_period_error_ns,
         s.rejected_inputs,
         s.bad_frames
     )
@@ -188,8 +188,8 @@ pub fn run_segment(
         }
         if let Some(l) = state.latest(monotonic_ns()).filter(|l| l.fresh) {
             let s = l.sample;
-            let o = *first_overruns.get_or_insert(s.overruns);
-            run.overruns = s.overruns - o;
+            let o = *first_overruns.get_or_insert(s.timing.overruns);
+            run.overruns = s.timing.overruns - o;
             if s.segment_id == segment_id {
                 let track =
                     s.q.iter()

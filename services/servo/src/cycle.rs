@@ -87,12 +87,7 @@ impl Servo {
 
         let mut s = ServoState::default();
         self.core.fill_state(&mut s);
-        s.cycles = timing.cycles;
-        s.overruns = timing.overruns;
-        s.period_error_ns = timing.period_error_ns;
-        s.worst_period_error_ns = timing.worst_period_error_ns;
-        s.cycle_ns = timing.cycle_ns;
-        s.worst_cycle_ns = timing.worst_cycle_ns;
+        s.timing = timing.now;
         s.bad_frames = self.link.bad_frames();
         if self.state.publish(s).is_err() {
             self.publish_failures += 1;
@@ -102,10 +97,12 @@ impl Servo {
         self.shared
             .link_healthy
             .store(self.core.link_healthy(), Ordering::Relaxed);
-        self.shared.cycles.store(timing.cycles, Ordering::Relaxed);
+        self.shared
+            .cycles
+            .store(timing.now.cycles, Ordering::Relaxed);
         self.shared
             .overruns
-            .store(timing.overruns, Ordering::Relaxed);
+            .store(timing.now.overruns, Ordering::Relaxed);
     }
 
     pub fn publish_failures(&self) -> u64 {

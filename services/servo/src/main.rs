@@ -105,7 +105,7 @@ fn run(config: &std::path::Path, device: Option<PathBuf>) -> Result<(), String> 
     println!(
         "SERVO_TIMING cycles={} p50_us={} p99_us={} p999_us={} max_us={} late_over_period={} worst_cycle_us={:.1}",
         s.cycles, s.p50_us, s.p99_us, s.p999_us, s.max_us, s.late_over_period,
-        timing.worst_cycle_ns as f64 / 1000.0
+        timing.now.worst_cycle_ns as f64 / 1000.0
     );
     tracing::info!(
         cycles = s.cycles,

@@ -3,6 +3,8 @@
 use nix::sys::time::TimeSpec;
 use nix::time::{clock_nanosleep, ClockId, ClockNanosleepFlags};
 
+use shared_types::LoopTiming;
+
 use crate::config::RealtimeConfig;
 
 /// Applies what `cfg` asks for; returns one warning per thing the OS refused, so the caller
@@ -71,13 +73,8 @@ const BINS: usize = 20_000;
 /// Wake-up lateness and compute time of every cycle, kept without allocation.
 pub struct CycleTiming {
     pub period_ns: u64,
-    pub cycles: u64,
-    /// Cycles that woke more than one period late.
-    pub overruns: u64,
-    pub period_error_ns: i64,
-    pub worst_period_error_ns: i64,
-    pub cycle_ns: u64,
-    pub worst_cycle_ns: u64,
+    /// What `servo/state` reports.
+    pub now: LoopTiming,
     lateness_us: Box<[u32; BINS]>,
     beyond: u64,
 }
@@ -97,12 +94,7 @@ impl CycleTiming {
     pub fn new(period_ns: u64) -> Self {
         Self {
             period_ns,
-            cycles: 0,
-            overruns: 0,
-            period_error_ns: 0,
-            worst_period_error_ns: 0,
-            cycle_ns: 0,
-            worst_cycle_ns: 0,
+            now: LoopTiming::default(),
             lateness_us: Box::new([0; BINS]),
             beyond: 0,
         }
@@ -110,11 +102,12 @@ impl CycleTiming {
 
     /// Records a wake-up `late_ns` after its deadline.
     pub fn woke(&mut self, late_ns: i64) {
-        self.cycles += 1;
-        self.period_error_ns = late_ns;
-        self.worst_period_error_ns = self.worst_period_error_ns.max(late_ns);
+        let t = &mut self.now;
+        t.cycles += 1;
+        t.period_error_ns = late_ns;
+        t.worst_period_error_ns = t.worst_period_error_ns.max(late_ns);
         if late_ns > self.period_ns as i64 {
-            self.overruns += 1;
+            t.overruns += 1;
         }
         let us = (late_ns.max(0) / 1000) as usize;
         match self.lateness_us.get_mut(us) {
@@ -125,8 +118,8 @@ impl CycleTiming {
 
     /// Records the compute time of the cycle just run.
     pub fn computed(&mut self, ns: u64) {
-        self.cycle_ns = ns;
-        self.worst_cycle_ns = self.worst_cycle_ns.max(ns);
+        self.now.cycle_ns = ns;
+        self.now.worst_cycle_ns = self.now.worst_cycle_ns.max(ns);
     }
 
     pub fn summary(&self) -> LatenessSummary {
@@ -146,12 +139,12 @@ impl CycleTiming {
             BINS as f64
         };
         LatenessSummary {
-            cycles: self.cycles,
+            cycles: self.now.cycles,
             p50_us: pct(0.50),
             p99_us: pct(0.99),
             p999_us: pct(0.999),
-            max_us: self.worst_period_error_ns.max(0) as f64 / 1000.0,
-            late_over_period: self.overruns,
+            max_us: self.now.worst_period_error_ns.max(0) as f64 / 1000.0,
+            late_over_period: self.now.overruns,
         }
     }
 }
@@ -171,6 +164,24 @@ mod tests {
         assert_eq!(s.p999_us, 2500.0);
         assert_eq!(s.late_over_period, 10);
         assert_eq!(s.max_us, 2500.0);
+    }
+
+    #[test]
+    fn a_refused_setting_gives_one_clear_warning_and_the_rest_still_applies() {
+        // No machine has CPU 4000: affinity is refused, the servo runs on unpinned.
+        let cfg = RealtimeConfig {
+            fifo_priority: 0,
+            cpu: 4000,
+            mlockall: false,
+        };
+        let w = setup(&cfg);
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(
+            w[0].contains("CPU 4000") && w[0].contains("unpinned"),
+            "{}",
+            w[0]
+        );
+        assert!(setup(&RealtimeConfig::default()).is_empty());
     }
 
     #[test]
