@@ -346,6 +346,13 @@ fn a_stalled_link_faults_and_holds() {
         "link stall not detected"
     );
     assert!(stalled.elapsed() < Duration::from_millis(200));
+    // The servo does not block on the silent controller: it keeps cycling at its rate.
+    let c0 = exec.state().timing.cycles;
+    let t0 = Instant::now();
+    exec.watch(Duration::from_millis(300), |_| false);
+    let ran = (exec.state().timing.cycles - c0) as f64;
+    let expected = t0.elapsed().as_secs_f64() * 1000.0;
+    assert!(ran > 0.8 * expected, "{ran} cycles in {expected:.0} ms of link stall");
     // The link comes back; the servo re-arms only on a fresh request, then finishes the move.
     assert!(
         exec.watch(Duration::from_secs(3), |s| s.link_healthy == 1),
