@@ -1,7 +1,4 @@
-//! SIGTERM / SIGINT / SIGHUP → a flag the main loop polls.
-//!
-//! SIGHUP matters for `minimaster --interactive`: closing the terminal must
-//! still restore it and remove the link.
+//! SIGTERM / SIGINT → a flag the main loop polls.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -22,14 +19,14 @@ pub fn install() -> nix::Result<()> {
         SaFlags::empty(),
         SigSet::empty(),
     );
-    for sig in [Signal::SIGTERM, Signal::SIGINT, Signal::SIGHUP] {
+    for sig in [Signal::SIGTERM, Signal::SIGINT] {
         // SAFETY: the handler only stores to an atomic.
         unsafe { sigaction(sig, &action) }?;
     }
     Ok(())
 }
 
-/// True once SIGTERM, SIGINT or SIGHUP arrived.
+/// True once SIGTERM or SIGINT arrived.
 pub fn stop_requested() -> bool {
     STOP.load(Ordering::SeqCst)
 }
