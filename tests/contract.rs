@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use hmctr_ipc::Ipc;
 use hmctr_system_tests::{fill_pattern, for_each_topic, unique_instance, Proc};
-use shared_types::{topic_table, PlacementDefault, ServoState, Stamped, Topic, ZeroCopySend};
+use shared_types::{topic_table, PlacementDefault, ServoState, Topic, ZeroCopySend};
 
 #[test]
 fn every_topic_crosses_processes_unchanged() {

@@ -271,3 +271,104 @@ impl Drop for ArmLab {
         let _ = std::fs::remove_dir_all(&self.dir);
     }
 }
+
+/// A mini-master simulator and the reader, in their own instance and run directory.
+pub struct MasterLab {
+    pub instance: String,
+    pub dir: std::path::PathBuf,
+    pub sim: Option<Proc>,
+    pub reader: Proc,
+    script: Option<std::path::PathBuf>,
+}
+
+impl MasterLab {
+    /// Starts the simulator (playing `script` if given) and the reader.
+    pub fn start(tag: &str, script: Option<&str>) -> MasterLab {
+        let instance = unique_instance(tag);
+        let dir = std::env::temp_dir().join(format!("hmctr-test-{instance}"));
+        std::fs::create_dir_all(&dir).unwrap();
+        let script = script.map(|text| {
+            let p = dir.join("operator.txt");
+            std::fs::write(&p, text).unwrap();
+            p
+        });
+        let mut lab = MasterLab {
+            reader: Proc::spawn("placeholder", Command::new("true")),
+            instance,
+            dir,
+            sim: None,
+            script,
+        };
+        lab.start_sim();
+        let log = std::fs::File::create(lab.dir.join("reader.log")).unwrap();
+        let mut cmd = Command::new(bin_path("hmctr-minimaster"));
+        cmd.arg("--config")
+            .arg(config_dir().join("minimaster.toml"))
+            .arg("--device")
+            .arg(lab.dir.join("minimaster.tty"))
+            .env(hmctr_ipc::INSTANCE_ENV, &lab.instance)
+            .stderr(log);
+        lab.reader = Proc::spawn("hmctr-minimaster", cmd);
+        lab
+    }
+
+    /// Starts (or restarts) the simulator.
+    pub fn start_sim(&mut self) {
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(self.dir.join("sim.log"))
+            .unwrap();
+        let mut cmd = Command::new(bin_path("hmctr-sim"));
+        cmd.arg("minimaster")
+            .arg("--config")
+            .arg(config_dir().join("sim-minimaster.toml"))
+            .arg("--link")
+            .arg(self.dir.join("minimaster.tty"))
+            .arg("--control")
+            .arg(self.dir.join("minimaster.ctl"))
+            .env(hmctr_ipc::INSTANCE_ENV, &self.instance)
+            .stderr(log);
+        if let Some(s) = &self.script {
+            cmd.arg("--script").arg(s);
+        }
+        let mut sim = Proc::spawn("hmctr-sim minimaster", cmd);
+        sim.wait_line("MINIMASTER_SIM_READY", Duration::from_secs(10));
+        self.sim = Some(sim);
+    }
+
+    pub fn ipc(&self, name: &str) -> hmctr_ipc::Ipc {
+        hmctr_ipc::Ipc::open_instance(name, &self.instance).unwrap()
+    }
+
+    /// Sends a command to the simulator's control socket and returns its answer.
+    pub fn sim_control(&self, command: &str) -> String {
+        use std::os::unix::net::UnixDatagram;
+        let me = self
+            .dir
+            .join(format!("ctl-client-{}", unique_instance("c")));
+        let sock = UnixDatagram::bind(&me).unwrap();
+        sock.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
+        sock.send_to(command.as_bytes(), self.dir.join("minimaster.ctl"))
+            .unwrap_or_else(|e| panic!("sim control {command:?}: {e}"));
+        let mut buf = vec![0u8; 8192];
+        let n = sock.recv(&mut buf).unwrap_or(0);
+        let _ = std::fs::remove_file(&me);
+        String::from_utf8_lossy(&buf[..n]).to_string()
+    }
+
+    /// The LCD as the simulator shows it.
+    pub fn lcd(&self) -> String {
+        self.sim_control("screen")
+    }
+
+    pub fn log(&self) -> String {
+        std::fs::read_to_string(self.dir.join("reader.log")).unwrap_or_default()
+    }
+}
+
+impl Drop for MasterLab {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}

@@ -352,7 +352,10 @@ fn a_stalled_link_faults_and_holds() {
     exec.watch(Duration::from_millis(300), |_| false);
     let ran = (exec.state().timing.cycles - c0) as f64;
     let expected = t0.elapsed().as_secs_f64() * 1000.0;
-    assert!(ran > 0.5 * expected, "{ran} cycles in {expected:.0} ms of link stall");
+    assert!(
+        ran > 0.5 * expected,
+        "{ran} cycles in {expected:.0} ms of link stall"
+    );
     // The link comes back; the servo re-arms only on a fresh request, then finishes the move.
     assert!(
         exec.watch(Duration::from_secs(3), |s| s.link_healthy == 1),

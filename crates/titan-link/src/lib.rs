@@ -8,7 +8,8 @@
 //!
 //! # Frame
 //!
-//! All multi-byte fields are little-endian.
+//! The framing is [`hmctr_serial_frame`]'s, with sync `A5 5A`. All
+//! multi-byte fields are little-endian.
 //!
 //! | offset      | size | field   | notes                                              |
 //! |-------------|------|---------|----------------------------------------------------|
@@ -71,16 +72,15 @@
 
 use core::ops::{BitOr, BitOrAssign};
 
+use hmctr_serial_frame::{self as frame, FrameSpec, Reader, Writer};
+pub use hmctr_serial_frame::{
+    crc16_ccitt_false, DecoderStats, CRC_LEN, FRAME_OVERHEAD, HEADER_LEN,
+};
+
 /// First sync byte.
 pub const SYNC0: u8 = 0xA5;
 /// Second sync byte.
 pub const SYNC1: u8 = 0x5A;
-/// Sync pair, len, type, seq.
-pub const HEADER_LEN: usize = 6;
-/// Trailing CRC.
-pub const CRC_LEN: usize = 2;
-/// Header + CRC.
-pub const FRAME_OVERHEAD: usize = HEADER_LEN + CRC_LEN;
 
 /// Type byte of a [`Setpoint`] frame.
 pub const TYPE_SETPOINT: u8 = 0x01;
@@ -93,9 +93,9 @@ pub const SETPOINT_LEN: usize = 1 + 24 + 24 + 2;
 pub const FEEDBACK_LEN: usize = 2 + 24 + 24 + 2 + 24 + 2;
 
 /// Whole setpoint frame on the wire (59 bytes).
-pub const SETPOINT_FRAME_LEN: usize = SETPOINT_LEN + FRAME_OVERHEAD;
+pub const SETPOINT_FRAME_LEN: usize = frame::frame_len(SETPOINT_LEN);
 /// Whole feedback frame on the wire (86 bytes).
-pub const FEEDBACK_FRAME_LEN: usize = FEEDBACK_LEN + FRAME_OVERHEAD;
+pub const FEEDBACK_FRAME_LEN: usize = frame::frame_len(FEEDBACK_LEN);
 
 /// Largest frame of any known type; size of the encode buffers.
 pub const MAX_FRAME: usize = FEEDBACK_FRAME_LEN;
@@ -107,42 +107,24 @@ pub const DECODER_CAPACITY: usize = 8 * MAX_FRAME;
 /// Number of joints of the Titan II.
 pub const JOINTS: usize = 6;
 
+/// The Titan link's frames: sync `A5 5A`, two fixed-length types.
+pub const FRAME_SPEC: FrameSpec = FrameSpec {
+    sync: [SYNC0, SYNC1],
+    payload_len,
+};
+
+fn payload_len(ty: u8) -> Option<usize> {
+    match ty {
+        TYPE_SETPOINT => Some(SETPOINT_LEN),
+        TYPE_FEEDBACK => Some(FEEDBACK_LEN),
+        _ => None,
+    }
+}
+
 // Wire scale factors (wire counts per SI unit).
 const ANGLE_SCALE: f64 = 1e6; // µrad per rad, µrad/s per rad/s
 const WRENCH_SCALE: f64 = 1e3; // mN per N, mN·m per N·m
 const GRIPPER_SCALE: f64 = 10_000.0;
-
-// ---------------------------------------------------------------------------
-// CRC
-// ---------------------------------------------------------------------------
-
-/// Byte-wise lookup table for CRC-16/CCITT-FALSE, built at compile time.
-const CRC_TABLE: [u16; 256] = {
-    let mut table = [0u16; 256];
-    let mut i = 0;
-    while i < 256 {
-        let mut crc = (i as u16) << 8;
-        let mut bit = 0;
-        while bit < 8 {
-            crc = if crc & 0x8000 != 0 {
-                (crc << 1) ^ 0x1021
-            } else {
-                crc << 1
-            };
-            bit += 1;
-        }
-        table[i] = crc;
-        i += 1;
-    }
-    table
-};
-
-/// CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no xor-out).
-pub fn crc16_ccitt_false(data: &[u8]) -> u16 {
-    data.iter().fold(0xFFFF, |crc, &b| {
-        (crc << 8) ^ CRC_TABLE[usize::from((crc >> 8) as u8 ^ b)]
-    })
-}
 
 // ---------------------------------------------------------------------------
 // Flags
@@ -308,66 +290,18 @@ fn to_gripper(fraction: f64) -> u16 {
     round(fraction.clamp(0.0, 1.0) * GRIPPER_SCALE) as u16
 }
 
-/// Little-endian cursor over a fixed output buffer. Every call site writes a
-/// compile-time-known number of bytes into a buffer sized for it.
-struct Writer<'a> {
-    buf: &'a mut [u8],
-    pos: usize,
-}
-
-impl Writer<'_> {
-    fn bytes<const N: usize>(&mut self, b: [u8; N]) {
-        if let Some(dst) = self.buf.get_mut(self.pos..self.pos + N) {
-            dst.copy_from_slice(&b);
-        }
-        self.pos += N;
-    }
-    fn u8(&mut self, v: u8) {
-        self.bytes([v]);
-    }
-    fn u16(&mut self, v: u16) {
-        self.bytes(v.to_le_bytes());
-    }
-    fn i32(&mut self, v: i32) {
-        self.bytes(v.to_le_bytes());
-    }
-    fn array(&mut self, values: &[f64; JOINTS], scale: f64) {
-        for &v in values {
-            self.i32(to_i32(v, scale));
-        }
+fn write_joints(w: &mut Writer<'_>, values: &[f64; JOINTS], scale: f64) {
+    for &v in values {
+        w.i32(to_i32(v, scale));
     }
 }
 
-struct Reader<'a> {
-    buf: &'a [u8],
-    pos: usize,
-}
-
-impl Reader<'_> {
-    fn bytes<const N: usize>(&mut self) -> [u8; N] {
-        let mut out = [0u8; N];
-        if let Some(src) = self.buf.get(self.pos..self.pos + N) {
-            out.copy_from_slice(src);
-        }
-        self.pos += N;
-        out
+fn read_joints(r: &mut Reader<'_>, scale: f64) -> [f64; JOINTS] {
+    let mut out = [0.0; JOINTS];
+    for v in &mut out {
+        *v = f64::from(r.i32()) / scale;
     }
-    fn u8(&mut self) -> u8 {
-        self.bytes::<1>()[0]
-    }
-    fn u16(&mut self) -> u16 {
-        u16::from_le_bytes(self.bytes())
-    }
-    fn i32(&mut self) -> i32 {
-        i32::from_le_bytes(self.bytes())
-    }
-    fn array(&mut self, scale: f64) -> [f64; JOINTS] {
-        let mut out = [0.0; JOINTS];
-        for v in &mut out {
-            *v = f64::from(self.i32()) / scale;
-        }
-        out
-    }
+    out
 }
 
 // ---------------------------------------------------------------------------
@@ -376,75 +310,56 @@ impl Reader<'_> {
 
 /// Write header and CRC around a payload already written at `out[HEADER_LEN..]`.
 fn finish_frame(out: &mut [u8; MAX_FRAME], ty: u8, seq: u16, payload_len: usize) -> usize {
-    out[0] = SYNC0;
-    out[1] = SYNC1;
-    out[2] = payload_len as u8;
-    out[3] = ty;
-    out[4..6].copy_from_slice(&seq.to_le_bytes());
-    let crc_at = HEADER_LEN + payload_len;
-    let crc = crc16_ccitt_false(&out[2..crc_at]);
-    out[crc_at..crc_at + CRC_LEN].copy_from_slice(&crc.to_le_bytes());
-    crc_at + CRC_LEN
+    // Cannot fail: every payload length is a constant that fits MAX_FRAME.
+    frame::seal_frame(out, [SYNC0, SYNC1], ty, seq, payload_len).unwrap_or(0)
 }
 
 /// Encode a setpoint frame into `out`; returns the frame length
 /// ([`SETPOINT_FRAME_LEN`]).
 pub fn encode_setpoint(sp: &Setpoint, seq: u16, out: &mut [u8; MAX_FRAME]) -> usize {
-    let mut w = Writer {
-        buf: &mut out[HEADER_LEN..HEADER_LEN + SETPOINT_LEN],
-        pos: 0,
-    };
+    let mut w = Writer::new(&mut out[HEADER_LEN..HEADER_LEN + SETPOINT_LEN]);
     w.u8(sp.flags.bits());
-    w.array(&sp.q, ANGLE_SCALE);
-    w.array(&sp.qd, ANGLE_SCALE);
+    write_joints(&mut w, &sp.q, ANGLE_SCALE);
+    write_joints(&mut w, &sp.qd, ANGLE_SCALE);
     w.u16(to_gripper(sp.gripper));
-    debug_assert_eq!(w.pos, SETPOINT_LEN);
+    debug_assert_eq!(w.pos(), SETPOINT_LEN);
     finish_frame(out, TYPE_SETPOINT, seq, SETPOINT_LEN)
 }
 
 /// Encode a feedback frame into `out`; returns the frame length
 /// ([`FEEDBACK_FRAME_LEN`]).
 pub fn encode_feedback(fb: &Feedback, seq: u16, out: &mut [u8; MAX_FRAME]) -> usize {
-    let mut w = Writer {
-        buf: &mut out[HEADER_LEN..HEADER_LEN + FEEDBACK_LEN],
-        pos: 0,
-    };
+    let mut w = Writer::new(&mut out[HEADER_LEN..HEADER_LEN + FEEDBACK_LEN]);
     w.u16(fb.status.bits());
-    w.array(&fb.q, ANGLE_SCALE);
-    w.array(&fb.qd, ANGLE_SCALE);
+    write_joints(&mut w, &fb.q, ANGLE_SCALE);
+    write_joints(&mut w, &fb.qd, ANGLE_SCALE);
     w.u16(to_gripper(fb.gripper));
     for &v in &fb.wrench {
         w.i32(to_i32(v, WRENCH_SCALE));
     }
     w.u16(fb.ack_seq);
-    debug_assert_eq!(w.pos, FEEDBACK_LEN);
+    debug_assert_eq!(w.pos(), FEEDBACK_LEN);
     finish_frame(out, TYPE_FEEDBACK, seq, FEEDBACK_LEN)
 }
 
 fn decode_setpoint(payload: &[u8]) -> Setpoint {
-    let mut r = Reader {
-        buf: payload,
-        pos: 0,
-    };
+    let mut r = Reader::new(payload);
     Setpoint {
         flags: SetpointFlags(r.u8()),
-        q: r.array(ANGLE_SCALE),
-        qd: r.array(ANGLE_SCALE),
+        q: read_joints(&mut r, ANGLE_SCALE),
+        qd: read_joints(&mut r, ANGLE_SCALE),
         gripper: f64::from(r.u16()) / GRIPPER_SCALE,
     }
 }
 
 fn decode_feedback(payload: &[u8]) -> Feedback {
-    let mut r = Reader {
-        buf: payload,
-        pos: 0,
-    };
+    let mut r = Reader::new(payload);
     Feedback {
         status: StatusFlags(r.u16()),
-        q: r.array(ANGLE_SCALE),
-        qd: r.array(ANGLE_SCALE),
+        q: read_joints(&mut r, ANGLE_SCALE),
+        qd: read_joints(&mut r, ANGLE_SCALE),
         gripper: f64::from(r.u16()) / GRIPPER_SCALE,
-        wrench: r.array(WRENCH_SCALE),
+        wrench: read_joints(&mut r, WRENCH_SCALE),
         ack_seq: r.u16(),
     }
 }
@@ -453,28 +368,12 @@ fn decode_feedback(payload: &[u8]) -> Feedback {
 // Decoding
 // ---------------------------------------------------------------------------
 
-/// Decoder counters; they only ever grow (wrapping).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct DecoderStats {
-    /// Frames returned by [`Decoder::next_frame`].
-    pub frames_ok: u64,
-    /// Candidate frames whose CRC did not match.
-    pub crc_errors: u64,
-    /// Candidate headers of a known type with the wrong `len`.
-    pub bad_length: u64,
-    /// Candidate headers with an unknown type byte.
-    pub unknown_type: u64,
-    /// Bytes dropped without being part of a good frame (garbage before a
-    /// sync pair, and the single byte dropped after each rejection).
-    pub bytes_skipped: u64,
-}
-
-/// Streaming frame decoder over a fixed buffer of [`DECODER_CAPACITY`] bytes.
+/// Streaming frame decoder over a fixed buffer of [`DECODER_CAPACITY`]
+/// bytes: [`hmctr_serial_frame::Decoder`] with [`FRAME_SPEC`], decoding the
+/// payload into a [`Frame`].
 #[derive(Clone, Debug)]
 pub struct Decoder {
-    buf: [u8; DECODER_CAPACITY],
-    len: usize,
-    stats: DecoderStats,
+    inner: frame::Decoder<DECODER_CAPACITY>,
 }
 
 impl Default for Decoder {
@@ -486,15 +385,7 @@ impl Default for Decoder {
 impl Decoder {
     pub const fn new() -> Self {
         Self {
-            buf: [0; DECODER_CAPACITY],
-            len: 0,
-            stats: DecoderStats {
-                frames_ok: 0,
-                crc_errors: 0,
-                bad_length: 0,
-                unknown_type: 0,
-                bytes_skipped: 0,
-            },
+            inner: frame::Decoder::new(FRAME_SPEC),
         }
     }
 
@@ -504,109 +395,39 @@ impl Decoder {
     /// always holds either a complete frame or bytes to skip, so draining
     /// always makes room.
     pub fn push(&mut self, bytes: &[u8]) -> usize {
-        let n = bytes.len().min(DECODER_CAPACITY - self.len);
-        self.buf[self.len..self.len + n].copy_from_slice(&bytes[..n]);
-        self.len += n;
-        n
+        self.inner.push(bytes)
     }
 
     /// Bytes buffered and not yet consumed.
     pub fn buffered(&self) -> usize {
-        self.len
+        self.inner.buffered()
     }
 
     /// Drop everything buffered (counters are kept; dropped bytes are not
     /// counted as skipped).
     pub fn clear(&mut self) {
-        self.len = 0;
+        self.inner.clear()
     }
 
     pub fn stats(&self) -> DecoderStats {
-        self.stats
-    }
-
-    /// Remove `n` bytes from the front of the buffer.
-    fn consume(&mut self, n: usize) {
-        let n = n.min(self.len);
-        self.buf.copy_within(n..self.len, 0);
-        self.len -= n;
-    }
-
-    /// Reject the candidate at the front: drop one byte so the scan restarts
-    /// just after its first sync byte.
-    fn skip_one(&mut self) {
-        self.stats.bytes_skipped = self.stats.bytes_skipped.wrapping_add(1);
-        self.consume(1);
+        self.inner.stats()
     }
 
     /// Return the next complete valid frame, or `None` if more bytes are
     /// needed. Garbage and rejected candidates are dropped and counted.
     pub fn next_frame(&mut self) -> Option<Frame> {
-        loop {
-            // Hunt for the sync pair. A lone SYNC0 at the very end is kept:
-            // its SYNC1 may be in the next push.
-            let data = &self.buf[..self.len];
-            let start = data.windows(2).position(|w| w == [SYNC0, SYNC1]).unwrap_or(
-                if data.last() == Some(&SYNC0) {
-                    self.len - 1
-                } else {
-                    self.len
-                },
-            );
-            if start > 0 {
-                self.stats.bytes_skipped = self.stats.bytes_skipped.wrapping_add(start as u64);
-                self.consume(start);
+        let raw = self.inner.next_frame()?;
+        // The spec admits only these two types, each at its own length.
+        Some(if raw.ty == TYPE_SETPOINT {
+            Frame::Setpoint {
+                seq: raw.seq,
+                setpoint: decode_setpoint(raw.payload),
             }
-            if self.len < HEADER_LEN {
-                return None;
+        } else {
+            Frame::Feedback {
+                seq: raw.seq,
+                feedback: decode_feedback(raw.payload),
             }
-
-            // Header check before waiting for the body.
-            let len = usize::from(self.buf[2]);
-            let ty = self.buf[3];
-            let expected = match ty {
-                TYPE_SETPOINT => SETPOINT_LEN,
-                TYPE_FEEDBACK => FEEDBACK_LEN,
-                _ => {
-                    self.stats.unknown_type = self.stats.unknown_type.wrapping_add(1);
-                    self.skip_one();
-                    continue;
-                }
-            };
-            if len != expected {
-                self.stats.bad_length = self.stats.bad_length.wrapping_add(1);
-                self.skip_one();
-                continue;
-            }
-            let total = HEADER_LEN + len + CRC_LEN;
-            if self.len < total {
-                return None;
-            }
-
-            let crc_at = HEADER_LEN + len;
-            let crc = u16::from_le_bytes([self.buf[crc_at], self.buf[crc_at + 1]]);
-            if crc != crc16_ccitt_false(&self.buf[2..crc_at]) {
-                self.stats.crc_errors = self.stats.crc_errors.wrapping_add(1);
-                self.skip_one();
-                continue;
-            }
-
-            let seq = u16::from_le_bytes([self.buf[4], self.buf[5]]);
-            let payload = &self.buf[HEADER_LEN..crc_at];
-            let frame = if ty == TYPE_SETPOINT {
-                Frame::Setpoint {
-                    seq,
-                    setpoint: decode_setpoint(payload),
-                }
-            } else {
-                Frame::Feedback {
-                    seq,
-                    feedback: decode_feedback(payload),
-                }
-            };
-            self.consume(total);
-            self.stats.frames_ok = self.stats.frames_ok.wrapping_add(1);
-            return Some(frame);
-        }
+        })
     }
 }

@@ -1,4 +1,6 @@
-//! Codec tests: CRC, round trips, resynchronisation, robustness, counters.
+//! Titan codec tests: layout, wire values, round trips, the Titan's own
+//! sync and types. The generic framing properties (garbage, byte at a time,
+//! no panic, counters) are tested once in `hmctr-serial-frame`.
 
 use hmctr_titan_link::*;
 use proptest::prelude::*;
@@ -251,23 +253,28 @@ fn counters_count() {
 }
 
 #[test]
-fn lone_sync_byte_at_end_waits_for_more() {
-    let good = feedback_bytes(&Feedback::default(), 3);
+fn mixed_stream_with_garbage_decodes_in_order() {
+    let sp = Setpoint {
+        q: [0.1; 6],
+        ..Setpoint::default()
+    };
+    let fb = Feedback {
+        ack_seq: 4,
+        ..Feedback::default()
+    };
+    let mut stream = vec![0x00, SYNC0, 0x13];
+    stream.extend(setpoint_bytes(&sp, 1));
+    stream.extend([SYNC0, SYNC1, 51]);
+    stream.extend(feedback_bytes(&fb, 2));
     let mut dec = Decoder::new();
-    assert!(decode_all(&mut dec, &[1, 2, 3, SYNC0]).is_empty());
-    assert_eq!(dec.buffered(), 1);
-    assert_eq!(decode_all(&mut dec, &good[1..]).len(), 1);
-    assert_eq!(dec.stats().bytes_skipped, 3);
-}
-
-#[test]
-fn full_buffer_accepts_after_draining() {
-    let mut dec = Decoder::new();
-    let junk = vec![0x11u8; DECODER_CAPACITY + 100];
-    assert_eq!(dec.push(&junk), DECODER_CAPACITY);
-    assert_eq!(dec.push(&junk), 0);
-    assert!(dec.next_frame().is_none());
-    assert_eq!(dec.push(&junk), DECODER_CAPACITY);
+    let mut frames = Vec::new();
+    for b in &stream {
+        frames.extend(decode_all(&mut dec, std::slice::from_ref(b)));
+    }
+    assert!(matches(&Msg::Sp(sp, 1), &frames[0]));
+    assert!(matches(&Msg::Fb(fb, 2), &frames[1]));
+    assert_eq!(frames.len(), 2);
+    assert_eq!(dec.stats().bytes_skipped, 6);
 }
 
 #[test]
@@ -304,76 +311,5 @@ proptest! {
         prop_assert_eq!(frames.len(), 1);
         prop_assert!(matches(&msg, &frames[0]), "{:?} vs {:?}", msg, frames[0]);
         prop_assert_eq!(dec.buffered(), 0);
-    }
-
-    #[test]
-    fn frame_in_garbage_is_found(
-        msg in arb_msg(),
-        pre in prop::collection::vec(any::<u8>(), 0..300),
-        post in prop::collection::vec(any::<u8>(), 0..100),
-    ) {
-        let mut stream = pre.clone();
-        stream.extend(msg_bytes(&msg));
-        stream.extend(&post);
-        let mut dec = Decoder::new();
-        let frames = decode_all(&mut dec, &stream);
-        prop_assert_eq!(frames.len(), 1);
-        prop_assert!(matches(&msg, &frames[0]));
-    }
-
-    #[test]
-    fn random_bytes_never_yield_frames(
-        bytes in prop::collection::vec(any::<u8>(), 0..3000),
-        chunk in 1usize..200,
-    ) {
-        let mut dec = Decoder::new();
-        let mut frames = Vec::new();
-        for c in bytes.chunks(chunk) {
-            frames.extend(decode_all(&mut dec, c));
-        }
-        // A random valid frame needs sync, type, len and a 16-bit CRC to
-        // line up (< 2^-48 per position): any frame here is a decoder bug.
-        prop_assert!(frames.is_empty(), "{:?}", frames);
-        // Every byte is either skipped or still buffered.
-        prop_assert_eq!(dec.stats().bytes_skipped + dec.buffered() as u64, bytes.len() as u64);
-        prop_assert!(dec.buffered() < MAX_FRAME);
-    }
-
-    #[test]
-    fn garbage_with_sync_bytes_never_panics(
-        bytes in prop::collection::vec(prop_oneof![Just(SYNC0), Just(SYNC1), Just(51u8), Just(78u8), Just(TYPE_SETPOINT), Just(TYPE_FEEDBACK), any::<u8>()], 0..2000),
-    ) {
-        let mut dec = Decoder::new();
-        let frames = decode_all(&mut dec, &bytes);
-        prop_assert!(frames.is_empty());
-    }
-
-    #[test]
-    fn byte_at_a_time_equals_whole(
-        parts in prop::collection::vec(
-            (arb_msg(), prop::collection::vec(any::<u8>(), 0..40)), 1..8),
-    ) {
-        let mut stream = Vec::new();
-        for (m, junk) in &parts {
-            stream.extend(junk);
-            stream.extend(msg_bytes(m));
-        }
-        let mut whole = Decoder::new();
-        let a = decode_all(&mut whole, &stream);
-        let mut single = Decoder::new();
-        let mut b = Vec::new();
-        for byte in &stream {
-            b.extend(decode_all(&mut single, std::slice::from_ref(byte)));
-        }
-        prop_assert_eq!(&a, &b);
-        prop_assert_eq!(whole.stats(), single.stats());
-        prop_assert_eq!(a.len(), parts.len());
-        for ((m, _), f) in parts.iter().zip(&a) {
-            prop_assert!(matches(m, f));
-        }
-        let s = whole.stats();
-        prop_assert_eq!(s.frames_ok, parts.len() as u64);
-        let junk: usize = parts.iter().map(|(_, j)| j.len()).sum();
-        prop_assert_eq!(s.bytes_skipped, junk as u64);
     }
 }

@@ -5,34 +5,17 @@
 //! bytes per cycle), a write that would block is dropped and counted. Feedback is pipelined:
 //! the reply to cycle k's setpoint is read at the start of cycle k+1.
 
-use std::os::fd::{AsRawFd, FromRawFd, IntoRawFd, OwnedFd};
-use std::path::Path;
+use std::os::fd::{AsRawFd, OwnedFd};
 
 use hmctr_titan_link::{encode_setpoint, Decoder, Feedback, Frame, Setpoint, MAX_FRAME};
 use nix::errno::Errno;
-use nix::fcntl::{fcntl, FcntlArg, OFlag};
 
 /// Bytes read per call, and calls per cycle: at most 2 KiB a cycle, far more than one frame.
 const READ_CHUNK: usize = 256;
 const MAX_READS: usize = 8;
 
-/// Opens `device` at `baud` in raw mode and returns its descriptor, non-blocking.
-/// Not for the cycle: it allocates (the supervisor thread calls it to reconnect).
-pub fn open_device(device: &Path, baud: u32) -> Result<OwnedFd, String> {
-    let mut port = serialport::new(device.to_string_lossy(), baud)
-        .timeout(std::time::Duration::ZERO)
-        .open_native()
-        .map_err(|e| format!("{}: {e}", device.display()))?;
-    // Not exclusive: a SIGKILLed servo cannot clear TIOCEXCL, and its restart must get in.
-    port.set_exclusive(false)
-        .map_err(|e| format!("{}: clear exclusive: {e}", device.display()))?;
-    // SAFETY: into_raw_fd hands over ownership of a valid open descriptor.
-    let fd = unsafe { OwnedFd::from_raw_fd(port.into_raw_fd()) };
-    let flags = fcntl(fd.as_raw_fd(), FcntlArg::F_GETFL).map_err(|e| format!("F_GETFL: {e}"))?;
-    let flags = OFlag::from_bits_truncate(flags) | OFlag::O_NONBLOCK;
-    fcntl(fd.as_raw_fd(), FcntlArg::F_SETFL(flags)).map_err(|e| format!("F_SETFL: {e}"))?;
-    Ok(fd)
-}
+/// Opens the controller's serial device (raw, not exclusive, non-blocking).
+pub use hmctr_serial::open as open_device;
 
 /// Counters of the link, for `servo/state` and the log.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]

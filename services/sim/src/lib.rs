@@ -6,9 +6,19 @@
 //! * [`titan`] — the Schilling Titan II arm controller behind a
 //!   pseudo-terminal, speaking [`hmctr_titan_link`] frames.
 //!
-//! Shared plumbing: [`pty`] (raw pseudo-terminal with a stable symlink) and
-//! [`signals`] (SIGTERM/SIGINT → clean exit flag).
+//! * [`minimaster`] — the Schilling mini-master hand controller behind a
+//!   pseudo-terminal, speaking [`hmctr_master_link`] frames, driven by an
+//!   operator script, a person at a terminal, or the control socket.
+//!
+//! Shared plumbing: [`pty`] (raw pseudo-terminal with a stable symlink),
+//! [`signals`] (SIGTERM/SIGINT/SIGHUP → clean exit flag), [`endpoint`]
+//! (pty + link + control socket + READY line, and the reply queue),
+//! [`control_socket`] (the `--control` datagram socket) and [`rng`].
 
+pub mod control_socket;
+pub mod endpoint;
+pub mod minimaster;
 pub mod pty;
+pub mod rng;
 pub mod signals;
 pub mod titan;

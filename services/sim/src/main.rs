@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
+use hmctr_sim::minimaster::{self, MiniMasterConfig, MiniMasterOptions, Operator, Script};
 use hmctr_sim::titan::{self, TitanConfig, TitanOptions};
 
 #[derive(Parser)]
@@ -18,6 +19,8 @@ struct Cli {
 enum Device {
     /// Schilling Titan II arm controller behind a pseudo-terminal.
     Titan(TitanArgs),
+    /// Schilling mini-master hand controller behind a pseudo-terminal.
+    Minimaster(MiniMasterArgs),
 }
 
 #[derive(Args)]
@@ -33,19 +36,42 @@ struct TitanArgs {
     control: Option<PathBuf>,
 }
 
+#[derive(Args)]
+struct MiniMasterArgs {
+    /// Master config (e.g. config/sim-minimaster.toml).
+    #[arg(long)]
+    config: PathBuf,
+    /// Symlink to create to the pty slave (the host opens this path).
+    #[arg(long)]
+    link: PathBuf,
+    /// Unix datagram socket: faults (garbage/truncate/stall), status, screen,
+    /// and driving the master (key/joints/freeze/squeeze).
+    #[arg(long)]
+    control: Option<PathBuf>,
+    /// Operator script to play (format: config/operator/demo.txt).
+    #[arg(long, conflicts_with = "interactive")]
+    script: Option<PathBuf>,
+    /// Drive the master from this terminal (keys shown on screen).
+    #[arg(long)]
+    interactive: bool,
+}
+
 fn main() -> ExitCode {
+    let cli = Cli::parse();
+    // An interactive screen would be torn up by info logs.
+    let interactive = matches!(&cli.device, Device::Minimaster(a) if a.interactive);
     // Logs go to stderr: stdout carries only the READY line.
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_ansi(std::io::stderr().is_terminal())
         .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+                tracing_subscriber::EnvFilter::new(if interactive { "warn" } else { "info" })
+            }),
         )
         .init();
 
-    let cli = Cli::parse();
-    let result = match cli.device {
+    let result: Result<(), Box<dyn std::error::Error>> = match cli.device {
         Device::Titan(args) => TitanConfig::load(&args.config)
             .map_err(Into::into)
             .and_then(|config| {
@@ -54,13 +80,32 @@ fn main() -> ExitCode {
                     link: args.link,
                     control: args.control,
                 })
+                .map(drop)
             }),
+        Device::Minimaster(args) => run_minimaster(args),
     };
     match result {
-        Ok(_) => ExitCode::SUCCESS,
+        Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("hmctr-sim: {e}");
             ExitCode::FAILURE
         }
     }
+}
+
+fn run_minimaster(args: MiniMasterArgs) -> Result<(), Box<dyn std::error::Error>> {
+    let config = MiniMasterConfig::load(&args.config)?;
+    // A bad script is refused before anything is created.
+    let operator = match (&args.script, args.interactive) {
+        (Some(path), _) => Operator::Script(Script::load(path, &config.ranges_deg())?),
+        (None, true) => Operator::Interactive,
+        (None, false) => Operator::None,
+    };
+    minimaster::run(&MiniMasterOptions {
+        config,
+        link: args.link,
+        control: args.control,
+        operator,
+    })
+    .map(drop)
 }

@@ -46,6 +46,26 @@ impl Pty {
         &self.master
     }
 
+    /// Read what the host sent: `Ok(Some(n))` bytes, `Ok(None)` when
+    /// nothing is waiting.
+    pub fn read_some(&self, buf: &mut [u8]) -> nix::Result<Option<usize>> {
+        loop {
+            return match nix::unistd::read(self.master.as_raw_fd(), buf) {
+                Ok(0) => Ok(None),
+                Ok(n) => Ok(Some(n)),
+                Err(nix::errno::Errno::EAGAIN) => Ok(None),
+                Err(nix::errno::Errno::EINTR) => continue,
+                // No slave fd open. Cannot happen while we hold ours, but
+                // wait rather than die if it does.
+                Err(nix::errno::Errno::EIO) => {
+                    std::thread::sleep(std::time::Duration::from_millis(1));
+                    Ok(None)
+                }
+                Err(e) => Err(e),
+            };
+        }
+    }
+
     /// `/dev/pts/N`.
     pub fn slave_path(&self) -> &Path {
         &self.slave_path

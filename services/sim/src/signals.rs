@@ -1,4 +1,7 @@
-//! SIGTERM / SIGINT → a flag the main loop polls.
+//! SIGTERM / SIGINT / SIGHUP → a flag the main loop polls.
+//!
+//! SIGHUP matters for `minimaster --interactive`: closing the terminal must
+//! still restore it and remove the link.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -19,14 +22,14 @@ pub fn install() -> nix::Result<()> {
         SaFlags::empty(),
         SigSet::empty(),
     );
-    for sig in [Signal::SIGTERM, Signal::SIGINT] {
+    for sig in [Signal::SIGTERM, Signal::SIGINT, Signal::SIGHUP] {
         // SAFETY: the handler only stores to an atomic.
         unsafe { sigaction(sig, &action) }?;
     }
     Ok(())
 }
 
-/// True once SIGTERM or SIGINT arrived.
+/// True once SIGTERM, SIGINT or SIGHUP arrived.
 pub fn stop_requested() -> bool {
     STOP.load(Ordering::SeqCst)
 }

@@ -11,10 +11,8 @@
 //! a host that stops reading fills the pty buffer; then whole replies are
 //! dropped (counted as `replies_lost`) rather than half-written.
 
-use std::io::{self, Write};
-use std::os::fd::{AsFd, AsRawFd};
-use std::os::unix::net::UnixDatagram;
-use std::path::{Path, PathBuf};
+use std::os::fd::AsFd;
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use hmctr_titan_link::{
@@ -26,7 +24,10 @@ use tracing::{debug, info, warn};
 
 use super::control::{self, Command};
 use super::{HydraulicArm, TitanConfig};
-use crate::pty::{Link, Pty};
+use crate::control_socket::ControlSocket;
+use crate::endpoint::{Endpoint, TxQueue};
+use crate::pty::Pty;
+use crate::rng::Rng;
 use crate::signals;
 
 /// Poll timeout while idle: model advance and watchdog resolution.
@@ -84,54 +85,6 @@ struct Faults {
     stall_until: Option<Instant>,
 }
 
-/// xorshift64* — good enough for garbage bytes, no dependency.
-struct Rng(u64);
-
-impl Rng {
-    fn seeded() -> Self {
-        let t = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos() as u64);
-        Self((t ^ (u64::from(std::process::id()) << 32)) | 1)
-    }
-    fn next_u8(&mut self) -> u8 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 56) as u8
-    }
-}
-
-/// The control socket; its file is removed on drop.
-struct ControlSocket {
-    sock: UnixDatagram,
-    path: PathBuf,
-}
-
-impl ControlSocket {
-    fn bind(path: &Path) -> io::Result<Self> {
-        use std::os::unix::fs::FileTypeExt;
-        // Replace a stale socket left by a killed sim, but nothing else.
-        if let Ok(m) = std::fs::symlink_metadata(path) {
-            if m.file_type().is_socket() {
-                std::fs::remove_file(path)?;
-            }
-        }
-        let sock = UnixDatagram::bind(path)?;
-        sock.set_nonblocking(true)?;
-        Ok(Self {
-            sock,
-            path: path.to_owned(),
-        })
-    }
-}
-
-impl Drop for ControlSocket {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.path);
-    }
-}
-
 struct Server {
     pty: Pty,
     arm: HydraulicArm,
@@ -141,7 +94,7 @@ struct Server {
     counters: Counters,
     unexpected_feedback: u64,
     last_stats: DecoderStats,
-    tx: Vec<u8>,
+    tx: TxQueue,
     reply_seq: u16,
     rng: Rng,
     timed_out: bool,
@@ -150,24 +103,8 @@ struct Server {
 /// Run the simulator until SIGTERM/SIGINT. Prints `TITAN_SIM_READY <slave>`
 /// on stdout once the pty, the symlink and the control socket exist.
 pub fn run(opts: &TitanOptions) -> Result<Counters, Box<dyn std::error::Error>> {
-    signals::install()?;
-    let pty = Pty::open_raw()?;
-    let slave = pty.slave_path().to_owned();
-    let link = Link::create(&opts.link, &slave)
-        .map_err(|e| format!("cannot create link {}: {e}", opts.link.display()))?;
-    let control = match &opts.control {
-        Some(p) => Some(
-            ControlSocket::bind(p)
-                .map_err(|e| format!("cannot bind control socket {}: {e}", p.display()))?,
-        ),
-        None => None,
-    };
-    info!(slave = %slave.display(), link = %link.path().display(), "titan sim ready");
-    {
-        let mut out = io::stdout().lock();
-        writeln!(out, "TITAN_SIM_READY {}", slave.display())?;
-        out.flush()?;
-    }
+    let Endpoint { pty, link, control } =
+        Endpoint::open(&opts.link, opts.control.as_deref(), "TITAN_SIM_READY")?;
 
     let mut server = Server {
         pty,
@@ -178,7 +115,7 @@ pub fn run(opts: &TitanOptions) -> Result<Counters, Box<dyn std::error::Error>> 
         counters: Counters::default(),
         unexpected_feedback: 0,
         last_stats: DecoderStats::default(),
-        tx: Vec::with_capacity(TX_LIMIT),
+        tx: TxQueue::new(TX_LIMIT),
         reply_seq: 0,
         rng: Rng::seeded(),
         timed_out: false,
@@ -235,7 +172,7 @@ impl Server {
                     fds.push(PollFd::new(self.pty.master().as_fd(), ev));
                 }
                 if let Some(c) = control {
-                    fds.push(PollFd::new(c.sock.as_fd(), PollFlags::POLLIN));
+                    fds.push(PollFd::new(c.as_fd(), PollFlags::POLLIN));
                 }
                 match poll(&mut fds, PollTimeout::from(timeout_ms)) {
                     Ok(_) => {}
@@ -278,24 +215,13 @@ impl Server {
 
     fn read_master(&mut self, buf: &mut [u8]) -> Result<(), Errno> {
         for _ in 0..MAX_READS_PER_ROUND {
-            match nix::unistd::read(self.pty.master().as_raw_fd(), buf) {
-                Ok(0) => break,
-                Ok(n) => {
-                    self.feed(&buf[..n]);
-                    // Answer right away (and keep the queue short when a
-                    // backlog arrives after a stall).
-                    self.flush_tx()?;
-                }
-                Err(Errno::EAGAIN) => break,
-                Err(Errno::EINTR) => continue,
-                // No slave fd open. Cannot happen while we hold ours, but
-                // wait rather than die if it does.
-                Err(Errno::EIO) => {
-                    std::thread::sleep(Duration::from_millis(1));
-                    break;
-                }
-                Err(e) => return Err(e),
-            }
+            let Some(n) = self.pty.read_some(buf)? else {
+                break;
+            };
+            self.feed(&buf[..n]);
+            // Answer right away (and keep the queue short when a backlog
+            // arrives after a stall).
+            self.flush_tx()?;
         }
         self.log_decoder_errors();
         Ok(())
@@ -329,11 +255,8 @@ impl Server {
 
         if self.faults.garbage > 0 {
             let n = std::mem::take(&mut self.faults.garbage);
-            if self.tx.len() + n <= TX_LIMIT {
-                for _ in 0..n {
-                    let b = self.rng.next_u8();
-                    self.tx.push(b);
-                }
+            let junk: Vec<u8> = (0..n).map(|_| self.rng.next_u8()).collect();
+            if self.tx.push(&junk) {
                 self.counters.garbage_bytes_sent += n as u64;
             }
         }
@@ -348,8 +271,7 @@ impl Server {
             frame[HEADER_LEN + 3] ^= 0x01;
             self.counters.replies_corrupted += 1;
         }
-        if self.tx.len() + len <= TX_LIMIT {
-            self.tx.extend_from_slice(&frame[..len]);
+        if self.tx.push(&frame[..len]) {
             self.counters.replies_sent += 1;
         } else {
             self.counters.replies_lost += 1;
@@ -358,18 +280,7 @@ impl Server {
     }
 
     fn flush_tx(&mut self) -> Result<(), Errno> {
-        while !self.tx.is_empty() {
-            match nix::unistd::write(self.pty.master(), &self.tx) {
-                Ok(n) => {
-                    self.tx.drain(..n);
-                }
-                Err(Errno::EAGAIN) => break,
-                Err(Errno::EINTR) => continue,
-                Err(Errno::EIO) => break,
-                Err(e) => return Err(e),
-            }
-        }
-        Ok(())
+        self.tx.flush(&self.pty)
     }
 
     fn log_decoder_errors(&mut self) {
@@ -414,35 +325,17 @@ impl Server {
     }
 
     fn serve_control(&mut self, control: &ControlSocket) {
-        let mut buf = [0u8; 256];
-        loop {
-            let (n, from) = match control.sock.recv_from(&mut buf) {
-                Ok(x) => x,
-                Err(e) if e.kind() == io::ErrorKind::WouldBlock => return,
-                Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
-                Err(e) => {
-                    warn!("control socket: {e}");
-                    return;
-                }
-            };
-            let text = String::from_utf8_lossy(&buf[..n]);
-            let reply = match control::parse(&text) {
-                Ok(Command::Status) => self.status_line(),
-                Ok(cmd) => {
-                    info!(command = %text.trim(), "control");
-                    self.apply(cmd)
-                }
-                Err(e) => {
-                    warn!(command = %text.trim(), "control: {e}");
-                    format!("error: {e}")
-                }
-            };
-            if let Some(path) = from.as_pathname() {
-                if let Err(e) = control.sock.send_to(reply.as_bytes(), path) {
-                    debug!("control reply to {}: {e}", path.display());
-                }
+        control.serve(|text| match control::parse(text) {
+            Ok(Command::Status) => self.status_line(),
+            Ok(cmd) => {
+                info!(command = %text.trim(), "control");
+                self.apply(cmd)
             }
-        }
+            Err(e) => {
+                warn!(command = %text.trim(), "control: {e}");
+                format!("error: {e}")
+            }
+        });
     }
 
     fn apply(&mut self, cmd: Command) -> String {

@@ -1,0 +1,275 @@
+//! The mini-master's LCD menu screens (seed B.3.3) and what each key means on each screen.
+//!
+//! The box has 12 function keys, six on each side of an 8-line × 40-column LCD: key `k` in
+//! 0..6 sits left of line `k + 2`, key `k` in 6..12 right of line `k - 4`. Lines 0 and 1 are
+//! the title and the screen name, line 7 the answer to the last key (or why it was refused).
+//! The seed's screens put Estop on the right of the last menu row; here it is always key 11
+//! (bottom right) on every screen, so the operator's hand finds it without reading.
+//!
+//! The screen follows the executive's state (`hmctr/executive/mode`), not the keys: a key asks
+//! the executive for a stimulus; the screen changes when the executive's state does.
+
+use shared_types::{assist_fn, FsmState, Stimulus, SubchainState};
+
+pub const LINES: usize = 8;
+pub const COLUMNS: usize = 40;
+pub const KEYS: usize = 12;
+/// The Estop key, the same on every screen.
+pub const ESTOP_KEY: usize = 11;
+
+/// What pressing a key asks for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KeyAction {
+    /// A stimulus request to the executive.
+    Stimulus(Stimulus),
+    /// Toggle an assist function for operator teleoperation ([`assist_fn`] bit).
+    ToggleAssist(u8),
+    /// Latch the e-stop: straight to the servo, whatever the executive is doing.
+    Estop,
+}
+
+/// The screens.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Screen {
+    /// FSM IDLE (Figure B-12).
+    Welcome,
+    /// FSM AUTOEXEC, not teleoperating (Figure B-13).
+    Autoexec,
+    /// Teleoperation: MANUAL_TELEOP, or AUTOEXEC's unplanned or planned teleop episodes.
+    Teleop { in_plan: bool },
+    /// FSM ESTOP.
+    Estop,
+    /// No fresh `hmctr/executive/mode`: the executive is not running.
+    NoExecutive,
+}
+
+/// One key's label and meaning on a screen.
+type Slot = Option<(&'static str, KeyAction)>;
+
+const fn s(label: &'static str, a: KeyAction) -> Slot {
+    Some((label, a))
+}
+use KeyAction::{Estop as E, Stimulus as St, ToggleAssist as T};
+
+impl Screen {
+    /// The screen for the executive's state (FSM, subchain, whether a teleoperation mode is in
+    /// force); `None` when the executive is gone.
+    pub fn for_state(executive: Option<(FsmState, SubchainState, bool)>) -> Screen {
+        match executive {
+            None => Screen::NoExecutive,
+            Some((FsmState::Idle, _, _)) => Screen::Welcome,
+            Some((FsmState::ManualTeleop, _, _)) => Screen::Teleop { in_plan: false },
+            Some((FsmState::Estop, _, _)) => Screen::Estop,
+            Some((FsmState::Autoexec, SubchainState::UnplanTeleop, _)) => {
+                Screen::Teleop { in_plan: true }
+            }
+            // A planned teleop step (teleop_manual / teleop_assist): a teleop mode in force.
+            Some((FsmState::Autoexec, _, true)) => Screen::Teleop { in_plan: true },
+            Some((FsmState::Autoexec, _, false)) => Screen::Autoexec,
+        }
+    }
+
+    pub fn title(self) -> &'static str {
+        match self {
+            Screen::Welcome => "-----WELCOME-----",
+            Screen::Autoexec => "-----CURRENT STATE: AUTO-----",
+            Screen::Teleop { in_plan: false } => "-----CURRENT STATE: TELEOP-----",
+            Screen::Teleop { in_plan: true } => "-----AUTO: TELEOP EPISODE-----",
+            Screen::Estop => "-----E-STOP-----",
+            Screen::NoExecutive => "-----EXECUTIVE NOT RUNNING-----",
+        }
+    }
+
+    /// The 12 key slots of this screen.
+    pub fn keys(self) -> [Slot; KEYS] {
+        let mut k: [Slot; KEYS] = [None; KEYS];
+        match self {
+            Screen::Welcome => {
+                k[0] = s("Teleop", St(Stimulus::ManualTeleop));
+                k[1] = s("Autoexec", St(Stimulus::Autoexec));
+                k[2] = s("Idle", St(Stimulus::Idle));
+            }
+            Screen::Autoexec => {
+                k[0] = s("Execute", St(Stimulus::Execute));
+                k[1] = s("Pause", St(Stimulus::Pause));
+                k[2] = s("Teleop", St(Stimulus::Teleop));
+                k[3] = s("Continue", St(Stimulus::Continue));
+                k[6] = s("Quit", St(Stimulus::Quit));
+            }
+            Screen::Teleop { in_plan } => {
+                k[0] = s("Planar", T(assist_fn::PLANAR));
+                k[1] = s("Linear", T(assist_fn::LINEAR));
+                k[2] = s("Velocity", T(assist_fn::VELOCITY));
+                k[3] = s("Force", T(assist_fn::FORCE));
+                if in_plan {
+                    // Ends the episode: NEXT for a planned one, PAUSE back from an unplanned one
+                    // (the executive refuses whichever does not apply, and says why).
+                    k[6] = s("Next", St(Stimulus::Next));
+                    k[7] = s("Pause", St(Stimulus::Pause));
+                } else {
+                    k[6] = s("Idle", St(Stimulus::Idle));
+                }
+            }
+            Screen::Estop => {
+                k[0] = s("Idle", St(Stimulus::Idle));
+            }
+            Screen::NoExecutive => {}
+        }
+        k[ESTOP_KEY] = s("Estop", E);
+        k
+    }
+
+    /// What `key` means here.
+    pub fn action(self, key: usize) -> Option<KeyAction> {
+        self.keys().get(key).copied().flatten().map(|(_, a)| a)
+    }
+
+    /// The LCD text: title, screen name, key rows, then `message` on the last line. `assist`
+    /// (active [`assist_fn`] bits) is shown on teleoperation screens.
+    pub fn render(self, assist: u8, message: &str) -> [String; LINES] {
+        let keys = self.keys();
+        let mut lines: [String; LINES] = Default::default();
+        lines[0] = centre("SCHILLING DEVELOPMENT");
+        lines[1] = fit(self.title());
+        for row in 0..6 {
+            let left = keys[row].map(|(l, _)| format!("<-{l}")).unwrap_or_default();
+            let right = keys[row + 6]
+                .map(|(l, _)| format!("{l}->"))
+                .unwrap_or_default();
+            let left = if matches!(self, Screen::Teleop { .. }) && row < 4 {
+                let bit = [
+                    assist_fn::PLANAR,
+                    assist_fn::LINEAR,
+                    assist_fn::VELOCITY,
+                    assist_fn::FORCE,
+                ][row];
+                format!("{left}{}", if assist & bit != 0 { " [on]" } else { "" })
+            } else {
+                left
+            };
+            lines[row + 2] = two_sided(&left, &right);
+        }
+        if self == Screen::NoExecutive {
+            lines[3] = fit("  only Estop works; start the executive");
+        }
+        // Key 5 is never used: its line carries the answer beside the Estop label.
+        let estop = "Estop->";
+        let msg: String = message.chars().take(COLUMNS - estop.len() - 1).collect();
+        lines[7] = two_sided(&msg, estop);
+        lines
+    }
+}
+
+fn fit(s: &str) -> String {
+    let mut t: String = s.chars().take(COLUMNS).collect();
+    while t.chars().count() < COLUMNS {
+        t.push(' ');
+    }
+    t
+}
+
+fn centre(s: &str) -> String {
+    let pad = COLUMNS.saturating_sub(s.len()) / 2;
+    fit(&format!("{}{s}", " ".repeat(pad)))
+}
+
+fn two_sided(left: &str, right: &str) -> String {
+    let right: String = right.chars().take(COLUMNS).collect();
+    let room = COLUMNS - right.chars().count();
+    let left: String = left.chars().take(room).collect();
+    let gap = COLUMNS - left.chars().count() - right.chars().count();
+    format!("{left}{}{right}", " ".repeat(gap))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn welcome_is_figure_b12() {
+        let l = Screen::Welcome.render(0, "");
+        assert!(l[0].contains("SCHILLING DEVELOPMENT"));
+        assert!(l[1].starts_with("-----WELCOME-----"));
+        assert!(
+            l[2].starts_with("<-Teleop")
+                && l[3].starts_with("<-Autoexec")
+                && l[4].starts_with("<-Idle")
+        );
+        assert!(l[7].ends_with("Estop->"));
+        assert!(l.iter().all(|x| x.chars().count() == COLUMNS));
+    }
+
+    #[test]
+    fn autoexec_is_figure_b13() {
+        let l = Screen::Autoexec.render(0, "");
+        assert!(l[1].contains("CURRENT STATE: AUTO"));
+        assert!(l[2].starts_with("<-Execute") && l[2].ends_with("Quit->"));
+        assert!(
+            l[3].starts_with("<-Pause")
+                && l[4].starts_with("<-Teleop")
+                && l[5].starts_with("<-Continue")
+        );
+    }
+
+    #[test]
+    fn estop_is_key_11_on_every_screen() {
+        for screen in [
+            Screen::Welcome,
+            Screen::Autoexec,
+            Screen::Teleop { in_plan: false },
+            Screen::Teleop { in_plan: true },
+            Screen::Estop,
+            Screen::NoExecutive,
+        ] {
+            assert_eq!(
+                screen.action(ESTOP_KEY),
+                Some(KeyAction::Estop),
+                "{screen:?}"
+            );
+            assert!(screen.render(0, "refused: no plan loaded")[7].ends_with("Estop->"));
+        }
+    }
+
+    #[test]
+    fn the_answer_is_shown_on_the_last_line() {
+        let l = Screen::Welcome.render(0, "refused: servo not running");
+        assert!(l[7].starts_with("refused: servo not running"), "{}", l[7]);
+    }
+
+    #[test]
+    fn the_teleop_screen_shows_the_active_assist() {
+        let l = Screen::Teleop { in_plan: false }.render(assist_fn::PLANAR, "");
+        assert!(l[2].starts_with("<-Planar [on]"), "{}", l[2]);
+        assert!(l[3].starts_with("<-Linear") && !l[3].contains("[on]"));
+    }
+
+    #[test]
+    fn screens_follow_the_executive() {
+        use FsmState::*;
+        assert_eq!(Screen::for_state(None), Screen::NoExecutive);
+        assert_eq!(
+            Screen::for_state(Some((Idle, SubchainState::None, false))),
+            Screen::Welcome
+        );
+        assert_eq!(
+            Screen::for_state(Some((Autoexec, SubchainState::Pause, false))),
+            Screen::Autoexec
+        );
+        assert_eq!(
+            Screen::for_state(Some((Autoexec, SubchainState::UnplanTeleop, false))),
+            Screen::Teleop { in_plan: true }
+        );
+        assert_eq!(
+            Screen::for_state(Some((Autoexec, SubchainState::Exec, true))),
+            Screen::Teleop { in_plan: true }
+        );
+        assert_eq!(
+            Screen::for_state(Some((ManualTeleop, SubchainState::None, false))),
+            Screen::Teleop { in_plan: false }
+        );
+        assert_eq!(
+            Screen::for_state(Some((Estop, SubchainState::None, false))),
+            Screen::Estop
+        );
+    }
+}

@@ -1,0 +1,274 @@
+//! The reader's loop: poll the master, publish `hmctr/master/state`, turn key presses into
+//! stimulus requests (or an e-stop), and keep the LCD on the screen the executive's state calls
+//! for, with the answer to the last key.
+
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use hmctr_ipc::{Ipc, TopicPublisher, TopicSubscriber};
+use shared_types::{
+    monotonic_ns, ControlKind, ControllerMode, EstopAction, EstopRequest, EstopSource,
+    ExecutiveControl, ExecutiveMode, ExecutiveRequest, FsmState, MasterState, RequestSource,
+    SubchainState, Text,
+};
+
+use crate::arm::MasterArm;
+use crate::link::MasterLink;
+use crate::menu::{KeyAction, Screen};
+
+/// What a key press asks the executive, sent to the request thread.
+#[derive(Debug, Clone, Copy)]
+pub enum Ask {
+    Stimulus(shared_types::Stimulus),
+    SelectAssist(u8),
+}
+
+/// Runs requests to the executive on their own thread (a bounded wait there never delays a
+/// master sample). Answers come back as one line for the LCD.
+pub fn spawn_requester(
+    instance: String,
+    timeout: Duration,
+) -> (mpsc::Sender<Ask>, mpsc::Receiver<String>) {
+    let (ask_tx, ask_rx) = mpsc::channel::<Ask>();
+    let (ans_tx, ans_rx) = mpsc::channel::<String>();
+    std::thread::Builder::new()
+        .name("executive-requests".into())
+        .spawn(move || {
+            let ipc = match Ipc::open_instance("hmctr_minimaster_requests", &instance) {
+                Ok(i) => i,
+                Err(e) => {
+                    let _ = ans_tx.send(format!("no IPC: {e}"));
+                    return;
+                }
+            };
+            let mut client = match ipc.client::<ExecutiveControl>() {
+                Ok(c) => c,
+                Err(e) => {
+                    let _ = ans_tx.send(format!("no executive service: {e}"));
+                    return;
+                }
+            };
+            for ask in ask_rx {
+                let mut req = ExecutiveRequest {
+                    source: RequestSource::Master as u8,
+                    ..Default::default()
+                };
+                let what = match ask {
+                    Ask::Stimulus(s) => {
+                        req.kind = ControlKind::Stimulus as u8;
+                        req.stimulus = s as u8;
+                        s.name().to_uppercase()
+                    }
+                    Ask::SelectAssist(f) => {
+                        req.kind = ControlKind::SelectAssist as u8;
+                        req.assist_functions = f;
+                        "ASSIST".to_string()
+                    }
+                };
+                let line = match client.request(req, timeout) {
+                    Ok(r) if r.accepted == 1 => format!("{what}: {}", r.message.as_str()),
+                    Ok(r) => format!("{what} refused: {}", r.message.as_str()),
+                    Err(e) => format!("{what}: no answer ({})", short(&e.to_string())),
+                };
+                tracing::info!("{line}");
+                if ans_tx.send(line).is_err() {
+                    break;
+                }
+            }
+        })
+        .expect("spawn request thread");
+    (ask_tx, ans_rx)
+}
+
+fn short(s: &str) -> &str {
+    if s.contains("no process serves") {
+        "executive not running"
+    } else {
+        s
+    }
+}
+
+pub struct Reader {
+    pub link: MasterLink,
+    pub arm: MasterArm,
+    state: TopicPublisher<MasterState>,
+    estop: TopicPublisher<EstopRequest>,
+    mode: TopicSubscriber<ExecutiveMode>,
+    asks: mpsc::Sender<Ask>,
+    answers: mpsc::Receiver<String>,
+    link_timeout_ns: u64,
+    executive_timeout_ns: u64,
+    gripper_rate: f64,
+    // State across samples.
+    last_sample_ns: u64,
+    keys_held: u16,
+    gripper: f64,
+    assist: u8,
+    message: String,
+    joints: [f64; 6],
+    healthy: bool,
+}
+
+pub struct ReaderConfig {
+    pub link_timeout: Duration,
+    pub executive_timeout: Duration,
+    pub gripper_rate: f64,
+}
+
+impl Reader {
+    pub fn new(
+        ipc: &Ipc,
+        link: MasterLink,
+        arm: MasterArm,
+        cfg: ReaderConfig,
+        asks: mpsc::Sender<Ask>,
+        answers: mpsc::Receiver<String>,
+    ) -> Result<Self, hmctr_ipc::IpcError> {
+        Ok(Self {
+            link,
+            arm,
+            state: ipc.publisher()?,
+            estop: ipc.publisher()?,
+            mode: ipc.subscriber()?,
+            asks,
+            answers,
+            link_timeout_ns: cfg.link_timeout.as_nanos() as u64,
+            executive_timeout_ns: cfg.executive_timeout.as_nanos() as u64,
+            gripper_rate: cfg.gripper_rate,
+            last_sample_ns: 0,
+            keys_held: 0,
+            gripper: 0.0,
+            assist: 0,
+            message: String::new(),
+            joints: [0.0; 6],
+            healthy: false,
+        })
+    }
+
+    /// The screen the executive's state calls for.
+    fn screen(&mut self, now: u64) -> Screen {
+        let exec = self
+            .mode
+            .latest(now)
+            .filter(|m| m.age_ns <= self.executive_timeout_ns);
+        Screen::for_state(exec.and_then(|m| {
+            let s = m.sample;
+            let fsm = FsmState::from_u8(s.fsm_state)?;
+            let sub = SubchainState::from_u8(s.subchain_state).unwrap_or(SubchainState::None);
+            let teleop = matches!(
+                ControllerMode::from_u8(s.controller_mode),
+                Some(ControllerMode::Teleop | ControllerMode::Teleopas)
+            );
+            Some((fsm, sub, teleop))
+        }))
+    }
+
+    /// One poll period.
+    pub fn cycle(&mut self, dt: f64) {
+        self.link.ensure_open();
+        let sample = self.link.exchange();
+        let now = monotonic_ns();
+        let screen = self.screen(now);
+
+        if let Some(s) = sample {
+            if !self.healthy {
+                tracing::info!("mini-master link healthy");
+                self.arm.reset();
+            }
+            self.healthy = true;
+            self.last_sample_ns = now;
+            let handle = self.arm.step(&s.counts, s.freeze, now);
+            self.joints = handle.joints;
+            let squeeze = s.squeeze as f64 / 100.0;
+            self.gripper = (self.gripper + squeeze * self.gripper_rate * dt).clamp(0.0, 1.0);
+            // Rising edges only: holding a key does not repeat it.
+            let pressed = s.keys & !self.keys_held;
+            self.keys_held = s.keys;
+            for k in 0..crate::menu::KEYS {
+                if pressed & (1 << k) != 0 {
+                    self.press(screen, k);
+                }
+            }
+            let _ = self.state.publish(MasterState {
+                joints: handle.joints,
+                twist: handle.twist,
+                gripper: self.gripper,
+                bad_frames: self.link.bad_frames(),
+                buttons: s.keys,
+                freeze: s.freeze as u8,
+                link_healthy: 1,
+                ..Default::default()
+            });
+        } else if now.saturating_sub(self.last_sample_ns) > self.link_timeout_ns {
+            if self.healthy {
+                tracing::warn!(
+                    "mini-master silent for over {} ms: link unhealthy, twist zero",
+                    self.link_timeout_ns / 1_000_000
+                );
+                self.healthy = false;
+                self.keys_held = 0;
+                self.arm.reset();
+            }
+            // Say so every period: consumers must not mistake silence for a still operator.
+            let _ = self.state.publish(MasterState {
+                joints: self.joints,
+                gripper: self.gripper,
+                bad_frames: self.link.bad_frames(),
+                link_healthy: 0,
+                ..Default::default()
+            });
+        }
+
+        while let Ok(line) = self.answers.try_recv() {
+            self.message = line;
+        }
+        let lines = screen.render(self.assist, &self.message);
+        self.link.show(&lines);
+    }
+
+    fn press(&mut self, screen: Screen, key: usize) {
+        match screen.action(key) {
+            Some(KeyAction::Estop) => {
+                // Straight to the servo: no other process in the way.
+                let sent = self.estop.publish(EstopRequest {
+                    action: EstopAction::Stop as u8,
+                    source: EstopSource::Master as u8,
+                    reason: Text::new("mini-master Estop key"),
+                    ..Default::default()
+                });
+                self.message = if sent.is_ok() {
+                    "ESTOP sent".into()
+                } else {
+                    "ESTOP publish failed".into()
+                };
+                tracing::warn!("Estop key pressed");
+            }
+            Some(KeyAction::Stimulus(s)) => {
+                self.message = format!("{}...", s.name().to_uppercase());
+                let _ = self.asks.send(Ask::Stimulus(s));
+            }
+            Some(KeyAction::ToggleAssist(bit)) => {
+                self.assist ^= bit;
+                self.message = "ASSIST...".into();
+                let _ = self.asks.send(Ask::SelectAssist(self.assist));
+            }
+            None => self.message = format!("key {key} does nothing here"),
+        }
+    }
+
+    /// Runs until SIGTERM/SIGINT.
+    pub fn run(&mut self, rate_hz: f64) {
+        let period = Duration::from_secs_f64(1.0 / rate_hz);
+        let mut next = Instant::now();
+        while !hmctr_ipc::shutdown::requested() {
+            self.cycle(period.as_secs_f64());
+            next += period;
+            let now = Instant::now();
+            if next > now {
+                std::thread::sleep(next - now);
+            } else {
+                next = now;
+            }
+        }
+    }
+}

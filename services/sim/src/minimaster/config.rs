@@ -1,0 +1,149 @@
+//! Configuration of the simulated mini-master (`config/sim-minimaster.toml`).
+
+use std::fmt;
+use std::path::Path;
+
+use hmctr_master_link::JOINTS;
+use serde::Deserialize;
+
+/// Whole file.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MiniMasterConfig {
+    /// Uniform random noise on every count, ± counts.
+    #[serde(default)]
+    pub encoder_noise_counts: u32,
+    /// Start-up pose, degrees.
+    pub home_deg: [f64; JOINTS],
+    /// Exactly six joints, base to wrist.
+    pub joints: Vec<MasterJointConfig>,
+}
+
+/// One joint of the master.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MasterJointConfig {
+    pub name: String,
+    /// Encoder resolution; count 0 is joint angle 0.
+    pub counts_per_rad: f64,
+    /// Mechanical stops of the handle, degrees.
+    pub min_deg: f64,
+    pub max_deg: f64,
+}
+
+/// Why a config could not be loaded. Messages name the file and the field.
+#[derive(Debug)]
+pub enum ConfigError {
+    Io(String, std::io::Error),
+    Parse(String, toml::de::Error),
+    Invalid(String, String),
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ConfigError::Io(path, e) => write!(f, "cannot read {path}: {e}"),
+            ConfigError::Parse(path, e) => write!(f, "{path}: {e}"),
+            ConfigError::Invalid(path, msg) => write!(f, "{path}: {msg}"),
+        }
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+impl MiniMasterConfig {
+    /// Read, parse and validate a config file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io(name.clone(), e))?;
+        Self::parse_named(&name, &text)
+    }
+
+    /// Parse and validate TOML text.
+    pub fn parse(text: &str) -> Result<Self, ConfigError> {
+        Self::parse_named("<config>", text)
+    }
+
+    fn parse_named(name: &str, text: &str) -> Result<Self, ConfigError> {
+        let cfg: Self = toml::from_str(text).map_err(|e| ConfigError::Parse(name.into(), e))?;
+        cfg.validate()
+            .map_err(|msg| ConfigError::Invalid(name.into(), msg))?;
+        Ok(cfg)
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        if self.joints.len() != JOINTS {
+            return Err(format!(
+                "joints: expected {JOINTS} [[joints]] tables, found {}",
+                self.joints.len()
+            ));
+        }
+        if self.encoder_noise_counts > 1000 {
+            return Err(format!(
+                "encoder_noise_counts must be at most 1000, got {}",
+                self.encoder_noise_counts
+            ));
+        }
+        for (i, j) in self.joints.iter().enumerate() {
+            let at = format!("joints[{i}] ({})", j.name);
+            if !(j.counts_per_rad.is_finite() && j.counts_per_rad > 0.0) {
+                return Err(format!("{at}: counts_per_rad must be > 0"));
+            }
+            if !(j.min_deg.is_finite() && j.max_deg.is_finite() && j.min_deg < j.max_deg) {
+                return Err(format!("{at}: min_deg must be < max_deg"));
+            }
+            // The counts of the whole range must fit the wire's i32.
+            let worst = j.min_deg.abs().max(j.max_deg.abs()).to_radians() * j.counts_per_rad;
+            if worst > f64::from(i32::MAX) / 2.0 {
+                return Err(format!("{at}: counts_per_rad too large for the range"));
+            }
+            let h = self.home_deg[i];
+            if !(j.min_deg..=j.max_deg).contains(&h) {
+                return Err(format!(
+                    "home_deg[{i}] = {h} is outside {at} range {}..={}",
+                    j.min_deg, j.max_deg
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Joint ranges, degrees.
+    pub fn ranges_deg(&self) -> [(f64, f64); JOINTS] {
+        std::array::from_fn(|i| (self.joints[i].min_deg, self.joints[i].max_deg))
+    }
+
+    pub fn counts_per_rad(&self) -> [f64; JOINTS] {
+        std::array::from_fn(|i| self.joints[i].counts_per_rad)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SHIPPED: &str = include_str!("../../../../config/sim-minimaster.toml");
+
+    #[test]
+    fn shipped_config_parses() {
+        let cfg = MiniMasterConfig::parse(SHIPPED).unwrap();
+        assert_eq!(cfg.home_deg, [0.0, 45.0, -90.0, 45.0, 0.0, 0.0]);
+        assert_eq!(cfg.joints[2].name, "elbow");
+        assert!((cfg.counts_per_rad()[0] - 4096.0 / std::f64::consts::TAU).abs() < 0.01);
+    }
+
+    #[test]
+    fn errors_name_the_field() {
+        let text = format!("bogus = 1\n{SHIPPED}");
+        let err = MiniMasterConfig::parse(&text).unwrap_err().to_string();
+        assert!(err.contains("bogus"), "{err}");
+
+        let text = SHIPPED.replacen("counts_per_rad = 651.9", "counts_per_rad = 0.0", 1);
+        let err = MiniMasterConfig::parse(&text).unwrap_err().to_string();
+        assert!(err.contains("joints[0] (azimuth): counts_per_rad"), "{err}");
+
+        let text = SHIPPED.replacen("[0.0, 45.0,", "[0.0, 145.0,", 1);
+        let err = MiniMasterConfig::parse(&text).unwrap_err().to_string();
+        assert!(err.contains("home_deg[1]"), "{err}");
+    }
+}
