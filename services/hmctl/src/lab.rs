@@ -61,17 +61,48 @@ pub struct Lab {
 }
 
 impl Lab {
-    /// Starts the Titan II simulator, then the servo; returns once the simulator is ready.
-    pub fn start(paths: LabPaths, progress: &mut dyn FnMut(&str)) -> Result<Self, String> {
+    /// Starts the simulators (Titan II controller, mini-master), then the services (servo,
+    /// mini-master reader); returns once the simulators are ready. `operator` is a script for
+    /// the simulated mini-master (without one it holds still), or `external`: no simulated
+    /// master is started, and the reader waits for one (e.g. an interactive `hmctr-sim
+    /// minimaster` in another terminal) on the lab's link path.
+    pub fn start(
+        paths: LabPaths,
+        operator: Option<&Path>,
+        progress: &mut dyn FnMut(&str),
+    ) -> Result<Self, String> {
         std::fs::create_dir_all(&paths.run_dir)
             .map_err(|e| format!("{}: {e}", paths.run_dir.display()))?;
         let cfg = |f: &str| paths.config_dir.join(f).display().to_string();
         let run = |f: &str| paths.run_dir.join(f).display().to_string();
-        let members = vec![
-            Member {
-                name: "hmctr-sim titan",
-                args: vec![
-                    paths.bin("hmctr-sim").display().to_string(),
+        let bin = |f: &str| paths.bin(f).display().to_string();
+        let member = |name, args: Vec<String>, ready_line| Member {
+            name,
+            args,
+            child: None,
+            restarts: 0,
+            died_at: None,
+            ready_line,
+        };
+        let mut master_sim = vec![
+            bin("hmctr-sim"),
+            "minimaster".into(),
+            "--config".into(),
+            cfg("sim-minimaster.toml"),
+            "--link".into(),
+            run("minimaster.tty"),
+            "--control".into(),
+            run("minimaster.ctl"),
+        ];
+        let external = operator.is_some_and(|o| o == Path::new("external"));
+        if let Some(script) = operator.filter(|_| !external) {
+            master_sim.extend(["--script".into(), script.display().to_string()]);
+        }
+        let mut members = vec![
+            member(
+                "hmctr-sim titan",
+                vec![
+                    bin("hmctr-sim"),
                     "titan".into(),
                     "--config".into(),
                     cfg("sim-titan.toml"),
@@ -80,26 +111,39 @@ impl Lab {
                     "--control".into(),
                     run("titan.ctl"),
                 ],
-                child: None,
-                restarts: 0,
-                died_at: None,
-                ready_line: Some("TITAN_SIM_READY"),
-            },
-            Member {
-                name: "hmctr-servo",
-                args: vec![
-                    paths.bin("hmctr-servo").display().to_string(),
+                Some("TITAN_SIM_READY"),
+            ),
+            member(
+                "hmctr-sim minimaster",
+                master_sim,
+                Some("MINIMASTER_SIM_READY"),
+            ),
+            member(
+                "hmctr-servo",
+                vec![
+                    bin("hmctr-servo"),
                     "--config".into(),
                     cfg("servo.toml"),
                     "--device".into(),
                     run("titan.tty"),
                 ],
-                child: None,
-                restarts: 0,
-                died_at: None,
-                ready_line: None,
-            },
+                None,
+            ),
+            member(
+                "hmctr-minimaster",
+                vec![
+                    bin("hmctr-minimaster"),
+                    "--config".into(),
+                    cfg("minimaster.toml"),
+                    "--device".into(),
+                    run("minimaster.tty"),
+                ],
+                None,
+            ),
         ];
+        if external {
+            members.retain(|m| m.name != "hmctr-sim minimaster");
+        }
         let mut lab = Lab { paths, members };
         for i in 0..lab.members.len() {
             progress(&format!("starting {}", lab.members[i].name));

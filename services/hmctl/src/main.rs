@@ -46,7 +46,13 @@ enum Cmd {
         duration: f64,
     },
     /// Start the simulated lab and keep it running until Ctrl-C.
-    Up,
+    Up {
+        /// Operator script for the simulated mini-master (see config/operator/), or
+        /// `external` to run the master simulator yourself (e.g. interactively); without
+        /// one the simulated operator holds still.
+        #[arg(long)]
+        operator: Option<std::path::PathBuf>,
+    },
     /// Run the main job on the simulated lab (starting one if none is running).
     Demo,
 }
@@ -149,10 +155,11 @@ fn run(cmd: Cmd) -> Result<ExitCode, String> {
             );
             Ok(ExitCode::SUCCESS)
         }
-        Cmd::Up => {
+        Cmd::Up { operator } => {
             let paths = lab::LabPaths::discover(&hmctr_ipc::instance())?;
             hmctr_ipc::shutdown::install().map_err(|e| e.to_string())?;
-            let mut lab = lab::Lab::start(paths, &mut |m| println!("[lab] {m}"))?;
+            let mut lab =
+                lab::Lab::start(paths, operator.as_deref(), &mut |m| println!("[lab] {m}"))?;
             let ipc = open()?;
             servo::wait_state(&ipc, Duration::from_secs(10))?;
             println!(
@@ -185,7 +192,9 @@ fn demo() -> Result<ExitCode, String> {
     if servo::wait_state(&ipc, Duration::from_millis(300)).is_err() {
         let paths = lab::LabPaths::discover(&hmctr_ipc::instance())?;
         println!("[demo] no lab running: starting one");
-        own_lab = Some(lab::Lab::start(paths, &mut |m| println!("[lab] {m}"))?);
+        own_lab = Some(lab::Lab::start(paths, None, &mut |m| {
+            println!("[lab] {m}")
+        })?);
     }
     let started = Instant::now();
     let s = loop {
