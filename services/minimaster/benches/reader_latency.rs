@@ -72,36 +72,34 @@ fn main() {
     let mut last_seq = 0;
     let deadline = Instant::now() + Duration::from_secs(60);
     while lat.len() < SAMPLES && Instant::now() < deadline {
-        // Wait for a poll.
-        let Ok(n) = nix::unistd::read(pty.master.as_raw_fd(), &mut buf) else {
-            continue;
-        };
+        // Wait for polls; answer only the newest (an older one has timed out at the reader).
+        let Ok(n) = nix::unistd::read(pty.master.as_raw_fd(), &mut buf) else { continue };
         decoder.push(&buf[..n]);
+        let mut newest = None;
         while let Some(m) = decoder.next_message() {
-            let Message::Poll { seq } = m else { continue };
-            let n = encode_sample(
-                &Sample {
-                    counts: [100, 29_000, -58_000, 29_000, 0, 0],
-                    ..Default::default()
-                },
-                seq,
-                &mut out,
-            );
-            nix::unistd::write(&pty.master, &out[..n]).unwrap();
-            let written = monotonic_ns();
-            // Spin until the reader has published it.
-            let spin_end = Instant::now() + Duration::from_millis(20);
-            while Instant::now() < spin_end {
-                if let Some(l) = sub.latest(monotonic_ns()) {
-                    if l.sample.seq != last_seq {
-                        last_seq = l.sample.seq;
-                        if l.sample.link_healthy == 1 {
-                            lat.push(monotonic_ns().saturating_sub(written) as f64 / 1e3);
-                        }
-                        break;
+            if let Message::Poll { seq } = m {
+                newest = Some(seq);
+            }
+        }
+        let Some(seq) = newest else { continue };
+        let sample = Sample { counts: [100, 29_000, -58_000, 29_000, 0, 0], ..Default::default() };
+        let n = encode_sample(&sample, seq, &mut out);
+        nix::unistd::write(&pty.master, &out[..n]).unwrap();
+        let written = monotonic_ns();
+        // Spin until the reader has published it.
+        let spin_end = Instant::now() + Duration::from_millis(20);
+        while Instant::now() < spin_end {
+            if let Some(l) = sub.latest(monotonic_ns()) {
+                if l.sample.seq != last_seq {
+                    last_seq = l.sample.seq;
+                    if l.sample.link_healthy == 1 {
+                        lat.push(monotonic_ns().saturating_sub(written) as f64 / 1e3);
                     }
+                    break;
                 }
             }
+            // Let the reader run if it shares this core.
+            std::thread::yield_now();
         }
     }
     let _ = reader.kill();
