@@ -101,6 +101,9 @@ struct Server {
     terminal: Option<(Terminal, KeyParser)>,
     dirty: bool,
     last_draw: Option<Instant>,
+    /// Without a terminal the LCD goes to the log when it changes (at most every
+    /// `REDRAW_EVERY`), so a scripted demo shows what the host wrote.
+    logged_lcd: String,
     quit: bool,
 }
 
@@ -134,6 +137,7 @@ pub fn run(opts: &MiniMasterOptions) -> Result<Counters, Box<dyn std::error::Err
         terminal,
         dirty: true,
         last_draw: None,
+        logged_lcd: String::new(),
         quit: false,
     };
     let result = server.run_loop();
@@ -426,7 +430,21 @@ impl Server {
         Ok(())
     }
 
+    fn log_lcd(&mut self) {
+        if self.terminal.is_some() || self.last_draw.is_some_and(|t| t.elapsed() < REDRAW_EVERY) {
+            return;
+        }
+        let text: Vec<&str> = self.model.lcd().lines().map(str::trim_end).collect();
+        let text = text.join("\n");
+        if text != self.logged_lcd {
+            info!("LCD\n{text}");
+            self.logged_lcd = text;
+            self.last_draw = Some(Instant::now());
+        }
+    }
+
     fn redraw(&mut self) -> std::io::Result<()> {
+        self.log_lcd();
         if !self.dirty || self.terminal.is_none() {
             return Ok(());
         }
