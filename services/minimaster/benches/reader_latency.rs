@@ -73,7 +73,9 @@ fn main() {
     let deadline = Instant::now() + Duration::from_secs(60);
     while lat.len() < SAMPLES && Instant::now() < deadline {
         // Wait for polls; answer only the newest (an older one has timed out at the reader).
-        let Ok(n) = nix::unistd::read(pty.master.as_raw_fd(), &mut buf) else { continue };
+        let Ok(n) = nix::unistd::read(pty.master.as_raw_fd(), &mut buf) else {
+            continue;
+        };
         decoder.push(&buf[..n]);
         let mut newest = None;
         while let Some(m) = decoder.next_message() {
@@ -82,7 +84,10 @@ fn main() {
             }
         }
         let Some(seq) = newest else { continue };
-        let sample = Sample { counts: [100, 29_000, -58_000, 29_000, 0, 0], ..Default::default() };
+        let sample = Sample {
+            counts: [100, 29_000, -58_000, 29_000, 0, 0],
+            ..Default::default()
+        };
         let n = encode_sample(&sample, seq, &mut out);
         nix::unistd::write(&pty.master, &out[..n]).unwrap();
         let written = monotonic_ns();
