@@ -198,6 +198,7 @@ pub struct ArmLab {
     pub dir: std::path::PathBuf,
     pub sim: Proc,
     pub servo: Option<Proc>,
+    pub executive: Option<Proc>,
 }
 
 impl ArmLab {
@@ -222,6 +223,7 @@ impl ArmLab {
             dir,
             sim,
             servo: None,
+            executive: None,
         };
         lab.start_servo();
         lab
@@ -242,6 +244,29 @@ impl ArmLab {
             .env(hmctr_ipc::INSTANCE_ENV, &self.instance)
             .stderr(log);
         self.servo = Some(Proc::spawn("hmctr-servo", cmd));
+    }
+
+    /// Starts (or restarts) the executive with its journal in this lab's directory.
+    pub fn start_executive(&mut self, time_scale: f64) {
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(self.dir.join("executive.log"))
+            .unwrap();
+        let mut cmd = Command::new(bin_path("hmctr-executive"));
+        cmd.arg("--config")
+            .arg(config_dir().join("executive.toml"))
+            .arg("--state-dir")
+            .arg(self.dir.join("state"))
+            .arg("--time-scale")
+            .arg(time_scale.to_string())
+            .env(hmctr_ipc::INSTANCE_ENV, &self.instance)
+            .stderr(log);
+        self.executive = Some(Proc::spawn("hmctr-executive", cmd));
+    }
+
+    pub fn executive_log(&self) -> String {
+        std::fs::read_to_string(self.dir.join("executive.log")).unwrap_or_default()
     }
 
     pub fn servo(&mut self) -> &mut Proc {
@@ -267,6 +292,7 @@ impl ArmLab {
 
 impl Drop for ArmLab {
     fn drop(&mut self) {
+        self.executive = None;
         self.servo = None;
         let _ = std::fs::remove_dir_all(&self.dir);
     }

@@ -467,13 +467,15 @@ pub const PLAN_TEXT_MAX: usize = 16 * 1024;
 
 /// A request on `hmctr/executive/control`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
-#[type_name("hmctr.ExecutiveRequest.v1")]
+#[type_name("hmctr.ExecutiveRequest.v2")]
 #[repr(C)]
 pub struct ExecutiveRequest {
     pub seq: u64,
     pub stamp_ns: u64,
     /// Plan text (LoadPlan, CheckPlan), UTF-8.
     pub text: Text<PLAN_TEXT_MAX>,
+    /// The plan's file name, for messages (LoadPlan, CheckPlan).
+    pub name: Text<64>,
     /// [`ControlKind`] as u8.
     pub kind: u8,
     /// [`Stimulus`] as u8 (kind Stimulus).
@@ -482,7 +484,15 @@ pub struct ExecutiveRequest {
     pub source: u8,
     /// [`assist_fn`] bits (kind SelectAssist).
     pub assist_functions: u8,
-    pub _pad: [u8; 4],
+    /// [`request_flag`] bits.
+    pub flags: u8,
+    pub _pad: [u8; 3],
+}
+
+/// Bits of [`ExecutiveRequest::flags`].
+pub mod request_flag {
+    /// Accept the seed's known typos (`teleoop_assist`) when parsing a plan.
+    pub const LEGACY_TYPOS: u8 = 1 << 0;
 }
 
 /// The executive's answer to one [`ExecutiveRequest`].

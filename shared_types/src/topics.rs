@@ -212,7 +212,7 @@ mod tests {
                 "{name} changed layout without a version bump"
             );
         }
-        check::<ExecutiveRequest>("hmctr.ExecutiveRequest.v1", 16_408);
+        check::<ExecutiveRequest>("hmctr.ExecutiveRequest.v2", 16_472);
         check::<ExecutiveReply>("hmctr.ExecutiveReply.v1", 8_344);
     }
 

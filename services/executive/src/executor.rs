@@ -1,0 +1,601 @@
+//! The plan executor: the FSM of [`crate::fsm`] applied to a loaded plan, the servo and the
+//! operator. No I/O: requests come in as calls, what must be published goes out through
+//! [`Outputs`], and every change of progress is written to the journal before it is acted on.
+
+use std::path::PathBuf;
+
+use hmctr_kinematics::{Joints, Titan2};
+use hmctr_plan::{Action, CheckOptions, ParseOptions, Plan};
+use shared_types::{
+    assist_fn, servo_fault, AssistConfig, ControllerMode, FsmState, Segment, ServoState, Stimulus,
+    SubchainState,
+};
+
+use crate::fsm::{
+    after_fetch, transition, ActionKind, Effect, Fetched, Health, Outcome, Source, State,
+};
+use crate::journal::{InProgress, Journal};
+
+/// Where the executor's decisions go (iceoryx2 in the service, a recorder in tests).
+pub trait Outputs {
+    fn segment(&mut self, segment: Segment);
+    fn assist(&mut self, config: AssistConfig);
+    fn estop(&mut self, reason: &str);
+}
+
+/// An answer for the operator.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Answer {
+    pub accepted: bool,
+    pub message: String,
+    pub body: String,
+}
+
+impl Answer {
+    fn ok(m: impl Into<String>) -> Self {
+        Self {
+            accepted: true,
+            message: m.into(),
+            body: String::new(),
+        }
+    }
+    fn no(m: impl Into<String>) -> Self {
+        Self {
+            accepted: false,
+            message: m.into(),
+            body: String::new(),
+        }
+    }
+}
+
+pub struct Executor {
+    model: Titan2,
+    /// Every move's duration is multiplied by this before the check (demos, tests).
+    time_scale: f64,
+    state_dir: PathBuf,
+    pub state: State,
+    plan: Option<(Plan, Vec<Option<Joints>>)>,
+    journal: Journal,
+    /// The controller mode the current state and action ask the servo for.
+    controller_mode: ControllerMode,
+    /// Operator assist choice for MANUAL_TELEOP / unplanned teleop.
+    operator_assist: u8,
+    /// Last servo and master health, refreshed by [`Executor::observe`].
+    health: Health,
+    servo_q: Option<Joints>,
+    /// Operator messages since start, newest last (B.3.2), for status.
+    pub messages: Vec<String>,
+}
+
+impl Executor {
+    /// Starts from the journal in `state_dir`, if any: a plan that was running comes back in
+    /// AUTOEXEC / PAUSE at the action that did not finish. Motion never restarts by itself.
+    pub fn new(model: Titan2, state_dir: PathBuf, time_scale: f64) -> (Self, Vec<String>) {
+        let mut notes = Vec::new();
+        let mut ex = Executor {
+            model,
+            time_scale,
+            state_dir,
+            state: State::IDLE,
+            plan: None,
+            journal: Journal::default(),
+            controller_mode: ControllerMode::Pause,
+            operator_assist: 0,
+            health: Health::default(),
+            servo_q: None,
+            messages: Vec::new(),
+        };
+        // Segment ids start from the clock so they never repeat across journal losses.
+        let fresh_ids = shared_types::monotonic_ns() | 1;
+        match Journal::load(&ex.state_dir) {
+            Ok(Some(j)) => {
+                let opts = ParseOptions {
+                    file_name: j.plan_name.clone(),
+                    legacy_typos: j.legacy,
+                };
+                match hmctr_plan::parse(&j.plan_text, &opts) {
+                    Ok(mut plan) => {
+                        scale_durations(&mut plan, ex.time_scale);
+                        let goals = ex.goals(&plan);
+                        let resumed = j.in_progress.is_some() || j.cursor > 0;
+                        ex.plan = Some((plan, goals));
+                        ex.journal = j;
+                        if resumed && ex.journal.cursor <= ex.plan_len() {
+                            ex.state = State::auto(SubchainState::Pause);
+                            notes.push(format!(
+                                "resumed {} from the journal in AUTOEXEC/PAUSE at action {} of {}: Execute or Continue to go on",
+                                ex.journal.plan_name,
+                                ex.journal.in_progress.map(|p| p.index).unwrap_or(ex.journal.cursor) + 1,
+                                ex.plan_len()
+                            ));
+                        } else {
+                            notes.push(format!(
+                                "plan {} loaded from the journal",
+                                ex.journal.plan_name
+                            ));
+                        }
+                    }
+                    Err(e) => notes.push(format!(
+                        "the journal's plan no longer parses ({e}); no plan loaded"
+                    )),
+                }
+            }
+            Ok(None) => {}
+            Err(c) => notes.push(format!(
+                "journal corrupt ({}); set aside as {} — starting with no plan",
+                c.reason,
+                c.set_aside.display()
+            )),
+        }
+        if ex.journal.next_segment_id == 0 {
+            ex.journal.next_segment_id = fresh_ids;
+        }
+        ex.health.plan_loaded = ex.plan.is_some();
+        ex.sync_health();
+        ex.messages.extend(notes.iter().cloned());
+        (ex, notes)
+    }
+
+    fn plan_len(&self) -> usize {
+        self.plan.as_ref().map(|(p, _)| p.steps.len()).unwrap_or(0)
+    }
+
+    /// Joint goals of every move, solved in order (the plan passed its check with them).
+    fn goals(&self, plan: &Plan) -> Vec<Option<Joints>> {
+        let start = self.servo_q.unwrap_or_else(home);
+        let report = hmctr_plan::check(plan, &self.model, &start, &CheckOptions::default());
+        report.steps.iter().map(|s| s.q_goal).collect()
+    }
+
+    fn sync_health(&mut self) {
+        self.health.plan_loaded = self.plan.is_some();
+        self.health.action_in_progress = self.journal.in_progress.map(|p| self.kind_at(p.index));
+    }
+
+    fn kind_at(&self, index: usize) -> ActionKind {
+        match self
+            .plan
+            .as_ref()
+            .and_then(|(p, _)| p.steps.get(index))
+            .map(|s| &s.action)
+        {
+            Some(Action::Move(_)) => ActionKind::Move,
+            _ => ActionKind::Teleop,
+        }
+    }
+
+    fn save(&mut self) {
+        if self.plan.is_some() {
+            if let Err(e) = self.journal.save(&self.state_dir) {
+                self.say(format!(
+                    "cannot write the journal in {}: {e}",
+                    self.state_dir.display()
+                ));
+            }
+        }
+    }
+
+    fn say(&mut self, m: String) {
+        tracing::info!("{m}");
+        self.messages.push(m);
+        if self.messages.len() > 50 {
+            self.messages.remove(0);
+        }
+    }
+
+    /// What the servo and master look like now; returns a NEXT when the servo finished the
+    /// move in progress.
+    pub fn observe(
+        &mut self,
+        servo: Option<&ServoState>,
+        master_healthy: bool,
+        out: &mut dyn Outputs,
+    ) {
+        self.health.servo = servo.is_some_and(|s| s.link_healthy == 1);
+        self.health.servo_estop = servo.is_some_and(|s| s.estop_latched == 1);
+        self.health.master = master_healthy;
+        if let Some(s) = servo {
+            self.servo_q = Some(Joints::from(s.q));
+        }
+        // The servo's own e-stop (master key, hmctl) takes the FSM to ESTOP too.
+        if self.health.servo_estop && self.state.fsm != FsmState::Estop {
+            self.say("e-stop latched at the servo: ESTOP".into());
+            self.enter(
+                State {
+                    fsm: FsmState::Estop,
+                    sub: SubchainState::None,
+                },
+                Effect::None,
+                out,
+            );
+            return;
+        }
+        // The servo stopped following (its arm link dropped, or it needs re-arming): pause
+        // the plan and say so; the operator decides when to continue. Never re-armed behind
+        // the operator's back.
+        let running = matches!(self.state.sub, SubchainState::Exec | SubchainState::EndPlan);
+        let disarmed =
+            servo.is_none_or(|s| s.link_healthy == 0 || s.faults & servo_fault::NOT_ARMED != 0);
+        if running && self.state.fsm == FsmState::Autoexec && disarmed {
+            let n = self
+                .journal
+                .in_progress
+                .map(|p| self.step_number(p.index))
+                .unwrap_or(0);
+            self.state = State::auto(SubchainState::Pause);
+            self.controller_mode = ControllerMode::Pause;
+            self.say(format!("the servo stopped following (arm link lost or servo restarted) during step {n}: paused; Continue to resume"));
+            return;
+        }
+        if let (Some(s), Some(p)) = (servo, self.journal.in_progress) {
+            let running = matches!(self.state.sub, SubchainState::Exec | SubchainState::EndPlan);
+            if running && p.segment_id != 0 && s.segment_id == p.segment_id && s.segment_done == 1 {
+                let _ = self.stimulus(Stimulus::Next, Source::Servo, out);
+            }
+        }
+    }
+
+    /// A stimulus from the operator or the servo.
+    pub fn stimulus(&mut self, stim: Stimulus, src: Source, out: &mut dyn Outputs) -> Answer {
+        self.sync_health();
+        match transition(self.state, stim, &self.health, src) {
+            Outcome::Refused(why) => Answer::no(why),
+            Outcome::Go(next, effect) => {
+                if stim == Stimulus::Next {
+                    // NEXT means the action in progress is done (the servo or the operator said
+                    // so); record that before anything else happens.
+                    if let Some(p) = self.journal.in_progress.take() {
+                        let n = self.step_number(p.index);
+                        self.journal.completed.push(n);
+                        self.save();
+                    }
+                }
+                let msg = self.enter(next, effect, out);
+                Answer::ok(msg)
+            }
+        }
+    }
+
+    fn enter(&mut self, next: State, effect: Effect, out: &mut dyn Outputs) -> String {
+        self.state = next;
+        match effect {
+            Effect::Estop => {
+                out.estop("executive ESTOP stimulus");
+                self.controller_mode = ControllerMode::Pause;
+                "ESTOP".into()
+            }
+            Effect::Hold | Effect::None => {
+                self.controller_mode = ControllerMode::Pause;
+                format!("now {}", state_name(self.state))
+            }
+            Effect::Teleop => {
+                self.controller_mode = self.operator_mode();
+                self.publish_operator_assist(out);
+                format!("now {}", state_name(self.state))
+            }
+            Effect::Finish => {
+                self.controller_mode = ControllerMode::Pause;
+                let m = if self.journal.in_progress.is_none()
+                    && self.journal.cursor >= self.plan_len()
+                {
+                    "plan complete. Returning to 'Idle' state".to_string()
+                } else {
+                    "plan abandoned. Returning to 'Idle' state".to_string()
+                };
+                // A finished or abandoned plan stays loaded but starts from its first action
+                // next time.
+                self.journal.cursor = 0;
+                self.journal.in_progress = None;
+                self.save();
+                self.say(m.clone());
+                m
+            }
+            Effect::Resume => {
+                let p = self.journal.in_progress.expect("resume needs an action");
+                self.issue(p.index, p.segment_id, out);
+                format!("continuing step {}", self.step_number(p.index))
+            }
+            Effect::Fetch => self.fetch_and_parse(out),
+        }
+    }
+
+    /// FetchandParse(): issue the next action of the plan.
+    fn fetch_and_parse(&mut self, out: &mut dyn Outputs) -> String {
+        let len = self.plan_len();
+        if self.plan.is_none() || self.journal.cursor >= len {
+            self.save();
+            let m = if self.plan.is_none() {
+                "Task plan file cannot be opened. Returning to 'Idle' state"
+            } else {
+                "no action left in the plan. Returning to 'Idle' state"
+            };
+            let (s, e) = after_fetch(Fetched::Error);
+            self.enter(s, e, out);
+            self.say(m.into());
+            return m.into();
+        }
+        let index = self.journal.cursor;
+        let segment_id = match self.kind_at(index) {
+            ActionKind::Move => {
+                self.journal.next_segment_id += 1;
+                self.journal.next_segment_id
+            }
+            ActionKind::Teleop => 0,
+        };
+        self.journal.cursor += 1;
+        self.journal.in_progress = Some(InProgress { index, segment_id });
+        let n = self.step_number(index);
+        self.journal.issued.push(n);
+        // Written before the servo hears of it: a crash now resumes this same action.
+        self.save();
+        self.issue(index, segment_id, out);
+        let fetched = if self.journal.cursor >= len {
+            Fetched::Done
+        } else {
+            Fetched::Cont
+        };
+        let (s, e) = after_fetch(fetched);
+        self.state = s;
+        let _ = e;
+        format!("step {n} issued")
+    }
+
+    fn step_number(&self, index: usize) -> u32 {
+        self.plan
+            .as_ref()
+            .and_then(|(p, _)| p.steps.get(index))
+            .map(|s| s.number)
+            .unwrap_or(0)
+    }
+
+    /// Tells the servo (and the assist service) what action `index` needs.
+    fn issue(&mut self, index: usize, segment_id: u64, out: &mut dyn Outputs) {
+        let Some((plan, goals)) = &self.plan else {
+            return;
+        };
+        let step = &plan.steps[index];
+        match &step.action {
+            Action::Move(m) => {
+                let Some(q) = goals.get(index).copied().flatten() else {
+                    self.say(format!(
+                        "step {}: no joint goal (failed check)",
+                        step.number
+                    ));
+                    return;
+                };
+                let mut q_goal = [0.0; 6];
+                q_goal.copy_from_slice(q.as_slice());
+                out.segment(Segment {
+                    segment_id,
+                    q_goal,
+                    duration_s: m.duration_s,
+                    gripper: m.gripper,
+                    plan_step: step.number,
+                    ..Default::default()
+                });
+                self.controller_mode = ControllerMode::Traj;
+            }
+            Action::TeleopManual => {
+                out.assist(AssistConfig::default());
+                self.controller_mode = ControllerMode::Teleop;
+            }
+            Action::TeleopAssist(def) => {
+                let cfg = def.as_ref().map(assist_config).unwrap_or_default();
+                out.assist(cfg);
+                self.controller_mode = if cfg.functions == 0 {
+                    ControllerMode::Teleop
+                } else {
+                    ControllerMode::Teleopas
+                };
+            }
+        }
+    }
+
+    fn operator_mode(&self) -> ControllerMode {
+        if self.operator_assist == 0 {
+            ControllerMode::Teleop
+        } else {
+            ControllerMode::Teleopas
+        }
+    }
+
+    fn publish_operator_assist(&self, out: &mut dyn Outputs) {
+        out.assist(AssistConfig {
+            functions: self.operator_assist,
+            ..default_assist()
+        });
+    }
+
+    /// The operator chose assist functions for teleoperation (mini-master teleop screen).
+    pub fn select_assist(&mut self, functions: u8, out: &mut dyn Outputs) -> Answer {
+        self.operator_assist = functions
+            & (assist_fn::FORCE | assist_fn::PLANAR | assist_fn::LINEAR | assist_fn::VELOCITY);
+        let teleop = self.state.fsm == FsmState::ManualTeleop
+            || self.state.sub == SubchainState::UnplanTeleop;
+        if teleop {
+            self.controller_mode = self.operator_mode();
+            self.publish_operator_assist(out);
+        }
+        Answer::ok(format!(
+            "assist {:#06b}{}",
+            self.operator_assist,
+            if teleop { "" } else { " (applies in teleop)" }
+        ))
+    }
+
+    /// Checks `text`; loads it if it passes and no plan is running. The loaded plan stays if
+    /// this one is refused.
+    pub fn load_plan(&mut self, name: &str, text: &str, legacy: bool, load: bool) -> Answer {
+        let opts = ParseOptions {
+            file_name: name.to_string(),
+            legacy_typos: legacy,
+        };
+        let mut plan = match hmctr_plan::parse(text, &opts) {
+            Ok(p) => p,
+            Err(e) => {
+                let a = Answer {
+                    accepted: false,
+                    message: format!("{e}"),
+                    body: String::new(),
+                };
+                return a;
+            }
+        };
+        scale_durations(&mut plan, self.time_scale);
+        let start = self.servo_q.unwrap_or_else(home);
+        let report = hmctr_plan::check(&plan, &self.model, &start, &CheckOptions::default());
+        let body = format!("{report}");
+        if !report.is_ok() {
+            return Answer {
+                accepted: false,
+                message: format!("{name}: the plan fails its check; the loaded plan is unchanged"),
+                body,
+            };
+        }
+        if !load {
+            return Answer {
+                accepted: true,
+                message: format!("{name}: check passed"),
+                body,
+            };
+        }
+        if self.state.fsm == FsmState::Autoexec {
+            return Answer {
+                accepted: false,
+                message: "a plan is running: Quit first".into(),
+                body,
+            };
+        }
+        let goals = report.steps.iter().map(|s| s.q_goal).collect();
+        let next_id = self.journal.next_segment_id;
+        self.plan = Some((plan, goals));
+        self.journal = Journal::new(name, text, legacy, next_id);
+        self.save();
+        self.sync_health();
+        self.say(format!("plan {name} loaded ({} steps)", self.plan_len()));
+        Answer {
+            accepted: true,
+            message: format!("{name} loaded"),
+            body,
+        }
+    }
+
+    /// The loaded plan with progress.
+    pub fn show_plan(&self) -> Answer {
+        let Some((plan, _)) = &self.plan else {
+            return Answer::no("no plan loaded");
+        };
+        let mut body = String::new();
+        for (i, s) in plan.steps.iter().enumerate() {
+            let mark = if self.journal.in_progress.is_some_and(|p| p.index == i) {
+                "running"
+            } else if i < self.journal.cursor {
+                "done"
+            } else {
+                ""
+            };
+            body.push_str(&format!(
+                "{:>4}  {:<14} {}\n",
+                s.number,
+                action_name(&s.action),
+                mark
+            ));
+        }
+        Answer {
+            accepted: true,
+            message: format!("{} ({} steps)", self.journal.plan_name, plan.steps.len()),
+            body,
+        }
+    }
+
+    pub fn status(&self) -> Answer {
+        let body = format!(
+            "state {}\ncontroller mode {}\nplan {}\ncursor {} in progress {:?}\nissued {:?}\ncompleted {:?}\nmessages:\n{}",
+            state_name(self.state),
+            self.controller_mode.name(),
+            if self.plan.is_some() { self.journal.plan_name.as_str() } else { "none" },
+            self.journal.cursor,
+            self.journal.in_progress,
+            self.journal.issued,
+            self.journal.completed,
+            self.messages.join("\n")
+        );
+        Answer {
+            accepted: true,
+            message: state_name(self.state),
+            body,
+        }
+    }
+
+    /// What `hmctr/executive/mode` says now.
+    pub fn mode(&self) -> shared_types::ExecutiveMode {
+        let p = self.journal.in_progress;
+        shared_types::ExecutiveMode {
+            segment_id: p.map(|p| p.segment_id).unwrap_or(0),
+            plan_step: p.map(|p| self.step_number(p.index)).unwrap_or(0),
+            controller_mode: self.controller_mode as u8,
+            fsm_state: self.state.fsm as u8,
+            subchain_state: self.state.sub as u8,
+            ..Default::default()
+        }
+    }
+
+    pub fn journal(&self) -> &Journal {
+        &self.journal
+    }
+}
+
+fn scale_durations(plan: &mut Plan, scale: f64) {
+    for step in &mut plan.steps {
+        if let Action::Move(m) = &mut step.action {
+            m.duration_s *= scale;
+        }
+    }
+}
+
+/// The seed's defaults (2.4.1): scales 0.1, rotation accuracy 0.06 rad.
+fn default_assist() -> AssistConfig {
+    AssistConfig {
+        linear_scale: 0.1,
+        angular_scale: 0.1,
+        rotation_accuracy: 0.06,
+        position_accuracy: 0.005,
+        ..Default::default()
+    }
+}
+
+/// A plan step's assist definition as the assist service reads it, seed defaults filled in.
+fn assist_config(d: &hmctr_plan::AssistDef) -> AssistConfig {
+    let base = default_assist();
+    AssistConfig {
+        functions: d.functions_bits(),
+        goal: d.goal_m.unwrap_or_default(),
+        p1: d.p1_m.unwrap_or_default(),
+        p2: d.p2_m.unwrap_or_default(),
+        reference_wrench: d.wrench.unwrap_or_default(),
+        safe_distance: d.safe_distance_m.unwrap_or(0.0),
+        linear_scale: d.linear_scale.unwrap_or(base.linear_scale),
+        angular_scale: d.angular_scale.unwrap_or(base.angular_scale),
+        ..base
+    }
+}
+
+/// The simulator's home pose, used as the start of a plan check before the servo is heard.
+fn home() -> Joints {
+    Joints::from([0.0, 45.0, -90.0, 45.0, 0.0, 0.0].map(f64::to_radians))
+}
+
+fn action_name(a: &Action) -> &'static str {
+    match a {
+        Action::Move(_) => "move",
+        Action::TeleopManual => "teleop_manual",
+        Action::TeleopAssist(_) => "teleop_assist",
+    }
+}
+
+pub fn state_name(s: State) -> String {
+    match s.fsm {
+        FsmState::Autoexec => format!("AUTOEXEC/{}", s.sub.name().to_uppercase()),
+        f => f.name().to_uppercase(),
+    }
+}

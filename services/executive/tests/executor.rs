@@ -1,0 +1,203 @@
+//! The executor against a perfect servo (no processes): plans run in order, a restart from the
+//! journal resumes the unfinished action without repeating or skipping any.
+
+use std::path::PathBuf;
+
+use hmctr_executive::executor::{Executor, Outputs};
+use hmctr_executive::fsm::Source;
+use hmctr_kinematics::Titan2;
+use shared_types::{
+    AssistConfig, ControllerMode, FsmState, Segment, ServoState, Stimulus, SubchainState,
+};
+
+#[derive(Default)]
+struct Record {
+    segments: Vec<Segment>,
+    assists: Vec<AssistConfig>,
+    estops: usize,
+}
+
+impl Outputs for Record {
+    fn segment(&mut self, s: Segment) {
+        self.segments.push(s);
+    }
+    fn assist(&mut self, c: AssistConfig) {
+        self.assists.push(c);
+    }
+    fn estop(&mut self, _: &str) {
+        self.estops += 1;
+    }
+}
+
+fn fixture(name: &str) -> String {
+    std::fs::read_to_string(format!(
+        "{}/../../crates/plan/tests/fixtures/{name}",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap()
+}
+
+fn state_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("hmctr-exec-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// A servo that finishes every segment it is given at once.
+fn servo(done: Option<&Segment>) -> ServoState {
+    let mut s = ServoState {
+        link_healthy: 1,
+        ..Default::default()
+    };
+    s.q = [0.0, 45.0, -90.0, 45.0, 0.0, 0.0].map(f64::to_radians);
+    if let Some(seg) = done {
+        s.segment_id = seg.segment_id;
+        s.segment_done = 1;
+        s.q = seg.q_goal;
+    }
+    s
+}
+
+fn start(ex: &mut Executor, out: &mut Record) {
+    ex.observe(Some(&servo(None)), true, out);
+    assert!(
+        ex.stimulus(Stimulus::Autoexec, Source::Operator, out)
+            .accepted
+    );
+    let a = ex.stimulus(Stimulus::Execute, Source::Operator, out);
+    assert!(a.accepted, "{}", a.message);
+}
+
+#[test]
+fn figure_3_runs_every_move_once_in_order() {
+    let dir = state_dir("fig3");
+    let (mut ex, _) = Executor::new(Titan2::nominal(), dir.clone(), 1.0);
+    let mut out = Record::default();
+    let a = ex.load_plan("fig3.plan", &fixture("fig3.plan"), false, true);
+    assert!(a.accepted, "{}\n{}", a.message, a.body);
+    start(&mut ex, &mut out);
+    for _ in 0..100 {
+        if ex.state.fsm == FsmState::Idle {
+            break;
+        }
+        assert_eq!(ex.mode().controller_mode, ControllerMode::Traj as u8);
+        let last = *out.segments.last().unwrap();
+        ex.observe(Some(&servo(Some(&last))), true, &mut out);
+    }
+    assert_eq!(ex.state.fsm, FsmState::Idle, "{}", ex.status().body);
+    let steps: Vec<u32> = out.segments.iter().map(|s| s.plan_step).collect();
+    assert_eq!(steps, (1..=10).collect::<Vec<_>>());
+    assert_eq!(ex.journal().issued, (1..=10).collect::<Vec<_>>());
+    assert_eq!(ex.journal().completed, (1..=10).collect::<Vec<_>>());
+    let ids: std::collections::HashSet<u64> = out.segments.iter().map(|s| s.segment_id).collect();
+    assert_eq!(ids.len(), 10, "every move has its own segment id");
+}
+
+#[test]
+fn a_restart_resumes_the_unfinished_action_in_pause_and_repeats_nothing() {
+    let dir = state_dir("restart");
+    let mut out = Record::default();
+    {
+        let (mut ex, _) = Executor::new(Titan2::nominal(), dir.clone(), 1.0);
+        ex.load_plan("fig3.plan", &fixture("fig3.plan"), false, true);
+        start(&mut ex, &mut out);
+        // Steps 1–3 finish; step 4 is issued and then the executive dies.
+        for _ in 0..3 {
+            let last = *out.segments.last().unwrap();
+            ex.observe(Some(&servo(Some(&last))), true, &mut out);
+        }
+        assert_eq!(out.segments.len(), 4);
+    }
+    let (mut ex, notes) = Executor::new(Titan2::nominal(), dir.clone(), 1.0);
+    assert!(notes.iter().any(|n| n.contains("PAUSE")), "{notes:?}");
+    assert_eq!(ex.state.fsm, FsmState::Autoexec);
+    assert_eq!(ex.state.sub, SubchainState::Pause);
+    assert_eq!(
+        ex.mode().controller_mode,
+        ControllerMode::Pause as u8,
+        "never moves by itself"
+    );
+    ex.observe(Some(&servo(None)), true, &mut out);
+    let a = ex.stimulus(Stimulus::Continue, Source::Operator, &mut out);
+    assert!(a.accepted, "{}", a.message);
+    let resumed = *out.segments.last().unwrap();
+    assert_eq!(resumed.plan_step, 4);
+    assert_eq!(
+        resumed.segment_id, out.segments[3].segment_id,
+        "the same action, not a second one"
+    );
+    for _ in 0..20 {
+        if ex.state.fsm == FsmState::Idle {
+            break;
+        }
+        let last = *out.segments.last().unwrap();
+        ex.observe(Some(&servo(Some(&last))), true, &mut out);
+    }
+    assert_eq!(ex.journal().issued, (1..=10).collect::<Vec<_>>());
+    assert_eq!(ex.journal().completed, (1..=10).collect::<Vec<_>>());
+}
+
+#[test]
+fn a_bad_plan_is_refused_with_its_line_and_the_loaded_plan_stays() {
+    let dir = state_dir("bad");
+    let (mut ex, _) = Executor::new(Titan2::nominal(), dir, 1.0);
+    assert!(
+        ex.load_plan("fig3.plan", &fixture("fig3.plan"), false, true)
+            .accepted
+    );
+    let bad =
+        "1 move x 1420.8 y 395.5 z 1577.1 roll 9.0 pitch 3.7 yaw -1.0 Griper 70 TimeDuration 60\n";
+    let a = ex.load_plan("bad.plan", bad, false, true);
+    assert!(!a.accepted);
+    assert!(a.message.contains("bad.plan:1:"), "{}", a.message);
+    assert!(a.message.contains("Gripper"), "did-you-mean: {}", a.message);
+    assert!(
+        ex.show_plan().message.contains("fig3.plan"),
+        "the loaded plan stays"
+    );
+}
+
+#[test]
+fn figure_b14s_teleop_steps_wait_for_the_operator() {
+    let dir = state_dir("b14");
+    let (mut ex, _) = Executor::new(Titan2::nominal(), dir, 1.0);
+    let mut out = Record::default();
+    let refused = ex.load_plan("b14.plan", &fixture("fig_b14.plan"), false, true);
+    assert!(
+        !refused.accepted && refused.message.contains("teleop_assist"),
+        "{}",
+        refused.message
+    );
+    let a = ex.load_plan("b14.plan", &fixture("fig_b14.plan"), true, true);
+    assert!(a.accepted, "{}\n{}", a.message, a.body);
+    start(&mut ex, &mut out);
+    let mut teleops = 0;
+    for _ in 0..200 {
+        if ex.state.fsm == FsmState::Idle {
+            break;
+        }
+        match ControllerMode::from_u8(ex.mode().controller_mode) {
+            Some(ControllerMode::Traj) => {
+                let last = *out.segments.last().unwrap();
+                // The servo must not be able to end a teleop step, nor the operator a move.
+                assert!(
+                    !ex.stimulus(Stimulus::Next, Source::Operator, &mut out)
+                        .accepted
+                );
+                ex.observe(Some(&servo(Some(&last))), true, &mut out);
+            }
+            Some(ControllerMode::Teleop | ControllerMode::Teleopas) => {
+                teleops += 1;
+                assert!(
+                    ex.stimulus(Stimulus::Next, Source::Operator, &mut out)
+                        .accepted
+                );
+            }
+            m => panic!("unexpected mode {m:?} in {}", ex.status().body),
+        }
+    }
+    assert_eq!(ex.state.fsm, FsmState::Idle);
+    assert_eq!(teleops, 2, "teleop_manual and teleop_assist");
+    let moves = ex.journal().issued.len();
+    assert_eq!(moves, 23, "B-14 has 23 steps (no step 8)");
+}
