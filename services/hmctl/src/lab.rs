@@ -15,6 +15,8 @@ pub struct LabPaths {
     pub config_dir: PathBuf,
     pub run_dir: PathBuf,
     pub instance: String,
+    /// Multiplies every plan move's duration (the executive's `--time-scale`).
+    pub time_scale: f64,
 }
 
 impl LabPaths {
@@ -35,6 +37,7 @@ impl LabPaths {
             config_dir,
             run_dir,
             instance: instance.to_string(),
+            time_scale: 1.0,
         })
     }
 
@@ -94,6 +97,7 @@ impl Lab {
             "--control".into(),
             run("minimaster.ctl"),
         ];
+        let state_dir = run("state");
         let external = operator.is_some_and(|o| o == Path::new("external"));
         if let Some(script) = operator.filter(|_| !external) {
             master_sim.extend(["--script".into(), script.display().to_string()]);
@@ -126,6 +130,19 @@ impl Lab {
                     cfg("servo.toml"),
                     "--device".into(),
                     run("titan.tty"),
+                ],
+                None,
+            ),
+            member(
+                "hmctr-executive",
+                vec![
+                    bin("hmctr-executive"),
+                    "--config".into(),
+                    cfg("executive.toml"),
+                    "--state-dir".into(),
+                    state_dir,
+                    "--time-scale".into(),
+                    paths.time_scale.to_string(),
                 ],
                 None,
             ),

@@ -1,5 +1,6 @@
 //! hmctl: the operator's command-line tool.
 
+mod executive;
 mod lab;
 mod servo;
 
@@ -8,7 +9,16 @@ use std::time::{Duration, Instant};
 
 use clap::{Parser, Subcommand};
 use hmctr_ipc::Ipc;
-use shared_types::EstopAction;
+use shared_types::{ControlKind, EstopAction, Stimulus};
+
+fn stim(s: Stimulus) -> Result<ExitCode, String> {
+    let ok = executive::stimulus(&open()?, s)?;
+    Ok(if ok {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
 
 #[derive(Parser)]
 #[command(
@@ -45,8 +55,25 @@ enum Cmd {
         #[arg(long, default_value_t = 4.0)]
         duration: f64,
     },
+    /// FSM stimuli (seed B.2.3): the executive answers accepted or refused, and why.
+    Autoexec,
+    Teleop,
+    Idle,
+    Execute,
+    Pause,
+    Continue,
+    Quit,
+    Next,
+    /// Task plans: check, load, show.
+    Plan {
+        #[command(subcommand)]
+        command: PlanCmd,
+    },
     /// Start the simulated lab and keep it running until Ctrl-C.
     Up {
+        /// Multiply every plan move's duration by this (demos).
+        #[arg(long, default_value_t = 1.0)]
+        time_scale: f64,
         /// Operator script for the simulated mini-master (see config/operator/), or
         /// `external` to run the master simulator yourself (e.g. interactively); without
         /// one the simulated operator holds still.
@@ -55,6 +82,25 @@ enum Cmd {
     },
     /// Run the main job on the simulated lab (starting one if none is running).
     Demo,
+}
+
+#[derive(Subcommand)]
+enum PlanCmd {
+    /// Check a plan file against the arm (reach, branch, speeds); loads nothing.
+    Check {
+        file: std::path::PathBuf,
+        /// Accept the seed's known typos (`teleoop_assist`).
+        #[arg(long)]
+        legacy: bool,
+    },
+    /// Check and load a plan file; the loaded plan stays if this one fails.
+    Load {
+        file: std::path::PathBuf,
+        #[arg(long)]
+        legacy: bool,
+    },
+    /// The loaded plan with progress.
+    Show,
 }
 
 fn main() -> ExitCode {
@@ -88,6 +134,9 @@ fn run(cmd: Cmd) -> Result<ExitCode, String> {
                 println!("{}", servo::to_json(&s));
             } else {
                 println!("{}", servo::describe(&s));
+                if executive::show(&ipc, ControlKind::Status).is_err() {
+                    println!("executive: not running");
+                }
             }
             let degraded = s.link_healthy == 0 || s.estop_latched == 1;
             Ok(if degraded {
@@ -155,8 +204,33 @@ fn run(cmd: Cmd) -> Result<ExitCode, String> {
             );
             Ok(ExitCode::SUCCESS)
         }
-        Cmd::Up { operator } => {
-            let paths = lab::LabPaths::discover(&hmctr_ipc::instance())?;
+        Cmd::Autoexec => stim(Stimulus::Autoexec),
+        Cmd::Teleop => stim(Stimulus::ManualTeleop),
+        Cmd::Idle => stim(Stimulus::Idle),
+        Cmd::Execute => stim(Stimulus::Execute),
+        Cmd::Pause => stim(Stimulus::Pause),
+        Cmd::Continue => stim(Stimulus::Continue),
+        Cmd::Quit => stim(Stimulus::Quit),
+        Cmd::Next => stim(Stimulus::Next),
+        Cmd::Plan { command } => {
+            let ipc = open()?;
+            let ok = match command {
+                PlanCmd::Check { file, legacy } => executive::plan(&ipc, &file, legacy, false)?,
+                PlanCmd::Load { file, legacy } => executive::plan(&ipc, &file, legacy, true)?,
+                PlanCmd::Show => executive::show(&ipc, ControlKind::ShowPlan)?,
+            };
+            Ok(if ok {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::FAILURE
+            })
+        }
+        Cmd::Up {
+            operator,
+            time_scale,
+        } => {
+            let mut paths = lab::LabPaths::discover(&hmctr_ipc::instance())?;
+            paths.time_scale = time_scale;
             hmctr_ipc::shutdown::install().map_err(|e| e.to_string())?;
             let mut lab =
                 lab::Lab::start(paths, operator.as_deref(), &mut |m| println!("[lab] {m}"))?;
