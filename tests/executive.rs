@@ -146,6 +146,35 @@ fn figure_3_runs_end_to_end_in_the_lab() {
     );
 }
 
+#[test]
+fn figure_b14_runs_end_to_end_with_the_scripted_operator_ending_both_teleop_steps() {
+    let mut lab = ArmLab::start("exb14");
+    // Key 6 is Next on the teleop episode screen (README, "Mini-master keys").
+    lab.start_master(
+        "0.0 joints 0 45 -90 45 0 0\n\
+         0.5 wait-screen \"TELEOP EPISODE\" 600\n\
+         1.0 key 6\n\
+         1.5 wait-screen \"CURRENT STATE: AUTO\" 60\n\
+         2.0 wait-screen \"TELEOP EPISODE\" 600\n\
+         2.5 key 6\n\
+         3.0 end\n",
+    );
+    // 0.05 × the plan's durations, floored at what the joints allow.
+    lab.start_executive(0.05);
+    let ipc = lab.ipc("operator");
+    let mut op = Operator::new(&ipc);
+    let a = op.load("fig_b14.plan", &fixture("fig_b14.plan"), true);
+    assert_eq!(a.accepted, 1, "{}\n{}", a.message.as_str(), a.body.as_str());
+    op.insist(Stimulus::Autoexec);
+    op.insist(Stimulus::Execute);
+    std::thread::sleep(Duration::from_millis(300));
+    wait_idle(&ipc, &mut op, &lab, Duration::from_secs(240));
+    let j = Journal::load(&lab.dir.join("state")).unwrap().expect("journal");
+    let steps: Vec<u32> = (1..=24).filter(|n| *n != 8).collect();
+    assert_eq!(j.issued, steps, "{}", lab.executive_log());
+    assert_eq!(j.completed, steps);
+}
+
 /// A small seeded generator: the kill moments are random but repeatable.
 fn lcg(seed: &mut u64) -> f64 {
     *seed = seed

@@ -199,6 +199,7 @@ pub struct ArmLab {
     pub sim: Proc,
     pub servo: Option<Proc>,
     pub executive: Option<Proc>,
+    pub master: Option<MasterLab>,
 }
 
 impl ArmLab {
@@ -224,6 +225,7 @@ impl ArmLab {
             sim,
             servo: None,
             executive: None,
+            master: None,
         };
         lab.start_servo();
         lab
@@ -244,6 +246,11 @@ impl ArmLab {
             .env(hmctr_ipc::INSTANCE_ENV, &self.instance)
             .stderr(log);
         self.servo = Some(Proc::spawn("hmctr-servo", cmd));
+    }
+
+    /// Adds the mini-master simulator (playing `script`) and the reader to this lab.
+    pub fn start_master(&mut self, script: &str) {
+        self.master = Some(MasterLab::start_in(self.instance.clone(), self.dir.clone(), Some(script)));
     }
 
     /// Starts (or restarts) the executive with its journal in this lab's directory.
@@ -292,6 +299,7 @@ impl ArmLab {
 
 impl Drop for ArmLab {
     fn drop(&mut self) {
+        self.master = None;
         self.executive = None;
         self.servo = None;
         let _ = std::fs::remove_dir_all(&self.dir);
@@ -312,6 +320,11 @@ impl MasterLab {
     pub fn start(tag: &str, script: Option<&str>) -> MasterLab {
         let instance = unique_instance(tag);
         let dir = std::env::temp_dir().join(format!("hmctr-test-{instance}"));
+        Self::start_in(instance, dir, script)
+    }
+
+    /// The same, inside an existing lab's instance and directory.
+    pub fn start_in(instance: String, dir: std::path::PathBuf, script: Option<&str>) -> MasterLab {
         std::fs::create_dir_all(&dir).unwrap();
         let script = script.map(|text| {
             let p = dir.join("operator.txt");
