@@ -14,7 +14,7 @@ use shared_types::{
 
 fn fixture(name: &str) -> String {
     std::fs::read_to_string(format!(
-        "{}/../crates/plan/tests/fixtures/{name}",
+        "{}/../config/plans/{name}",
         env!("CARGO_MANIFEST_DIR")
     ))
     .unwrap()
@@ -169,7 +169,9 @@ fn figure_b14_runs_end_to_end_with_the_scripted_operator_ending_both_teleop_step
     op.insist(Stimulus::Execute);
     std::thread::sleep(Duration::from_millis(300));
     wait_idle(&ipc, &mut op, &lab, Duration::from_secs(240));
-    let j = Journal::load(&lab.dir.join("state")).unwrap().expect("journal");
+    let j = Journal::load(&lab.dir.join("state"))
+        .unwrap()
+        .expect("journal");
     let steps: Vec<u32> = (1..=24).filter(|n| *n != 8).collect();
     assert_eq!(j.issued, steps, "{}", lab.executive_log());
     assert_eq!(j.completed, steps);

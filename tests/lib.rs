@@ -250,7 +250,11 @@ impl ArmLab {
 
     /// Adds the mini-master simulator (playing `script`) and the reader to this lab.
     pub fn start_master(&mut self, script: &str) {
-        self.master = Some(MasterLab::start_in(self.instance.clone(), self.dir.clone(), Some(script)));
+        self.master = Some(MasterLab::start_in(
+            self.instance.clone(),
+            self.dir.clone(),
+            Some(script),
+        ));
     }
 
     /// Starts (or restarts) the executive with its journal in this lab's directory.

@@ -301,7 +301,8 @@ fn every_key_on_every_screen_maps_to_the_documented_stimulus() {
                 std::thread::sleep(Duration::from_millis(20));
             }
         };
-        beat(&mut mode, Duration::from_millis(200));
+        // Longer than the reader's screen-settle time, so keys act on this screen.
+        beat(&mut mode, Duration::from_millis(700));
         assert!(
             lab.lcd().contains(title),
             "{fsm:?}/{subchain:?}: LCD shows\n{}",
@@ -388,7 +389,7 @@ fn the_teleop_screen_toggles_assist_functions() {
             std::thread::sleep(Duration::from_millis(1));
         }
     });
-    for _ in 0..10 {
+    for _ in 0..35 {
         mode.publish(m).unwrap();
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -401,4 +402,67 @@ fn the_teleop_screen_toggles_assist_functions() {
     assert_eq!(r.kind, ControlKind::SelectAssist as u8);
     assert_eq!(r.assist_functions, shared_types::assist_fn::PLANAR);
     assert!(lab.lcd().contains("<-Planar [on]"), "{}", lab.lcd());
+}
+
+#[test]
+fn a_key_pressed_as_the_screen_changes_is_refused_but_estop_always_acts() {
+    let lab = MasterLab::start("mmsettle", None);
+    let ipc = lab.ipc("test");
+    let mut sub = ipc.subscriber::<MasterState>().unwrap();
+    wait_healthy(&mut sub, &lab);
+    let mut estops = ipc.subscriber::<EstopRequest>().unwrap();
+    let mut mode = ipc.publisher::<ExecutiveMode>().unwrap();
+    let (tx, rx) = mpsc::channel();
+    let instance = lab.instance.clone();
+    std::thread::spawn(move || {
+        let node = Ipc::open_instance("fake_exec", &instance).unwrap();
+        let server = node.server::<ExecutiveControl>().unwrap();
+        loop {
+            server.serve(|r| {
+                let _ = tx.send(*r);
+                ExecutiveReply {
+                    accepted: 1,
+                    ..Default::default()
+                }
+            });
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    });
+    let beat = |mode: &mut hmctr_ipc::TopicPublisher<ExecutiveMode>, fsm: FsmState, d: Duration| {
+        let end = Instant::now() + d;
+        while Instant::now() < end {
+            mode.publish(ExecutiveMode {
+                fsm_state: fsm as u8,
+                ..Default::default()
+            })
+            .unwrap();
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    };
+    beat(&mut mode, FsmState::Idle, Duration::from_millis(700));
+    // The screen changes to AUTO and key 6 (Quit there) lands at once: refused.
+    beat(&mut mode, FsmState::Autoexec, Duration::from_millis(60));
+    lab.sim_control("key 6 0.05");
+    beat(&mut mode, FsmState::Autoexec, Duration::from_millis(250));
+    assert!(
+        rx.try_recv().is_err(),
+        "a key meant for the old screen was obeyed"
+    );
+    assert!(lab.lcd().contains("press again"), "{}", lab.lcd());
+    // Estop acts even on a screen that just changed.
+    estops.drain(|_| ());
+    beat(&mut mode, FsmState::Idle, Duration::from_millis(60));
+    lab.sim_control("key 11 0.05");
+    beat(&mut mode, FsmState::Idle, Duration::from_millis(250));
+    let mut got = 0;
+    estops.drain(|_| got += 1);
+    assert_eq!(got, 1);
+    // Once settled, the same key acts.
+    beat(&mut mode, FsmState::Autoexec, Duration::from_millis(700));
+    lab.sim_control("key 6 0.05");
+    beat(&mut mode, FsmState::Autoexec, Duration::from_millis(250));
+    assert_eq!(
+        rx.try_recv().map(|r| Stimulus::from_u8(r.stimulus)),
+        Ok(Some(Stimulus::Quit))
+    );
 }

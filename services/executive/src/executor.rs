@@ -555,7 +555,9 @@ fn scale_durations(plan: &mut Plan, scale: f64, model: &Titan2, start: &Joints) 
     let report = hmctr_plan::check(plan, model, start, &CheckOptions::default());
     let mut prev = *start;
     for (step, r) in plan.steps.iter_mut().zip(&report.steps) {
-        let Action::Move(m) = &mut step.action else { continue };
+        let Action::Move(m) = &mut step.action else {
+            continue;
+        };
         let mut floor: f64 = 0.0;
         if let Some(q) = r.q_goal {
             for (i, l) in model.limits.iter().enumerate() {
@@ -566,7 +568,9 @@ fn scale_durations(plan: &mut Plan, scale: f64, model: &Titan2, start: &Joints) 
             }
             prev = q;
         }
-        m.duration_s = (m.duration_s * scale).max(floor).min(m.duration_s.max(floor));
+        m.duration_s = (m.duration_s * scale)
+            .max(floor)
+            .min(m.duration_s.max(floor));
     }
 }
 

@@ -31,7 +31,7 @@ impl Outputs for Record {
 
 fn fixture(name: &str) -> String {
     std::fs::read_to_string(format!(
-        "{}/../../crates/plan/tests/fixtures/{name}",
+        "{}/../../config/plans/{name}",
         env!("CARGO_MANIFEST_DIR")
     ))
     .unwrap()

@@ -1,11 +1,12 @@
 //! hmctl: the operator's command-line tool.
 
+mod demo;
 mod executive;
 mod lab;
 mod servo;
 
 use std::process::ExitCode;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use clap::{Parser, Subcommand};
 use hmctr_ipc::Ipc;
@@ -80,8 +81,13 @@ enum Cmd {
         #[arg(long)]
         operator: Option<std::path::PathBuf>,
     },
-    /// Run the main job on the simulated lab (starting one if none is running).
-    Demo,
+    /// Run the main job on the simulated lab (starting one if none is running): the seed's
+    /// Figure B-14 plan with the scripted operator.
+    Demo {
+        /// Multiply the plan's move durations by this (never below what the joints allow).
+        #[arg(long, default_value_t = demo::DEFAULT_TIME_SCALE)]
+        time_scale: f64,
+    },
 }
 
 #[derive(Subcommand)]
@@ -248,7 +254,14 @@ fn run(cmd: Cmd) -> Result<ExitCode, String> {
             lab.stop();
             Ok(ExitCode::SUCCESS)
         }
-        Cmd::Demo => demo(),
+        Cmd::Demo { time_scale } => {
+            let ok = demo::run(&open()?, time_scale)?;
+            Ok(if ok {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::FAILURE
+            })
+        }
     }
 }
 
@@ -257,86 +270,4 @@ fn fmt_deg(q: &[f64]) -> String {
         .map(|x| format!("{:7.2}", x.to_degrees()))
         .collect::<Vec<_>>()
         .join(" ")
-}
-
-/// The main job, for now: the arm holds, then moves to a joint goal and back.
-fn demo() -> Result<ExitCode, String> {
-    let ipc = open()?;
-    let mut own_lab = None;
-    if servo::wait_state(&ipc, Duration::from_millis(300)).is_err() {
-        let paths = lab::LabPaths::discover(&hmctr_ipc::instance())?;
-        println!("[demo] no lab running: starting one");
-        own_lab = Some(lab::Lab::start(paths, None, &mut |m| {
-            println!("[lab] {m}")
-        })?);
-    }
-    let started = Instant::now();
-    let s = loop {
-        let s = servo::wait_state(&ipc, Duration::from_secs(10))?;
-        if s.link_healthy == 1 {
-            break s;
-        }
-        if started.elapsed() > Duration::from_secs(10) {
-            return Err("the servo has no link to the arm controller (see the lab logs)".into());
-        }
-    };
-    println!("[demo] arm holding at q [deg] {}", fmt_deg(&s.q));
-    std::thread::sleep(Duration::from_secs(1));
-    let s1 = servo::wait_state(&ipc, Duration::from_secs(1))?;
-    let drift =
-        s.q.iter()
-            .zip(&s1.q)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
-    println!("[demo] held for 1 s: drift {:.4} deg", drift.to_degrees());
-
-    let home = s.q;
-    let mut goal = home;
-    for (g, d) in goal
-        .iter_mut()
-        .zip([30.0f64, 10.0, 20.0, -15.0, 20.0, 90.0])
-    {
-        *g += d.to_radians();
-    }
-    let mut total = servo::SegmentRun::default();
-    for (i, (name, target)) in [("goal", goal), ("home", home)].into_iter().enumerate() {
-        println!("[demo] moving to {name}: q [deg] {}", fmt_deg(&target));
-        let r = servo::run_segment(
-            &ipc,
-            1000 + i as u64,
-            target,
-            4.0,
-            Duration::from_secs(30),
-            &mut |s| {
-                println!(
-                    "  {:5.1}%  q [deg] {}  tool [mm] {:7.1} {:7.1} {:7.1}",
-                    s.segment_progress * 100.0,
-                    fmt_deg(&s.q),
-                    s.tool_position[0] * 1e3,
-                    s.tool_position[1] * 1e3,
-                    s.tool_position[2] * 1e3
-                );
-            },
-        )?;
-        if !r.done {
-            return Err(format!(
-                "move to {name} did not finish (see `hmctl status`)"
-            ));
-        }
-        total.elapsed += r.elapsed;
-        total.worst_tracking_rad = total.worst_tracking_rad.max(r.worst_tracking_rad);
-        total.final_error_rad = total.final_error_rad.max(r.final_error_rad);
-        total.overruns += r.overruns;
-    }
-    let s = servo::wait_state(&ipc, Duration::from_secs(1))?;
-    println!(
-        "[demo] summary: 2 moves in {:.1} s, worst tracking error {:.2} deg, worst final error {:.3} deg, servo overruns {}, inputs rejected {}",
-        total.elapsed.as_secs_f64(),
-        total.worst_tracking_rad.to_degrees(),
-        total.final_error_rad.to_degrees(),
-        total.overruns,
-        s.rejected_inputs
-    );
-    drop(own_lab);
-    Ok(ExitCode::SUCCESS)
 }

@@ -107,7 +107,13 @@ pub struct Reader {
     message: String,
     joints: [f64; 6],
     healthy: bool,
+    /// The screen shown and since when: a key that lands just after the screen changed was
+    /// meant for the old screen (Next there is Quit here), so it is refused, not obeyed.
+    shown: Option<(Screen, Instant)>,
 }
+
+/// How long a new screen must have been up before its keys act (Estop always acts).
+pub const SCREEN_SETTLE: Duration = Duration::from_millis(500);
 
 pub struct ReaderConfig {
     pub link_timeout: Duration,
@@ -142,6 +148,7 @@ impl Reader {
             message: String::new(),
             joints: [0.0; 6],
             healthy: false,
+            shown: None,
         })
     }
 
@@ -169,6 +176,9 @@ impl Reader {
         let sample = self.link.exchange();
         let now = monotonic_ns();
         let screen = self.screen(now);
+        if self.shown.is_none_or(|(s, _)| s != screen) {
+            self.shown = Some((screen, Instant::now()));
+        }
 
         if let Some(s) = sample {
             if !self.healthy {
@@ -227,7 +237,16 @@ impl Reader {
     }
 
     fn press(&mut self, screen: Screen, key: usize) {
-        match screen.action(key) {
+        let action = screen.action(key);
+        let settled = self
+            .shown
+            .is_some_and(|(_, t)| t.elapsed() >= SCREEN_SETTLE);
+        if !settled && action != Some(KeyAction::Estop) {
+            self.message = "new screen: press again".into();
+            tracing::info!("key {key} ignored: the screen changed under it");
+            return;
+        }
+        match action {
             Some(KeyAction::Estop) => {
                 // Straight to the servo: no other process in the way.
                 let sent = self.estop.publish(EstopRequest {

@@ -1,0 +1,151 @@
+//! `hmctl demo`: the main job on the simulated lab. The seed's Figure B-14 plan runs through
+//! the executive; the scripted operator (config/operator/b14.txt) ends its two teleop
+//! episodes on the mini-master; progress is shown per step and a summary at the end.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use hmctr_ipc::Ipc;
+use shared_types::{
+    monotonic_ns, ControllerMode, ExecutiveMode, FsmState, ServoState, Stimulus, SubchainState,
+};
+
+use crate::{executive, lab, servo};
+
+/// B-14's durations add up to about ten minutes; this makes the demo take about one, while
+/// the executive keeps every move at or above what the joints allow.
+pub const DEFAULT_TIME_SCALE: f64 = 0.05;
+
+pub fn run(ipc: &Ipc, time_scale: f64) -> Result<bool, String> {
+    let instance = hmctr_ipc::instance();
+    let mut own_lab = None;
+    if servo::wait_state(ipc, Duration::from_millis(300)).is_err() {
+        let mut paths = lab::LabPaths::discover(&instance)?;
+        paths.time_scale = time_scale;
+        let script = paths.config_dir.join("operator/b14.txt");
+        println!("[demo] no lab running: starting one (time scale {time_scale})");
+        own_lab = Some(lab::Lab::start(paths, Some(&script), &mut |m| {
+            println!("[lab] {m}")
+        })?);
+    } else {
+        println!("[demo] using the running lab (its operator and time scale)");
+    }
+    let config_dir = lab::LabPaths::discover(&instance)?.config_dir;
+    let started = Instant::now();
+    loop {
+        let s = servo::wait_state(ipc, Duration::from_secs(10))?;
+        if s.link_healthy == 1 {
+            break;
+        }
+        if started.elapsed() > Duration::from_secs(10) {
+            return Err("the servo has no link to the arm controller (see the lab logs)".into());
+        }
+    }
+    let plan = config_dir.join("plans/fig_b14.plan");
+    println!(
+        "[demo] loading {} (the seed's Figure B-14; legacy spelling accepted)",
+        display(&plan)
+    );
+    if !retry(|| executive::plan(ipc, &plan, true, true))? {
+        return Err("the executive refused the plan (see above)".into());
+    }
+    for s in [Stimulus::Autoexec, Stimulus::Execute] {
+        if !retry(|| executive::stimulus(ipc, s))? {
+            return Err(format!("{} refused", s.name()));
+        }
+    }
+
+    let mut mode = ipc
+        .subscriber::<ExecutiveMode>()
+        .map_err(|e| e.to_string())?;
+    let mut state = ipc.subscriber::<ServoState>().map_err(|e| e.to_string())?;
+    let t0 = Instant::now();
+    let (mut last_step, mut steps_seen, mut worst_track, mut overruns0) =
+        (0u32, 0u32, 0.0f64, None);
+    let mut last_overruns = 0;
+    let deadline = Duration::from_secs(900);
+    let mut left_idle = false;
+    loop {
+        if t0.elapsed() > deadline {
+            return Err(format!("the plan did not finish within {deadline:?}"));
+        }
+        let now = monotonic_ns();
+        if let Some(s) = state.latest(now).map(|l| l.sample) {
+            let o = *overruns0.get_or_insert(s.timing.overruns);
+            last_overruns = s.timing.overruns - o;
+            if s.mode == ControllerMode::Traj as u8 {
+                let track =
+                    s.q.iter()
+                        .zip(&s.q_cmd)
+                        .map(|(a, b)| (a - b).abs())
+                        .fold(0.0, f64::max);
+                worst_track = worst_track.max(track);
+            }
+        }
+        if let Some(m) = mode.latest(now).map(|l| l.sample) {
+            let fsm = FsmState::from_u8(m.fsm_state);
+            if fsm != Some(FsmState::Idle) {
+                left_idle = true;
+            }
+            if m.plan_step != 0 && m.plan_step != last_step {
+                last_step = m.plan_step;
+                steps_seen += 1;
+                let what = match ControllerMode::from_u8(m.controller_mode) {
+                    Some(ControllerMode::Traj) => "move",
+                    Some(ControllerMode::Teleop) => "teleop (the operator ends it with Next)",
+                    Some(ControllerMode::Teleopas) => {
+                        "teleop with assist (the operator ends it with Next)"
+                    }
+                    _ => "",
+                };
+                println!(
+                    "  {:6.1} s  step {:>2}  {what}",
+                    t0.elapsed().as_secs_f64(),
+                    m.plan_step
+                );
+            }
+            if m.subchain_state == SubchainState::Pause as u8 && left_idle {
+                println!(
+                    "  {:6.1} s  paused by the executive (see `hmctl status`); continuing",
+                    t0.elapsed().as_secs_f64()
+                );
+                std::thread::sleep(Duration::from_millis(300));
+                let _ = executive::stimulus(ipc, Stimulus::Continue);
+            }
+            if left_idle && fsm == Some(FsmState::Idle) {
+                break;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let s = servo::wait_state(ipc, Duration::from_secs(1))?;
+    println!(
+        "[demo] summary: {steps_seen} plan steps in {:.1} s, worst tracking error {:.2} deg, servo overruns {last_overruns}, inputs rejected {}, e-stop {}",
+        t0.elapsed().as_secs_f64(),
+        worst_track.to_degrees(),
+        s.rejected_inputs,
+        if s.estop_latched == 1 { "LATCHED" } else { "clear" },
+    );
+    let _ = executive::show(ipc, shared_types::ControlKind::ShowPlan);
+    drop(own_lab);
+    Ok(true)
+}
+
+fn display(p: &Path) -> String {
+    p.display().to_string()
+}
+
+/// The executive may still be starting: retry a request for a few seconds.
+fn retry(mut f: impl FnMut() -> Result<bool, String>) -> Result<bool, String> {
+    let end = Instant::now() + Duration::from_secs(10);
+    loop {
+        match f() {
+            Ok(v) => return Ok(v),
+            Err(e) if Instant::now() < end => {
+                let _ = e;
+                std::thread::sleep(Duration::from_millis(200));
+            }
+            Err(e) => return Err(e),
+        }
+    }
+}
