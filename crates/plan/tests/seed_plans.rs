@@ -7,8 +7,8 @@ use hmctr_plan::{
     WarningKind,
 };
 
-const FIG3: &str = include_str!("fixtures/fig3.plan");
-const FIG_B14: &str = include_str!("fixtures/fig_b14.plan");
+const FIG3: &str = include_str!("../../../config/plans/fig3.plan");
+const FIG_B14: &str = include_str!("../../../config/plans/fig_b14.plan");
 
 /// The Titan II's home joints, `[0, 45, -90, 45, 0, 0]` degrees.
 fn home() -> Joints {
