@@ -380,6 +380,9 @@ impl Executor {
                 self.controller_mode = ControllerMode::Teleop;
             }
             Action::TeleopAssist(def) => {
+                // Without a definition (the seed's B-14 step 18 has none) there is nothing to
+                // assist with: the operator gets plain TELEOP rather than a TELEOPAS that
+                // would wait for an assist chain with no constraint to apply.
                 let cfg = def.as_ref().map(assist_config).unwrap_or_default();
                 out.assist(cfg);
                 self.controller_mode = if cfg.functions == 0 {

@@ -201,3 +201,37 @@ fn figure_b14s_teleop_steps_wait_for_the_operator() {
     let moves = ex.journal().issued.len();
     assert_eq!(moves, 23, "B-14 has 23 steps (no step 8)");
 }
+
+#[test]
+fn a_teleop_assist_step_publishes_its_definition_and_switches_to_teleopas() {
+    let dir = state_dir("assist");
+    let (mut ex, _) = Executor::new(Titan2::nominal(), dir, 1.0);
+    let mut out = Record::default();
+    let plan = "1 move x 1238.3 y -31.8 z 1080.7 roll -0.4 pitch -1.9 yaw 179.7 Gripper 70 TimeDur 15\n\
+                2 teleop_assist function planar+velocity gp 1288.3 -32.1 1082.3 p1 1238.3 -31.8 1080.7 p2 1238.3 -31.8 1180.7 safe 50\n\
+                3 move x 1238.3 y -31.8 z 1080.7 roll -0.4 pitch -1.9 yaw 179.7 Gripper 70 TimeDur 15\n";
+    let a = ex.load_plan("assist.plan", plan, false, true);
+    assert!(a.accepted, "{}\n{}", a.message, a.body);
+    start(&mut ex, &mut out);
+    let first = *out.segments.last().unwrap();
+    ex.observe(Some(&servo(Some(&first))), true, &mut out);
+    assert_eq!(ex.mode().controller_mode, ControllerMode::Teleopas as u8);
+    let cfg = *out.assists.last().expect("assist definition published");
+    assert_eq!(
+        cfg.functions,
+        shared_types::assist_fn::PLANAR | shared_types::assist_fn::VELOCITY
+    );
+    assert!(
+        (cfg.goal[0] - 1.2883).abs() < 1e-9 && (cfg.p2[2] - 1.1807).abs() < 1e-9,
+        "mm → m: {cfg:?}"
+    );
+    assert!((cfg.safe_distance - 0.05).abs() < 1e-12);
+    assert_eq!(cfg.linear_scale, 0.1, "the seed's default scale");
+    // The operator ends the episode; the last move follows.
+    assert!(
+        ex.stimulus(Stimulus::Next, Source::Operator, &mut out)
+            .accepted
+    );
+    assert_eq!(ex.mode().controller_mode, ControllerMode::Traj as u8);
+    assert_eq!(out.segments.last().unwrap().plan_step, 3);
+}
