@@ -10,10 +10,34 @@ use hmctr_system_tests::{config_dir, MasterLab};
 use nix::sys::signal::Signal;
 use shared_types::{
     monotonic_ns, ControlKind, ControllerMode, EstopAction, EstopRequest, ExecutiveControl,
-    ExecutiveMode, ExecutiveReply, FsmState, MasterState, Stimulus, SubchainState, Text,
+    ExecutiveMode, ExecutiveReply, ExecutiveRequest, FsmState, MasterState, Stimulus,
+    SubchainState, Text,
 };
 
 const HOME: [f64; 6] = [0.0, 45.0, -90.0, 45.0, 0.0, 0.0];
+
+/// Stands in for the executive's control service: accepts every request with `message` and
+/// hands each to the returned channel.
+fn fake_executive(instance: &str, message: &'static str) -> mpsc::Receiver<ExecutiveRequest> {
+    let (tx, rx) = mpsc::channel();
+    let instance = instance.to_string();
+    std::thread::spawn(move || {
+        let node = Ipc::open_instance("fake_exec", &instance).unwrap();
+        let server = node.server::<ExecutiveControl>().unwrap();
+        loop {
+            server.serve(|r| {
+                let _ = tx.send(*r);
+                ExecutiveReply {
+                    accepted: 1,
+                    message: Text::new(message),
+                    ..Default::default()
+                }
+            });
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    });
+    rx
+}
 
 /// Collects master samples for `d`.
 fn collect(sub: &mut TopicSubscriber<MasterState>, d: Duration) -> Vec<MasterState> {
@@ -231,23 +255,7 @@ fn every_key_on_every_screen_maps_to_the_documented_stimulus() {
     let mut mode = ipc.publisher::<ExecutiveMode>().unwrap();
 
     // The executive's control service, answering every request and reporting it.
-    let (tx, rx) = mpsc::channel();
-    let instance = lab.instance.clone();
-    std::thread::spawn(move || {
-        let node = Ipc::open_instance("fake_exec", &instance).unwrap();
-        let server = node.server::<ExecutiveControl>().unwrap();
-        loop {
-            server.serve(|r| {
-                let _ = tx.send(*r);
-                ExecutiveReply {
-                    accepted: 1,
-                    message: Text::new("ok from test"),
-                    ..Default::default()
-                }
-            });
-            std::thread::sleep(Duration::from_millis(1));
-        }
-    });
+    let rx = fake_executive(&lab.instance, "ok from test");
 
     let states = [
         (
@@ -372,23 +380,7 @@ fn the_teleop_screen_toggles_assist_functions() {
         controller_mode: ControllerMode::Teleop as u8,
         ..Default::default()
     };
-    let (tx, rx) = mpsc::channel();
-    let instance = lab.instance.clone();
-    std::thread::spawn(move || {
-        let node = Ipc::open_instance("fake_exec", &instance).unwrap();
-        let server = node.server::<ExecutiveControl>().unwrap();
-        loop {
-            server.serve(|r| {
-                let _ = tx.send(*r);
-                ExecutiveReply {
-                    accepted: 1,
-                    message: Text::new("assist set"),
-                    ..Default::default()
-                }
-            });
-            std::thread::sleep(Duration::from_millis(1));
-        }
-    });
+    let rx = fake_executive(&lab.instance, "assist set");
     for _ in 0..35 {
         mode.publish(m).unwrap();
         std::thread::sleep(Duration::from_millis(20));
@@ -412,22 +404,7 @@ fn a_key_pressed_as_the_screen_changes_is_refused_but_estop_always_acts() {
     wait_healthy(&mut sub, &lab);
     let mut estops = ipc.subscriber::<EstopRequest>().unwrap();
     let mut mode = ipc.publisher::<ExecutiveMode>().unwrap();
-    let (tx, rx) = mpsc::channel();
-    let instance = lab.instance.clone();
-    std::thread::spawn(move || {
-        let node = Ipc::open_instance("fake_exec", &instance).unwrap();
-        let server = node.server::<ExecutiveControl>().unwrap();
-        loop {
-            server.serve(|r| {
-                let _ = tx.send(*r);
-                ExecutiveReply {
-                    accepted: 1,
-                    ..Default::default()
-                }
-            });
-            std::thread::sleep(Duration::from_millis(1));
-        }
-    });
+    let rx = fake_executive(&lab.instance, "");
     let beat = |mode: &mut hmctr_ipc::TopicPublisher<ExecutiveMode>, fsm: FsmState, d: Duration| {
         let end = Instant::now() + d;
         while Instant::now() < end {

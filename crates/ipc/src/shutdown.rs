@@ -1,5 +1,6 @@
-//! SIGTERM / SIGINT as a flag, so each service ends its loop cleanly (systemd stops with
-//! SIGTERM). Node signal handling in iceoryx2 is disabled so this is the only handler.
+//! Process start and stop: logging, and SIGTERM / SIGINT as a flag so each service ends its
+//! loop cleanly (systemd stops with SIGTERM). Node signal handling in iceoryx2 is disabled
+//! so this is the only handler.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -33,4 +34,17 @@ pub fn requested() -> bool {
 /// Requests a stop from inside the process (tests, fatal conditions).
 pub fn request() {
     REQUESTED.store(true, Ordering::SeqCst);
+}
+
+/// Logs of this process (and of iceoryx2, which logs through `tracing`) to stderr, filtered
+/// by `HMCTR_LOG` (default `info`), coloured only on a terminal. Every service calls it first.
+pub fn init_logging() {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("HMCTR_LOG")
+                .unwrap_or_else(|_| "info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .init();
 }

@@ -23,14 +23,7 @@ fn usage() -> ! {
 }
 
 fn main() {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_env("HMCTR_LOG")
-                .unwrap_or_else(|_| "info".into()),
-        )
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
+    hmctr_ipc::shutdown::init_logging();
 
     let mut config = PathBuf::from("config/servo.toml");
     let mut device = None;
