@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# Installs HMCTR on a lab host: release binaries to /usr/local/bin, config to /etc/hmctr (kept
+# if already there), systemd units, the hmctr user, and the state directory.
+#   sudo scripts/install.sh [--prefix DIR] [--no-build]
+# Then: systemctl daemon-reload && systemctl enable --now hmctr.target
+set -euo pipefail
+cd "$(dirname "$0")/.."
+prefix=/usr/local
+build=1
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --prefix) prefix="$2"; shift 2 ;;
+    --no-build) build=0; shift ;;
+    *) echo "usage: $0 [--prefix DIR] [--no-build]" >&2; exit 2 ;;
+  esac
+done
+[ "$(id -u)" = 0 ] || { echo "install.sh: run as root (it creates a user and writes /etc)" >&2; exit 1; }
+[ "$build" = 1 ] && cargo build --release --workspace --bins
+bins=(hmctr-servo hmctr-minimaster hmctr-executive hmctr-sim hmctl)
+for b in "${bins[@]}"; do install -D -m 0755 "target/release/$b" "$prefix/bin/$b"; done
+id hmctr >/dev/null 2>&1 || useradd --system --home-dir /var/lib/hmctr --shell /usr/sbin/nologin --groups dialout hmctr
+install -d -o hmctr -g hmctr -m 0750 /var/lib/hmctr
+install -d -m 0755 /etc/hmctr
+for f in config/*.toml; do
+  dest="/etc/hmctr/$(basename "$f")"
+  [ -e "$dest" ] || install -m 0644 "$f" "$dest"
+done
+cp -rn config/plans config/operator /etc/hmctr/ 2>/dev/null || true
+for u in config/systemd/*; do
+  sed "s|/usr/local/bin|$prefix/bin|g" "$u" > "/etc/systemd/system/$(basename "$u")"
+done
+install -D -m 0644 README.md "$prefix/share/doc/hmctr/README.md"
+echo "installed. Edit /etc/hmctr/*.toml (devices, state_dir = /var/lib/hmctr), then:"
+echo "  systemctl daemon-reload && systemctl enable --now hmctr.target"

@@ -1,0 +1,107 @@
+//! The systemd units verify cleanly (`systemd-analyze verify`, no warning at all) against the
+//! built binaries, and carry the settings the design asks for.
+
+use std::process::Command;
+
+use hmctr_system_tests::{bin_path, config_dir};
+
+fn units() -> Vec<(String, String)> {
+    let dir = config_dir().join("systemd");
+    let mut v: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().to_string(),
+                std::fs::read_to_string(&p).unwrap(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn units_verify_without_a_single_warning() {
+    let bin_dir = bin_path("hmctr-servo").parent().unwrap().to_path_buf();
+    let tmp = std::env::temp_dir().join(format!("hmctr-units-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let mut names = Vec::new();
+    for (name, text) in units() {
+        std::fs::write(
+            tmp.join(&name),
+            text.replace("/usr/local/bin", &bin_dir.display().to_string()),
+        )
+        .unwrap();
+        names.push(name);
+    }
+    let out = Command::new("systemd-analyze")
+        .arg("verify")
+        .arg("--man=no")
+        .args(&names)
+        .current_dir(&tmp)
+        .output()
+        .expect("systemd-analyze (Debian package systemd) is on every machine of this project");
+    let _ = std::fs::remove_dir_all(&tmp);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success() && stderr.trim().is_empty(),
+        "systemd-analyze verify:\n{stderr}"
+    );
+}
+
+#[test]
+fn the_servo_unit_is_real_time_and_depends_on_nothing() {
+    let servo = units()
+        .into_iter()
+        .find(|(n, _)| n == "hmctr-servo.service")
+        .unwrap()
+        .1;
+    for key in [
+        "Type=notify",
+        "WatchdogSec=",
+        "Restart=on-failure",
+        "CPUSchedulingPolicy=fifo",
+        "CPUSchedulingPriority=",
+        "CPUAffinity=",
+        "LimitMEMLOCK=infinity",
+        "User=hmctr",
+        "NoNewPrivileges=yes",
+        "ProtectSystem=strict",
+    ] {
+        assert!(servo.contains(key), "hmctr-servo.service lacks {key}");
+    }
+    for dep in [
+        "After=hmctr-",
+        "Requires=hmctr-",
+        "BindsTo=",
+        "Wants=hmctr-",
+    ] {
+        assert!(
+            !servo.contains(dep),
+            "the servo must not depend on another service ({dep})"
+        );
+    }
+}
+
+#[test]
+fn the_other_units_cannot_starve_the_servo() {
+    for (name, text) in units()
+        .into_iter()
+        .filter(|(n, _)| n.ends_with(".service") && n != "hmctr-servo.service")
+    {
+        for key in [
+            "CPUQuota=",
+            "MemoryMax=",
+            "Restart=on-failure",
+            "User=hmctr",
+            "ProtectSystem=strict",
+        ] {
+            assert!(text.contains(key), "{name} lacks {key}");
+        }
+        assert!(
+            !text.contains("CPUSchedulingPolicy=fifo"),
+            "{name}: only the servo is real time"
+        );
+    }
+}
