@@ -52,7 +52,7 @@ fn default_baud() -> u32 {
     2_000_000
 }
 fn default_link_timeout() -> f64 {
-    20.0
+    50.0
 }
 fn default_reconnect() -> f64 {
     500.0

@@ -323,11 +323,11 @@ fn stale_link_brakes_and_restarts_from_the_measured_pose() {
     let q0 = home(&model);
     let mut b = Bench::new(q0);
     b.step(Inputs::default());
-    // No feedback for longer than link.timeout_ms (20 ms): feed an explicit None by giving an
-    // old stamp — the bench always supplies feedback, so step the core directly.
+    // No feedback for longer than link.timeout_ms (50 ms): the bench always supplies
+    // feedback, so step the core directly.
     let mut now = b.now;
     let mut sp = b.last;
-    for _ in 0..30 {
+    for _ in 0..60 {
         now += DT_NS;
         sp = b.core.step(&Inputs {
             now_ns: now,
