@@ -28,157 +28,28 @@ fn healthy(action: Option<ActionKind>) -> Health {
 }
 
 /// (state, action in progress, results in STIMULI order: a next state or "-" for refused).
+/// The same table as the README's "Executive transitions".
+#[rustfmt::skip]
 fn documented() -> Vec<(State, Option<ActionKind>, [&'static str; 10])> {
     use SubchainState as C;
+    use ActionKind::{Move, Teleop};
     let idle = State::IDLE;
-    let teleop = State {
-        fsm: FsmState::ManualTeleop,
-        sub: C::None,
-    };
-    let estop = State {
-        fsm: FsmState::Estop,
-        sub: C::None,
-    };
-    //                                  Autoexec      ManualTeleop     Idle    Estop    Execute  Pause    Continue Teleop          Quit    Next
+    let teleop = State { fsm: FsmState::ManualTeleop, sub: C::None };
+    let estop = State { fsm: FsmState::Estop, sub: C::None };
+    let (pause, exec, unplan, end) =
+        (State::auto(C::Pause), State::auto(C::Exec), State::auto(C::UnplanTeleop), State::auto(C::EndPlan));
+    //        state   action        Autoexec      ManualTeleop     Idle    Estop    Execute      Pause         Continue     Teleop                 Quit    Next
     vec![
-        (
-            idle,
-            None,
-            [
-                "AUTO/PAUSE",
-                "MANUAL_TELEOP",
-                "-",
-                "ESTOP",
-                "-",
-                "-",
-                "-",
-                "-",
-                "-",
-                "-",
-            ],
-        ),
-        (
-            teleop,
-            None,
-            ["-", "-", "IDLE", "ESTOP", "-", "-", "-", "-", "-", "-"],
-        ),
-        (
-            estop,
-            None,
-            ["-", "-", "IDLE", "-", "-", "-", "-", "-", "-", "-"],
-        ),
-        (
-            State::auto(C::Pause),
-            None,
-            [
-                "-",
-                "-",
-                "-",
-                "ESTOP",
-                "AUTO/EXEC",
-                "-",
-                "-",
-                "AUTO/UNPLAN_TELEOP",
-                "IDLE",
-                "-",
-            ],
-        ),
-        (
-            State::auto(C::Pause),
-            Some(ActionKind::Move),
-            [
-                "-",
-                "-",
-                "-",
-                "ESTOP",
-                "AUTO/EXEC",
-                "-",
-                "AUTO/EXEC",
-                "AUTO/UNPLAN_TELEOP",
-                "IDLE",
-                "-",
-            ],
-        ),
-        (
-            State::auto(C::Exec),
-            Some(ActionKind::Move),
-            [
-                "-",
-                "-",
-                "-",
-                "ESTOP",
-                "-",
-                "AUTO/PAUSE",
-                "-",
-                "-",
-                "-",
-                "-",
-            ],
-        ),
-        (
-            State::auto(C::Exec),
-            Some(ActionKind::Teleop),
-            [
-                "-",
-                "-",
-                "-",
-                "ESTOP",
-                "-",
-                "AUTO/PAUSE",
-                "-",
-                "-",
-                "-",
-                "AUTO/EXEC",
-            ],
-        ),
-        (
-            State::auto(C::UnplanTeleop),
-            None,
-            [
-                "-",
-                "-",
-                "-",
-                "ESTOP",
-                "-",
-                "AUTO/PAUSE",
-                "-",
-                "-",
-                "-",
-                "-",
-            ],
-        ),
-        (
-            State::auto(C::EndPlan),
-            Some(ActionKind::Move),
-            [
-                "-",
-                "-",
-                "-",
-                "ESTOP",
-                "-",
-                "AUTO/PAUSE",
-                "-",
-                "-",
-                "-",
-                "-",
-            ],
-        ),
-        (
-            State::auto(C::EndPlan),
-            Some(ActionKind::Teleop),
-            [
-                "-",
-                "-",
-                "-",
-                "ESTOP",
-                "-",
-                "AUTO/PAUSE",
-                "-",
-                "-",
-                "-",
-                "IDLE",
-            ],
-        ),
+        (idle,   None,         ["AUTO/PAUSE", "MANUAL_TELEOP", "-",    "ESTOP", "-",         "-",          "-",         "-",                   "-",    "-"]),
+        (teleop, None,         ["-",          "-",             "IDLE", "ESTOP", "-",         "-",          "-",         "-",                   "-",    "-"]),
+        (estop,  None,         ["-",          "-",             "IDLE", "-",     "-",         "-",          "-",         "-",                   "-",    "-"]),
+        (pause,  None,         ["-",          "-",             "-",    "ESTOP", "AUTO/EXEC", "-",          "-",         "AUTO/UNPLAN_TELEOP",  "IDLE", "-"]),
+        (pause,  Some(Move),   ["-",          "-",             "-",    "ESTOP", "AUTO/EXEC", "-",          "AUTO/EXEC", "AUTO/UNPLAN_TELEOP",  "IDLE", "-"]),
+        (exec,   Some(Move),   ["-",          "-",             "-",    "ESTOP", "-",         "AUTO/PAUSE", "-",         "-",                   "-",    "-"]),
+        (exec,   Some(Teleop), ["-",          "-",             "-",    "ESTOP", "-",         "AUTO/PAUSE", "-",         "-",                   "-",    "AUTO/EXEC"]),
+        (unplan, None,         ["-",          "-",             "-",    "ESTOP", "-",         "AUTO/PAUSE", "-",         "-",                   "-",    "-"]),
+        (end,    Some(Move),   ["-",          "-",             "-",    "ESTOP", "-",         "AUTO/PAUSE", "-",         "-",                   "-",    "-"]),
+        (end,    Some(Teleop), ["-",          "-",             "-",    "ESTOP", "-",         "AUTO/PAUSE", "-",         "-",                   "-",    "IDLE"]),
     ]
 }
 
