@@ -4,6 +4,7 @@ mod demo;
 mod executive;
 mod lab;
 mod servo;
+mod topics;
 
 use std::process::ExitCode;
 use std::time::Duration;
@@ -56,6 +57,24 @@ enum Cmd {
         #[arg(long, default_value_t = 4.0)]
         duration: f64,
     },
+    /// The topic table, and which topics are live.
+    Topics,
+    /// Print decoded samples of a topic as they arrive.
+    Echo {
+        topic: String,
+        /// Stop after this many samples.
+        #[arg(long, default_value_t = 1)]
+        count: usize,
+    },
+    /// Measure a topic's rate and the age of its samples.
+    Hz {
+        topic: String,
+        /// Measuring window, s.
+        #[arg(long, default_value_t = 2.0)]
+        window: f64,
+    },
+    /// `status`, refreshed twice a second until Ctrl-C.
+    Watch,
     /// FSM stimuli (seed B.2.3): the executive answers accepted or refused, and why.
     Autoexec,
     Teleop,
@@ -208,6 +227,41 @@ fn run(cmd: Cmd) -> Result<ExitCode, String> {
                 r.elapsed.as_secs_f64(),
                 r.final_error_rad.to_degrees()
             );
+            Ok(ExitCode::SUCCESS)
+        }
+        Cmd::Topics => {
+            topics::list(&open()?)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Cmd::Echo { topic, count } => {
+            hmctr_ipc::shutdown::install().map_err(|e| e.to_string())?;
+            topics::echo(&open()?, &topic, count)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Cmd::Hz { topic, window } => {
+            hmctr_ipc::shutdown::install().map_err(|e| e.to_string())?;
+            let ok = topics::hz(&open()?, &topic, Duration::from_secs_f64(window.max(0.1)))?;
+            Ok(if ok {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::FAILURE
+            })
+        }
+        Cmd::Watch => {
+            hmctr_ipc::shutdown::install().map_err(|e| e.to_string())?;
+            let ipc = open()?;
+            while !hmctr_ipc::shutdown::requested() {
+                // Clear the screen and home the cursor, then redraw.
+                print!("\x1b[2J\x1b[H");
+                match servo::wait_state(&ipc, Duration::from_millis(300)) {
+                    Ok(s) => println!("{}", servo::describe(&s)),
+                    Err(e) => println!("{e}"),
+                }
+                if executive::show(&ipc, ControlKind::Status).is_err() {
+                    println!("executive: not running");
+                }
+                std::thread::sleep(Duration::from_millis(500));
+            }
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Autoexec => stim(Stimulus::Autoexec),

@@ -1,0 +1,132 @@
+//! `hmctl topics`, `echo`, `hz`: the topic table, decoded samples, rate and age — what
+//! operators know from `ros2 topic list/echo/hz`.
+
+use std::time::{Duration, Instant};
+
+use hmctr_ipc::{Ipc, TopicSubscriber};
+use shared_types::{monotonic_ns, topic_table, StereoFrame, Topic};
+
+/// Calls `$f::<Type>($args)` for the topic named `$name`, or evaluates `$none`.
+macro_rules! by_name {
+    ($name:expr, $f:ident, ($($args:expr),*), $none:expr) => {{
+        use shared_types::*;
+        match $name {
+            n if n == <MasterState as Topic>::NAME => $f::<MasterState>($($args),*),
+            n if n == <AssistedTwist as Topic>::NAME => $f::<AssistedTwist>($($args),*),
+            n if n == <AssistConfig as Topic>::NAME => $f::<AssistConfig>($($args),*),
+            n if n == <ExecutiveMode as Topic>::NAME => $f::<ExecutiveMode>($($args),*),
+            n if n == <Segment as Topic>::NAME => $f::<Segment>($($args),*),
+            n if n == <ServoState as Topic>::NAME => $f::<ServoState>($($args),*),
+            n if n == <EstopRequest as Topic>::NAME => $f::<EstopRequest>($($args),*),
+            n if n == <SensorHeadState as Topic>::NAME => $f::<SensorHeadState>($($args),*),
+            n if n == <PartList as Topic>::NAME => $f::<PartList>($($args),*),
+            _ => $none,
+        }
+    }};
+}
+
+fn unknown(name: &str) -> String {
+    let names: Vec<&str> = topic_table().iter().map(|t| t.name).collect();
+    format!("no topic {name:?}; the topics are: {}", names.join(", "))
+}
+
+/// Whether a topic has a sample younger than `fresh` right now.
+fn live<T: Topic + Copy>(ipc: &Ipc, fresh: Duration) -> Result<Option<u64>, String> {
+    let mut sub: TopicSubscriber<T> = ipc.subscriber().map_err(|e| e.to_string())?;
+    let end = Instant::now() + Duration::from_millis(150);
+    while Instant::now() < end {
+        if let Some(l) = sub.latest(monotonic_ns()) {
+            if l.age_ns <= fresh.as_nanos() as u64 {
+                return Ok(Some(l.age_ns));
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    Ok(None)
+}
+
+pub fn list(ipc: &Ipc) -> Result<(), String> {
+    println!(
+        "{:<26} {:<26} {:>8}  {:>7} {:>6}  now",
+        "topic", "type", "bytes", "history", "buffer"
+    );
+    for t in topic_table() {
+        let age = if t.name == <StereoFrame as Topic>::NAME {
+            None // too large to poll just to say "live"; use `hmctl hz`
+        } else {
+            by_name!(t.name, live, (ipc, Duration::from_secs(2)), Ok(None))?
+        };
+        let now = match age {
+            Some(a) => format!("live (last sample {:.1} ms old)", a as f64 / 1e6),
+            None => "-".into(),
+        };
+        println!(
+            "{:<26} {:<26} {:>8}  {:>7} {:>6}  {now}",
+            t.name, t.type_name, t.size, t.qos.history, t.qos.buffer
+        );
+    }
+    Ok(())
+}
+
+fn echo_typed<T: Topic + Copy + std::fmt::Debug>(ipc: &Ipc, count: usize) -> Result<(), String> {
+    let mut sub: TopicSubscriber<T> = ipc.subscriber().map_err(|e| e.to_string())?;
+    let mut seen = 0;
+    while seen < count && !hmctr_ipc::shutdown::requested() {
+        sub.drain(|s| {
+            if seen < count {
+                println!("{s:#?}");
+                seen += 1;
+            }
+        });
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    Ok(())
+}
+
+/// Prints `count` decoded samples of `name` as they arrive.
+pub fn echo(ipc: &Ipc, name: &str, count: usize) -> Result<(), String> {
+    if name == <StereoFrame as Topic>::NAME {
+        let mut sub: TopicSubscriber<StereoFrame> = ipc.subscriber().map_err(|e| e.to_string())?;
+        let mut seen = 0;
+        while seen < count && !hmctr_ipc::shutdown::requested() {
+            sub.drain_ref(|f| {
+                let mean = f.left.iter().map(|&p| p as u64).sum::<u64>() / f.left.len() as u64;
+                println!("StereoFrame seq {} stamp {} pan {:.4} rad tilt {:.4} rad, left mean grey {mean}", f.seq, f.stamp_ns, f.pan, f.tilt);
+                seen += 1;
+            });
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        return Ok(());
+    }
+    by_name!(name, echo_typed, (ipc, count), Err(unknown(name)))
+}
+
+fn hz_typed<T: Topic>(ipc: &Ipc, window: Duration) -> Result<(usize, f64, f64), String> {
+    let mut sub: TopicSubscriber<T> = ipc.subscriber().map_err(|e| e.to_string())?;
+    let start = Instant::now();
+    let (mut n, mut age_sum, mut age_max) = (0usize, 0.0, 0.0f64);
+    while start.elapsed() < window && !hmctr_ipc::shutdown::requested() {
+        sub.drain_ref(|s| {
+            let age = monotonic_ns().saturating_sub(s.stamp_ns()) as f64 / 1e6;
+            age_sum += age;
+            age_max = age_max.max(age);
+            n += 1;
+        });
+        std::thread::sleep(Duration::from_micros(500));
+    }
+    Ok((n, if n > 0 { age_sum / n as f64 } else { 0.0 }, age_max))
+}
+
+/// Measures a topic's rate and the age of its samples on arrival over `window`.
+pub fn hz(ipc: &Ipc, name: &str, window: Duration) -> Result<bool, String> {
+    let r = if name == <StereoFrame as Topic>::NAME {
+        hz_typed::<StereoFrame>(ipc, window)
+    } else {
+        by_name!(name, hz_typed, (ipc, window), Err(unknown(name)))
+    };
+    let (n, mean_age, max_age) = r?;
+    let rate = n as f64 / window.as_secs_f64();
+    // A poller samples faster topics (the servo's 1 kHz) below their rate: say so.
+    println!("{name}: {n} samples in {:.1} s = {rate:.1} Hz; age on arrival mean {mean_age:.2} ms, max {max_age:.2} ms", window.as_secs_f64());
+    Ok(n > 0)
+}
