@@ -81,14 +81,22 @@ fn scripted_motion_gives_the_twist_of_the_master_kinematics() {
     let master = Titan2::load(config_dir().join("master-arm.toml")).unwrap();
     let slave = Titan2::load(config_dir().join("titan2.toml")).unwrap();
     let qd = nalgebra::Vector6::new(0.0, 4.0, 3.0, 0.0, 0.0, 0.0).map(|d: f64| d.to_radians());
-    let (mut n, mut got_sum, mut want_sum) =
-        (0, nalgebra::Vector6::zeros(), nalgebra::Vector6::zeros());
-    for s in &samples {
+    // Time-weighted means (Σ v·dt / Σ dt): with encoder quantisation and a jittery poll
+    // (this VM stalls), a plain mean over samples is biased toward short-dt samples.
+    let (mut n, mut t_sum, mut got_sum, mut want_sum) = (
+        0,
+        0.0,
+        nalgebra::Vector6::zeros(),
+        nalgebra::Vector6::zeros(),
+    );
+    for w in samples.windows(2) {
+        let (prev, s) = (&w[0], &w[1]);
         // The middle of the move: shoulder between 48° and 54°.
         let sh = s.joints[1].to_degrees();
-        if !(48.0..54.0).contains(&sh) || s.link_healthy != 1 {
+        if !(48.0..54.0).contains(&sh) || s.link_healthy != 1 || prev.link_healthy != 1 {
             continue;
         }
+        let dt = s.stamp_ns.saturating_sub(prev.stamp_ns) as f64 * 1e-9;
         let v = master.jacobian(&Joints::from(s.joints)) * qd;
         let lin = slave.mount.rotation * (v.fixed_rows::<3>(0) * 6.9);
         let ang = slave.mount.rotation * v.fixed_rows::<3>(3).into_owned();
@@ -98,8 +106,9 @@ fn scripted_motion_gives_the_twist_of_the_master_kinematics() {
         );
         got_sum += nalgebra::Vector6::new(
             got_lin.x, got_lin.y, got_lin.z, got_ang.x, got_ang.y, got_ang.z,
-        );
-        want_sum += nalgebra::Vector6::new(lin.x, lin.y, lin.z, ang.x, ang.y, ang.z);
+        ) * dt;
+        want_sum += nalgebra::Vector6::new(lin.x, lin.y, lin.z, ang.x, ang.y, ang.z) * dt;
+        t_sum += dt;
         n += 1;
     }
     assert!(
@@ -109,7 +118,7 @@ fn scripted_motion_gives_the_twist_of_the_master_kinematics() {
     );
     // At 4°/s a joint moves a quarter of an encoder count per 5 ms sample, so single samples
     // are mostly 0 or a whole count: the mean over the window is what must agree.
-    let (got, want) = (got_sum / n as f64, want_sum / n as f64);
+    let (got, want) = (got_sum / t_sum, want_sum / t_sum);
     let (gl, wl) = (got.fixed_rows::<3>(0), want.fixed_rows::<3>(0));
     let (ga, wa) = (got.fixed_rows::<3>(3), want.fixed_rows::<3>(3));
     assert!(
@@ -119,11 +128,15 @@ fn scripted_motion_gives_the_twist_of_the_master_kinematics() {
     );
     assert!(
         (gl - wl).norm() < 0.1 * wl.norm(),
-        "linear: got {gl:?}, FK says {wl:?}"
+        "linear: got {:?}, FK says {:?}",
+        gl.as_slice(),
+        wl.as_slice()
     );
     assert!(
         (ga - wa).norm() < 0.1 * wa.norm(),
-        "angular: got {ga:?}, FK says {wa:?}"
+        "angular: got {:?}, FK says {:?}",
+        ga.as_slice(),
+        wa.as_slice()
     );
 }
 
