@@ -200,6 +200,7 @@ pub struct ArmLab {
     pub servo: Option<Proc>,
     pub executive: Option<Proc>,
     pub master: Option<MasterLab>,
+    pub assist: Option<Proc>,
 }
 
 impl ArmLab {
@@ -226,6 +227,7 @@ impl ArmLab {
             servo: None,
             executive: None,
             master: None,
+            assist: None,
         };
         lab.start_servo();
         lab
@@ -246,6 +248,18 @@ impl ArmLab {
             .env(hmctr_ipc::INSTANCE_ENV, &self.instance)
             .stderr(log);
         self.servo = Some(Proc::spawn("hmctr-servo", cmd));
+    }
+
+    /// Starts (or restarts) the assist service.
+    pub fn start_assist(&mut self) {
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(self.dir.join("assist.log"))
+            .unwrap();
+        let mut cmd = Command::new(bin_path("hmctr-assist"));
+        cmd.env(hmctr_ipc::INSTANCE_ENV, &self.instance).stderr(log);
+        self.assist = Some(Proc::spawn("hmctr-assist", cmd));
     }
 
     /// Adds the mini-master simulator (playing `script`) and the reader to this lab.
@@ -303,6 +317,7 @@ impl ArmLab {
 
 impl Drop for ArmLab {
     fn drop(&mut self) {
+        self.assist = None;
         self.master = None;
         self.executive = None;
         self.servo = None;

@@ -146,6 +146,7 @@ impl Lab {
                 ],
                 None,
             ),
+            member("hmctr-assist", vec![bin("hmctr-assist")], None),
             member(
                 "hmctr-minimaster",
                 vec![

@@ -1,0 +1,130 @@
+//! `hmctr-assist`: the assist chain (force → planar/linear → velocity, `hmctr-assist` the
+//! library) applied to every operator twist.
+//!
+//! For each master sample it publishes one assisted twist with the phase, the active
+//! functions and the per-axis scales. When an input it needs is stale — the master, or the
+//! servo's tool pose — it publishes nothing: the servo's staleness timeout then holds the arm,
+//! which is the only safe guess. A definition the library refuses (collinear points, LP1 =
+//! LP2, NaN) is logged and nothing is published until a usable one arrives.
+
+use std::time::Duration;
+
+use hmctr_assist::AssistChain;
+use hmctr_ipc::{Ipc, IpcError, TopicPublisher, TopicSubscriber, TopicWaiter};
+use shared_types::{
+    monotonic_ns, AssistConfig, AssistPhase, AssistedTwist, MasterState, ServoState,
+};
+
+pub struct AssistService {
+    master: TopicSubscriber<MasterState>,
+    master_events: TopicWaiter<MasterState>,
+    servo: TopicSubscriber<ServoState>,
+    config: TopicSubscriber<AssistConfig>,
+    out: TopicPublisher<AssistedTwist>,
+    chain: Option<(AssistChain, u8)>,
+    config_seq: u64,
+    refused: bool,
+    last_master_seq: u64,
+    pub servo_timeout_ns: u64,
+    pub master_timeout_ns: u64,
+    pub published: u64,
+    pub withheld: u64,
+}
+
+impl AssistService {
+    pub fn new(ipc: &Ipc) -> Result<Self, IpcError> {
+        Ok(Self {
+            master: ipc.subscriber()?,
+            master_events: ipc.waiter()?,
+            servo: ipc.subscriber()?,
+            config: ipc.subscriber()?,
+            out: ipc.publisher()?,
+            chain: None,
+            config_seq: 0,
+            refused: false,
+            last_master_seq: 0,
+            servo_timeout_ns: 50_000_000,
+            master_timeout_ns: 100_000_000,
+            published: 0,
+            withheld: 0,
+        })
+    }
+
+    /// Handles whatever arrived; returns whether a twist was published.
+    pub fn step(&mut self) -> bool {
+        let now = monotonic_ns();
+        let Some(m) = self.master.latest(now) else {
+            return false;
+        };
+        if m.sample.seq == self.last_master_seq {
+            return false;
+        }
+        self.last_master_seq = m.sample.seq;
+        let servo = self
+            .servo
+            .latest(now)
+            .filter(|s| s.age_ns <= self.servo_timeout_ns);
+        let fresh_master = m.age_ns <= self.master_timeout_ns && m.sample.link_healthy == 1;
+        let (Some(servo), true) = (servo, fresh_master) else {
+            self.withheld += 1;
+            return false;
+        };
+        let tool = servo.sample.tool_position;
+        if let Some(c) = self.config.latest(now) {
+            if c.sample.seq != self.config_seq {
+                self.config_seq = c.sample.seq;
+                self.chain = None;
+                self.refused = false;
+                if c.sample.functions != 0 {
+                    match AssistChain::from_config(&c.sample, tool) {
+                        Ok(chain) => {
+                            tracing::info!(
+                                functions = c.sample.functions,
+                                "assist definition in force"
+                            );
+                            self.chain = Some((chain, c.sample.functions));
+                        }
+                        Err(e) => {
+                            tracing::error!("assist definition refused: {e}; no twist until a usable one arrives");
+                            self.refused = true;
+                        }
+                    }
+                }
+            }
+        }
+        if self.refused {
+            self.withheld += 1;
+            return false;
+        }
+        let mut t = AssistedTwist {
+            source_master_seq: m.sample.seq,
+            twist: m.sample.twist,
+            scales: [1.0; 6],
+            ..Default::default()
+        };
+        if let Some((chain, functions)) = &mut self.chain {
+            let o = chain.apply(m.sample.twist, tool, servo.sample.wrench);
+            t.twist = o.twist;
+            t.scales = o.scales;
+            t.phase = match o.phase {
+                hmctr_assist::Phase::Task => AssistPhase::Task as u8,
+            };
+            t.active = *functions;
+        }
+        if !t.twist.iter().all(|v| v.is_finite()) {
+            self.withheld += 1;
+            return false;
+        }
+        let ok = self.out.publish(t).is_ok();
+        self.published += ok as u64;
+        ok
+    }
+
+    /// Runs until SIGTERM: sleeps until a master sample is announced (or 100 ms pass).
+    pub fn run(&mut self) {
+        while !hmctr_ipc::shutdown::requested() {
+            let _ = self.master_events.wait(Duration::from_millis(100));
+            while self.step() {}
+        }
+    }
+}
