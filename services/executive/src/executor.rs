@@ -411,8 +411,22 @@ impl Executor {
 
     /// The operator chose assist functions for teleoperation (mini-master teleop screen).
     pub fn select_assist(&mut self, functions: u8, out: &mut dyn Outputs) -> Answer {
-        self.operator_assist = functions
+        let functions = functions
             & (assist_fn::FORCE | assist_fn::PLANAR | assist_fn::LINEAR | assist_fn::VELOCITY);
+        // An assist needs its geometry (plane points, line, goal, reference wrench); from the
+        // master there is only the choice. Switching to TELEOPAS with no definition would
+        // leave the arm still under the operator's hand: refuse and stay in TELEOP.
+        if functions != 0 {
+            return Answer {
+                accepted: false,
+                // Short: the mini-master's LCD line has room for about 30 characters.
+                message: "no definition".into(),
+                body: "an assist needs its geometry, which comes with a teleop_assist plan step; \
+                       operator teleop has none"
+                    .into(),
+            };
+        }
+        self.operator_assist = functions;
         let teleop = self.state.fsm == FsmState::ManualTeleop
             || self.state.sub == SubchainState::UnplanTeleop;
         if teleop {

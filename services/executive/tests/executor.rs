@@ -235,3 +235,30 @@ fn a_teleop_assist_step_publishes_its_definition_and_switches_to_teleopas() {
     assert_eq!(ex.mode().controller_mode, ControllerMode::Traj as u8);
     assert_eq!(out.segments.last().unwrap().plan_step, 3);
 }
+
+#[test]
+fn an_operator_assist_choice_without_a_definition_is_refused_and_teleop_stays() {
+    let dir = state_dir("opassist");
+    let (mut ex, _) = Executor::new(Titan2::nominal(), dir, 1.0);
+    let mut out = Record::default();
+    ex.observe(Some(&servo(None)), true, &mut out);
+    assert!(
+        ex.stimulus(Stimulus::ManualTeleop, Source::Operator, &mut out)
+            .accepted
+    );
+    let a = ex.select_assist(shared_types::assist_fn::PLANAR, &mut out);
+    assert!(
+        !a.accepted && a.message.contains("definition"),
+        "{}",
+        a.message
+    );
+    assert_eq!(
+        ex.mode().controller_mode,
+        ControllerMode::Teleop as u8,
+        "the operator keeps the arm"
+    );
+    assert!(
+        ex.select_assist(0, &mut out).accepted,
+        "switching assist off is always fine"
+    );
+}
