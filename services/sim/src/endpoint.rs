@@ -95,3 +95,34 @@ impl TxQueue {
         Ok(())
     }
 }
+
+/// The `stall MS` fault shared by every simulated device: it neither reads nor replies until
+/// the stall ends (the host sees silence; its writes may fill the pty buffer).
+#[derive(Debug, Default)]
+pub struct Stall {
+    until: Option<std::time::Instant>,
+}
+
+impl Stall {
+    pub fn start(&mut self, d: std::time::Duration) {
+        self.until = Some(std::time::Instant::now() + d);
+    }
+
+    /// Whether the device is stalled at `now`, and how long the loop may wait for input (at
+    /// most `idle`, so a stall ends on time). Logs the end of a stall.
+    pub fn poll(
+        &mut self,
+        now: std::time::Instant,
+        idle: std::time::Duration,
+    ) -> (bool, std::time::Duration) {
+        match self.until {
+            Some(t) if now < t => (true, (t - now).min(idle)),
+            Some(_) => {
+                self.until = None;
+                info!("stall over");
+                (false, idle)
+            }
+            None => (false, idle),
+        }
+    }
+}

@@ -21,7 +21,7 @@ use super::interactive::{self, KeyParser, Terminal, UiKey};
 use super::model::{MasterModel, DEFAULT_KEY_HOLD_S};
 use super::script::{Player, Script};
 use super::MiniMasterConfig;
-use crate::endpoint::{Endpoint, TxQueue};
+use crate::endpoint::{Endpoint, Stall, TxQueue};
 use crate::rng::Rng;
 use crate::signals;
 
@@ -83,7 +83,7 @@ pub struct Counters {
 struct Faults {
     garbage: usize,
     truncate: u32,
-    stall_until: Option<Instant>,
+    stall: Stall,
 }
 
 struct Server {
@@ -167,19 +167,7 @@ impl Server {
         let mut readbuf = [0u8; READ_CHUNK];
         while !signals::stop_requested() && !self.quit {
             let now = Instant::now();
-            let stalled = match self.faults.stall_until {
-                Some(t) if now < t => true,
-                Some(_) => {
-                    self.faults.stall_until = None;
-                    info!("stall over");
-                    false
-                }
-                None => false,
-            };
-            let timeout = match self.faults.stall_until {
-                Some(t) => (t - now).min(IDLE_POLL),
-                None => IDLE_POLL,
-            };
+            let (stalled, timeout) = self.faults.stall.poll(now, IDLE_POLL);
             let timeout_ms = timeout.as_micros().div_ceil(1000) as u16;
 
             let (master_ready, control_ready, tty_ready) = {
@@ -342,9 +330,7 @@ impl Server {
         match cmd {
             Command::Garbage(n) => self.faults.garbage = n,
             Command::Truncate(n) => self.faults.truncate = n,
-            Command::Stall(ms) => {
-                self.faults.stall_until = Some(Instant::now() + Duration::from_millis(ms))
-            }
+            Command::Stall(ms) => self.faults.stall.start(Duration::from_millis(ms)),
             Command::Key { key, hold_s } => {
                 self.model
                     .press_key(key, Duration::from_secs_f64(hold_s), now)

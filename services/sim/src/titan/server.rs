@@ -25,7 +25,7 @@ use tracing::{debug, info, warn};
 use super::control::{self, Command};
 use super::{HydraulicArm, TitanConfig};
 use crate::control_socket::ControlSocket;
-use crate::endpoint::{Endpoint, TxQueue};
+use crate::endpoint::{Endpoint, Stall, TxQueue};
 use crate::pty::Pty;
 use crate::rng::Rng;
 use crate::signals;
@@ -82,7 +82,7 @@ struct Faults {
     drop: u32,
     garbage: usize,
     corrupt: u32,
-    stall_until: Option<Instant>,
+    stall: Stall,
 }
 
 struct Server {
@@ -146,19 +146,7 @@ impl Server {
         let mut readbuf = [0u8; READ_CHUNK];
         while !signals::stop_requested() {
             let now = Instant::now();
-            let stalled = match self.faults.stall_until {
-                Some(t) if now < t => true,
-                Some(_) => {
-                    self.faults.stall_until = None;
-                    info!("stall over");
-                    false
-                }
-                None => false,
-            };
-            let timeout = match self.faults.stall_until {
-                Some(t) => (t - now).min(IDLE_POLL),
-                None => IDLE_POLL,
-            };
+            let (stalled, timeout) = self.faults.stall.poll(now, IDLE_POLL);
             // Round up so a sub-millisecond remainder does not busy-spin.
             let timeout_ms = timeout.as_micros().div_ceil(1000) as u16;
 
@@ -343,9 +331,7 @@ impl Server {
             Command::Drop(n) => self.faults.drop = n,
             Command::Garbage(n) => self.faults.garbage = n,
             Command::Corrupt(n) => self.faults.corrupt = n,
-            Command::Stall(ms) => {
-                self.faults.stall_until = Some(Instant::now() + Duration::from_millis(ms))
-            }
+            Command::Stall(ms) => self.faults.stall.start(Duration::from_millis(ms)),
             Command::Status => return self.status_line(),
         }
         "ok".into()
