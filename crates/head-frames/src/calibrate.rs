@@ -1,10 +1,12 @@
 //! Calibration (seed 4.3): LRF pan/tilt offsets and the head's mount pose from LRF spots
-//! placed on known points, by Levenberg–Marquardt; and the calibration file.
+//! placed on known points, by Levenberg–Marquardt (`hmctr-least-squares`); and the
+//! calibration file.
 
 use std::fmt;
 use std::io::Write;
 use std::path::Path;
 
+use hmctr_least_squares::{solve, Options, Problem, Stop};
 use nalgebra::{DMatrix, DVector, Isometry3, Point3, SVector, Unit, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -141,7 +143,19 @@ const PARAM_NAMES: [&str; N] = [
 /// Columns of the scaled Jacobian whose singular values fall below this fraction of
 /// the largest are not determined by the observations.
 const DEGENERATE_RATIO: f64 = 1e-6;
-const MAX_ITERATIONS: usize = 100;
+/// Bound on the SVD's sweeps in [`check_rank`]: nalgebra's default is unbounded, and never
+/// ends on a NaN.
+const SVD_MAX_ITERATIONS: usize = 1000;
+/// Levenberg–Marquardt as this fit always ran it: 100 iterations, converged at a step below
+/// 1e-12 (rad or m, every component) or a relative gain below 1e-14, λ up to 1e10, where
+/// no step lowering the cost any more means the minimum to rounding.
+const LM: Options = Options {
+    max_iterations: 100,
+    step_tolerance: 1e-12,
+    cost_tolerance: 1e-14,
+    lambda_max: 1e10,
+    ..Options::DEFAULT
+};
 /// Central-difference step (rad or m); the residuals are smooth at this scale.
 const JACOBIAN_STEP: f64 = 1e-6;
 
@@ -228,6 +242,9 @@ pub enum CalibrationError {
         /// RMS residual reached (m).
         rms: f64,
     },
+    /// A residual or the Jacobian is not finite (a NaN in the head geometry, or an
+    /// overflow): no fit is possible.
+    NonFinite,
 }
 
 impl fmt::Display for CalibrationError {
@@ -259,6 +276,11 @@ impl fmt::Display for CalibrationError {
                 f,
                 "calibration did not converge in {iterations} iterations (rms {:.2} mm)",
                 rms * 1e3
+            ),
+            Self::NonFinite => write!(
+                f,
+                "calibration met a non-finite residual or Jacobian: check the head geometry \
+                 and the sightings for NaN or huge values"
             ),
         }
     }
@@ -306,8 +328,12 @@ fn jacobian(initial: &HeadGeometry, p: &Params, sightings: &[Sighting]) -> DMatr
 }
 
 /// Refuses a Jacobian whose scaled columns are (nearly) linearly dependent, naming the
-/// parameters that make up the undetermined direction.
+/// parameters that make up the undetermined direction; and a non-finite one, on which the
+/// SVD would not end.
 fn check_rank(j: &DMatrix<f64>) -> Result<(), CalibrationError> {
+    if !j.iter().all(|v| v.is_finite()) {
+        return Err(CalibrationError::NonFinite);
+    }
     let mut scaled = j.clone();
     for (k, mut col) in scaled.column_iter_mut().enumerate() {
         let n = col.norm();
@@ -319,7 +345,13 @@ fn check_rank(j: &DMatrix<f64>) -> Result<(), CalibrationError> {
         }
         col /= n;
     }
-    let svd = scaled.svd(false, true);
+    // nalgebra's default tolerance, with a bound on the sweeps.
+    let svd = scaled
+        .try_svd(false, true, 5.0 * f64::EPSILON, SVD_MAX_ITERATIONS)
+        .ok_or(CalibrationError::Degenerate {
+            parameters: PARAM_NAMES.to_vec(),
+            ratio: 0.0,
+        })?;
     let s = &svd.singular_values;
     let (imin, smin) = s.argmin();
     let smax = s.max();
@@ -476,6 +508,28 @@ fn check_sightings(sightings: &[Sighting], initial: &HeadGeometry) -> Result<(),
     Ok(())
 }
 
+/// The fit as a least-squares problem over the eight parameters of [`apply`].
+struct HeadProblem<'a> {
+    initial: &'a HeadGeometry,
+    sightings: &'a [Sighting],
+}
+
+impl Problem for HeadProblem<'_> {
+    type Params = Params;
+
+    fn residuals(&mut self, p: &Params) -> Option<DVector<f64>> {
+        Some(residuals(self.initial, p, self.sightings))
+    }
+
+    fn jacobian(&mut self, p: &Params) -> Option<DMatrix<f64>> {
+        Some(jacobian(self.initial, p, self.sightings))
+    }
+
+    fn step(&mut self, p: &Params, delta: &DVector<f64>) -> Option<Params> {
+        (delta.len() == N).then(|| p + Params::from_column_slice(delta.as_slice()))
+    }
+}
+
 /// Levenberg–Marquardt on checked sightings.
 fn fit(obs: &[Sighting], initial: &HeadGeometry) -> Result<Calibration, CalibrationError> {
     let mut p = Params::zeros();
@@ -483,46 +537,26 @@ fn fit(obs: &[Sighting], initial: &HeadGeometry) -> Result<Calibration, Calibrat
     p[1] = initial.errors.lrf_tilt_offset;
     check_rank(&jacobian(initial, &p, obs))?;
 
-    let mut r = residuals(initial, &p, obs);
-    let mut cost = r.norm_squared();
-    let mut lambda = 1e-3;
-    let mut iterations = 0;
-    let mut converged = false;
-    while iterations < MAX_ITERATIONS && !converged {
-        iterations += 1;
-        let j = jacobian(initial, &p, obs);
-        let jtj = j.tr_mul(&j);
-        let g = j.tr_mul(&r);
-        // Marquardt: damp each parameter by its own curvature (m and rad mix here).
-        loop {
-            let mut a = jtj.clone();
-            for k in 0..N {
-                a[(k, k)] += lambda * jtj[(k, k)];
-            }
-            let step = match a.cholesky() {
-                Some(c) => c.solve(&-&g),
-                None => {
-                    lambda *= 10.0;
-                    continue;
-                }
-            };
-            let candidate = p + Params::from_column_slice(step.as_slice());
-            let r_new = residuals(initial, &candidate, obs);
-            let c_new = r_new.norm_squared();
-            if c_new < cost {
-                let small_step = step.amax() < 1e-12;
-                let small_gain = cost - c_new < 1e-14 * cost;
-                (p, r, cost) = (candidate, r_new, c_new);
-                lambda = (lambda / 3.0).max(1e-12);
-                converged = small_step || small_gain;
-                break;
-            }
-            lambda *= 4.0;
-            if lambda > 1e10 {
-                // No step lowers the cost any more: at the minimum to rounding.
-                converged = true;
-                break;
-            }
+    let mut problem = HeadProblem {
+        initial,
+        sightings: obs,
+    };
+    let solution = solve(&mut problem, p, &LM);
+    let (p, r, cost, iterations) = (
+        solution.params,
+        solution.residuals,
+        solution.cost,
+        solution.iterations,
+    );
+    let rms = (cost / obs.len() as f64).sqrt();
+    match solution.stop {
+        // Damping exhausted: no step lowers the cost any more, the minimum to rounding.
+        Stop::Converged | Stop::DampingExhausted => {}
+        Stop::NonFiniteResidual | Stop::NonFiniteJacobian => {
+            return Err(CalibrationError::NonFinite)
+        }
+        Stop::MaxIterations | Stop::Singular | Stop::ShapeMismatch => {
+            return Err(CalibrationError::NotConverged { iterations, rms })
         }
     }
     // Each sighting's miss: the norm of its residuals.
@@ -532,10 +566,6 @@ fn fit(obs: &[Sighting], initial: &HeadGeometry) -> Result<Calibration, Calibrat
         let n = s.equations();
         per_sighting.push(r.rows(row, n).norm());
         row += n;
-    }
-    let rms = (cost / obs.len() as f64).sqrt();
-    if !converged {
-        return Err(CalibrationError::NotConverged { iterations, rms });
     }
     let j = jacobian(initial, &p, obs);
     check_rank(&j)?;

@@ -377,3 +377,39 @@ fn bad_calibration_files_say_what_and_where() {
     let e = Calibration::load("/nonexistent/cal.toml").unwrap_err();
     assert!(matches!(e, ConfigError::Io { .. }) && e.to_string().contains("/nonexistent/cal.toml"));
 }
+
+/// A NaN in the head geometry (observations are checked, the geometry is taken as given)
+/// makes every residual and the Jacobian NaN. The fit used to never return: nalgebra's
+/// SVD in the rank check sweeps forever on a NaN, and the Levenberg–Marquardt loop raised
+/// its damping without bound whenever J'J could not be factored. Now it is an error, and
+/// so is a range so wild that the sums of squares overflow.
+#[test]
+fn non_finite_geometry_or_wild_range_ends_with_an_error() {
+    let obs = observations(11);
+    for field in 0..3 {
+        let mut g = nominal();
+        match field {
+            0 => g.lrf_in_camera.y = f64::NAN,
+            1 => g.errors.tilt_zero = f64::NAN,
+            _ => g.errors.lrf_pan_offset = f64::INFINITY,
+        }
+        let e = calibrate(&obs, &g).unwrap_err();
+        assert_eq!(e, CalibrationError::NonFinite, "field {field}");
+        assert!(e.to_string().contains("non-finite"), "{e}");
+    }
+    let mut wild = obs.clone();
+    wild[7].range = 1e300;
+    match calibrate(&wild, &nominal()) {
+        Err(
+            CalibrationError::NonFinite
+            | CalibrationError::Degenerate { .. }
+            | CalibrationError::NotConverged { .. },
+        ) => {}
+        Err(e) => panic!("unexpected error {e:?}"),
+        Ok(c) => {
+            // If it fits at all, within the iteration bound.
+            let fit = c.fit.unwrap();
+            assert!(fit.iterations <= 100 && fit.rms.is_finite(), "{fit:?}");
+        }
+    }
+}

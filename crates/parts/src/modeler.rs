@@ -20,9 +20,10 @@
 //! The tube directions are not known before the part is, and near a bend they turn with it,
 //! so the part is fitted: a geometric first guess (centres one radius behind the spots),
 //! then the catalogue part's pose (and a pipe's length) is adjusted until the spots the model
-//! above predicts match the measured ones in least squares (Levenberg–Marquardt). Then the
-//! spots are checked against the fitted part: the measured shape (run length, distance
-//! between elbow ends, …) must match the catalogue's, and every spot must lie within
+//! above predicts match the measured ones in least squares (Levenberg–Marquardt, the
+//! workspace's one, `hmctr-least-squares`). Then the spots are checked against the fitted
+//! part: the measured shape (run length, distance between elbow ends, …) must match the
+//! catalogue's, and every spot must lie within
 //! [`ModelerConfig::tolerance`] of where the fitted part puts it. Tees and elbows are fitted
 //! from forty starts turned about the run or the chord, and the best fit wins; if a clearly
 //! different placement fits nearly as well ([`ModelerConfig::ambiguity`]; it happens with
@@ -44,6 +45,7 @@
 
 use std::fmt;
 
+use hmctr_least_squares::{central_difference, solve, Options, Problem, Stop};
 use nalgebra::{DMatrix, DVector, Point3, Unit, UnitQuaternion, Vector3};
 
 use crate::catalogue::{Catalogue, Form, NominalSize, PartKind, Schedule};
@@ -528,63 +530,59 @@ fn nudge(part: &Part, step: &[f64]) -> Option<Part> {
     Some(p)
 }
 
-/// Levenberg–Marquardt on [`residual`] from `guess`, numeric Jacobian. Returns the best
-/// part found; whether it is good enough is the callers' checks' business.
-fn refine(guess: Part, spots: &[Spot]) -> Result<Part, PlacementError> {
-    const STEP: f64 = 1e-7; // m and rad: central differences
-    const ITERATIONS: usize = 200;
-    let no_fit = PlacementError::NoFit(guess.kind);
-    let n = if guess.kind == PartKind::Pipe { 7 } else { 6 };
-    let mut part = guess;
-    let mut r = residual(&part, spots).ok_or(no_fit.clone())?;
-    let mut lambda = 1e-3;
-    for _ in 0..ITERATIONS {
-        let mut j = DMatrix::zeros(r.len(), n);
-        for k in 0..n {
-            let mut d = [0.0; 7];
-            d[k] = STEP;
-            let plus = nudge(&part, &d).and_then(|p| residual(&p, spots));
-            d[k] = -STEP;
-            let minus = nudge(&part, &d).and_then(|p| residual(&p, spots));
-            let (Some(plus), Some(minus)) = (plus, minus) else {
-                return Err(no_fit);
-            };
-            j.set_column(k, &((plus - minus) / (2.0 * STEP)));
-        }
-        let a = j.tr_mul(&j);
-        let g = j.tr_mul(&r);
-        let scale = a.diagonal().max().max(1e-12);
-        loop {
-            let mut damped = a.clone();
-            for i in 0..n {
-                // Relative damping, plus a floor for directions the spots do not see (a
-                // pipe's roll).
-                damped[(i, i)] += lambda * (a[(i, i)] + 1e-9 * scale);
-            }
-            let step = damped.cholesky().map(|c| c.solve(&(-&g)));
-            let next = step.as_ref().and_then(|s| nudge(&part, s.as_slice()));
-            let next_r = next.as_ref().and_then(|p| residual(p, spots));
-            match (step, next, next_r) {
-                (Some(step), Some(next), Some(next_r)) if next_r.norm() < r.norm() => {
-                    part = next;
-                    r = next_r;
-                    lambda = (lambda / 3.0).max(1e-12);
-                    if step.norm() < 1e-14 {
-                        return Ok(part);
-                    }
-                    break;
-                }
-                _ => {
-                    lambda *= 4.0;
-                    if lambda > 1e12 {
-                        // No step improves: a minimum.
-                        return Ok(part);
-                    }
-                }
-            }
-        }
+/// The spot fit as a least-squares problem: the part itself is the parameter, stepped by
+/// [`nudge`] about its current pose (so rotations never meet an Euler-angle singularity).
+struct SpotFit<'a> {
+    spots: &'a [Spot],
+    /// Step components: 6, and a pipe's length.
+    n: usize,
+}
+
+impl Problem for SpotFit<'_> {
+    type Params = Part;
+
+    fn residuals(&mut self, part: &Part) -> Option<DVector<f64>> {
+        residual(part, self.spots)
     }
-    Ok(part)
+
+    fn jacobian(&mut self, part: &Part) -> Option<DMatrix<f64>> {
+        /// m and rad: central differences.
+        const STEP: f64 = 1e-7;
+        central_difference(self, part, self.n, STEP)
+    }
+
+    fn step(&mut self, part: &Part, delta: &DVector<f64>) -> Option<Part> {
+        nudge(part, delta.as_slice())
+    }
+}
+
+/// Levenberg–Marquardt as the modeler always ran it: 200 iterations, converged at a step
+/// below 1e-14 (every component), no gain test, λ up to 1e12, where no step lowering the
+/// cost any more means a minimum. The damping floor keeps directions the spots do not see
+/// (a pipe's roll) solvable.
+const LM: Options = Options {
+    max_iterations: 200,
+    step_tolerance: 1e-14,
+    cost_tolerance: 0.0,
+    lambda_max: 1e12,
+    diagonal_floor: 1e-9,
+    ..Options::DEFAULT
+};
+
+/// Levenberg–Marquardt on [`residual`] from `guess`, numeric Jacobian. Returns the best
+/// part found (also when the iterations run out); whether it is good enough is the
+/// callers' checks' business. [`PlacementError::NoFit`] where the spot model is undefined
+/// at the guess or along a difference step (a view exactly along the tube), or not finite.
+fn refine(guess: Part, spots: &[Spot]) -> Result<Part, PlacementError> {
+    let n = if guess.kind == PartKind::Pipe { 7 } else { 6 };
+    let solution = solve(&mut SpotFit { spots, n }, guess, &LM);
+    match solution.stop {
+        Stop::Converged | Stop::DampingExhausted | Stop::MaxIterations => Ok(solution.params),
+        Stop::NonFiniteResidual
+        | Stop::NonFiniteJacobian
+        | Stop::Singular
+        | Stop::ShapeMismatch => Err(PlacementError::NoFit(guess.kind)),
+    }
 }
 
 /// Fits a fitting from forty starts: `guess` turned about the line through `pivot` along
