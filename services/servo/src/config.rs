@@ -47,6 +47,11 @@ pub struct LinkConfig {
     /// How often to try reopening a lost device.
     #[serde(default = "default_reconnect")]
     pub reconnect_ms: f64,
+    /// After an operator e-stop reset, RESET_FAULT goes to the controller for at most this long
+    /// while it still reports its own e-stop (and that report does not re-latch ours meanwhile).
+    /// A controller still reporting ESTOP after this refused the reset: ours latches again.
+    #[serde(default = "default_reset_confirm")]
+    pub reset_confirm_ms: f64,
 }
 fn default_baud() -> u32 {
     2_000_000
@@ -57,26 +62,11 @@ fn default_link_timeout() -> f64 {
 fn default_reconnect() -> f64 {
     500.0
 }
+fn default_reset_confirm() -> f64 {
+    1000.0
+}
 
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RealtimeConfig {
-    /// SCHED_FIFO priority 1–99; 0 keeps the default scheduler.
-    pub fifo_priority: i32,
-    /// CPU to pin the cycle thread to; negative = no affinity.
-    pub cpu: i32,
-    /// Lock all memory (no page faults in the cycle).
-    pub mlockall: bool,
-}
-impl Default for RealtimeConfig {
-    fn default() -> Self {
-        Self {
-            fifo_priority: 0,
-            cpu: -1,
-            mlockall: false,
-        }
-    }
-}
+pub use hmctr_runtime::rt::RealtimeConfig;
 
 /// Staleness limits per input: older than this counts as absent.
 #[derive(Debug, Clone, Deserialize)]
@@ -108,6 +98,13 @@ pub struct MotionConfig {
     pub position_margin_deg: f64,
     /// A segment is done when every joint is within this of its goal.
     pub settle_tolerance_deg: f64,
+    /// ... and the gripper within this of its target opening (a fraction of the full 0 … 1
+    /// opening).
+    pub gripper_settle_tolerance: f64,
+    /// Position gain of the joint tracking, 1/s: the commanded velocity per radian of position
+    /// error. At most `rate_hz` (more would close more than the whole error in one cycle); the
+    /// default closes the error in about five cycles at 1 kHz.
+    pub position_gain: f64,
     /// TELEOP: slave joint increment per master joint increment.
     pub teleop_scale: [f64; 6],
     /// TELEOPAS: twists faster than this are rejected as implausible, m/s.
@@ -123,6 +120,8 @@ impl Default for MotionConfig {
             stop_time_s: 0.3,
             position_margin_deg: 2.0,
             settle_tolerance_deg: 0.5,
+            gripper_settle_tolerance: 0.02,
+            position_gain: 200.0,
             teleop_scale: [1.0; 6],
             max_linear_speed: 1.0,
             max_angular_speed: 2.0,
@@ -207,6 +206,7 @@ impl ServoConfig {
         }
         positive("link.timeout_ms", self.link.timeout_ms)?;
         positive("link.reconnect_ms", self.link.reconnect_ms)?;
+        positive("link.reset_confirm_ms", self.link.reset_confirm_ms)?;
         positive("timeouts.mode_ms", self.timeouts.mode_ms)?;
         positive("timeouts.twist_ms", self.timeouts.twist_ms)?;
         positive("timeouts.master_ms", self.timeouts.master_ms)?;
@@ -215,6 +215,19 @@ impl ServoConfig {
             "motion.settle_tolerance_deg",
             self.motion.settle_tolerance_deg,
         )?;
+        let g = self.motion.gripper_settle_tolerance;
+        if !(g.is_finite() && g > 0.0 && g <= 1.0) {
+            return Err(format!(
+                "motion.gripper_settle_tolerance must be in (0, 1] (a fraction of the opening), got {g}"
+            ));
+        }
+        positive("motion.position_gain", self.motion.position_gain)?;
+        if self.motion.position_gain > self.rate_hz {
+            return Err(format!(
+                "motion.position_gain {} /s is above rate_hz {}: it would close more than the whole error in one cycle",
+                self.motion.position_gain, self.rate_hz
+            ));
+        }
         positive("motion.max_linear_speed", self.motion.max_linear_speed)?;
         positive("motion.max_angular_speed", self.motion.max_angular_speed)?;
         positive("motion.max_segment_s", self.motion.max_segment_s)?;
@@ -229,12 +242,7 @@ impl ServoConfig {
                 ));
             }
         }
-        if !(1..=99).contains(&self.realtime.fifo_priority) && self.realtime.fifo_priority != 0 {
-            return Err(format!(
-                "realtime.fifo_priority must be 0 (off) or 1–99, got {}",
-                self.realtime.fifo_priority
-            ));
-        }
+        self.realtime.check()?;
         let d = &self.dls;
         if !(d.sigma_stop >= 0.0 && d.sigma_stop < d.sigma_slowdown && d.lambda_max >= 0.0) {
             return Err("dls: need 0 ≤ sigma_stop < sigma_slowdown and lambda_max ≥ 0".into());

@@ -16,6 +16,11 @@
 //! Every command passes the same joint limiter: position with margin, velocity, acceleration,
 //! and the stopping distance to the position limit. A source that goes stale brings the arm to
 //! rest within `stop_time_s` and holds; motion resumes only on fresh input.
+//!
+//! Safety ([`Safety`], every transition in [`Safety::next`]): any e-stop latches; only an
+//! explicit reset clears the latch, and then the servo is not armed; after a reset or a link
+//! loss it holds until the executive asks for PAUSE or for another mode or segment than the
+//! one in force when it disarmed ([`ModeRequest::rearms`]).
 
 use hmctr_kinematics::{DlsParams, Joints, Titan2};
 use hmctr_titan_link::{Feedback, Setpoint, SetpointFlags, StatusFlags};
@@ -62,17 +67,124 @@ pub mod event {
     pub const MODE_CHANGED: u32 = 1 << 10;
 }
 
-/// Limits and timeouts in the units the cycle uses (SI, ns).
+/// What the executive asks for, as far as re-arming is concerned: the mode and the segment it
+/// names (0 = none).
+///
+/// Its `seq` and stamp are deliberately not part of it: the executive republishes an unchanged
+/// request as a heartbeat (every 100 ms, each with a new `seq`), and a heartbeat must not
+/// re-arm.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ModeRequest {
+    pub mode: ControllerMode,
+    pub segment_id: u64,
+}
+
+impl ModeRequest {
+    /// What the servo assumes before the executive has said anything.
+    pub const PAUSE: Self = Self {
+        mode: ControllerMode::Pause,
+        segment_id: 0,
+    };
+
+    /// Whether this request is fresh relative to `since`, the request in force when the servo
+    /// disarmed: PAUSE always is (it moves nothing, and acknowledges the stop); anything else
+    /// only if it names another mode or another segment.
+    pub fn rearms(&self, since: &ModeRequest) -> bool {
+        self.mode == ControllerMode::Pause || self != since
+    }
+}
+
+/// The servo's safety state: exactly one holds at a time, and [`Safety::next`] is every way
+/// from one to another.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Safety {
+    /// Drives what the executive asks for.
+    Armed,
+    /// An e-stop is latched: the controller is told to brake (ESTOP), whatever is asked. `since`
+    /// is the request in force when the servo disarmed.
+    EstopLatched { since: ModeRequest },
+    /// After an e-stop reset or a link loss: holds where the arm is (fault `not-armed`) until a
+    /// request that [re-arms](ModeRequest::rearms) relative to `since`.
+    NotArmed { since: ModeRequest },
+}
+
+/// What moves the safety state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SafetyEvent {
+    /// Any e-stop: a stop (or unreadable) request on `hmctr/safety/estop`, the master's Estop
+    /// key, the controller's own e-stop. `in_force` is the last request the servo heard.
+    Estop { in_force: ModeRequest },
+    /// An explicit reset on `hmctr/safety/estop`.
+    Reset,
+    /// The controller link went stale after it had been up.
+    LinkLost { in_force: ModeRequest },
+    /// The executive's request this cycle (readable, not stale), link up, no latch.
+    Request(ModeRequest),
+}
+
+impl Safety {
+    /// The rule, all of it:
+    /// - any e-stop latches (a second one changes nothing);
+    /// - only an explicit reset clears the latch, and it clears it to not-armed, never to armed;
+    /// - a link loss disarms (a latched e-stop stays latched);
+    /// - not-armed re-arms only on a fresh request: PAUSE, or another mode or segment than the
+    ///   one in force when it disarmed. A stale or unreadable request is no request at all.
+    ///
+    /// Every disarm (e-stop, link loss) remembers the request in force then as `since`.
+    pub fn next(self, ev: SafetyEvent) -> Safety {
+        use Safety::*;
+        match (self, ev) {
+            (EstopLatched { .. }, SafetyEvent::Estop { .. }) => self,
+            (_, SafetyEvent::Estop { in_force }) => EstopLatched { since: in_force },
+            (EstopLatched { since }, SafetyEvent::Reset) => NotArmed { since },
+            (_, SafetyEvent::Reset) => self,
+            (EstopLatched { .. }, SafetyEvent::LinkLost { in_force }) => {
+                EstopLatched { since: in_force }
+            }
+            (_, SafetyEvent::LinkLost { in_force }) => NotArmed { since: in_force },
+            (NotArmed { since }, SafetyEvent::Request(r)) if r.rearms(&since) => Armed,
+            (_, SafetyEvent::Request(_)) => self,
+        }
+    }
+
+    pub fn is_latched(&self) -> bool {
+        matches!(self, Safety::EstopLatched { .. })
+    }
+
+    pub fn is_armed(&self) -> bool {
+        matches!(self, Safety::Armed)
+    }
+}
+
+/// The controller's half of an operator reset. It latched its own e-stop with ours, so
+/// RESET_FAULT goes to it until it confirms (no ESTOP in its feedback) or `link.reset_confirm_ms`
+/// runs out; meanwhile its ESTOP status does not re-latch ours. A controller still reporting
+/// ESTOP after that refused the reset, and latches ours again.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum ControllerReset {
+    /// Nothing to clear.
+    Idle,
+    /// Ours was reset; the next cycle starts sending.
+    Requested,
+    /// Sending RESET_FAULT this cycle, at most until this time (ns).
+    Sending { until_ns: u64 },
+}
+
+/// Limits, gains and timeouts in the units the cycle uses (SI, ns).
 #[derive(Debug, Clone, Copy)]
 struct Params {
     dt: f64,
     link_timeout_ns: u64,
+    reset_confirm_ns: u64,
     mode_timeout_ns: u64,
     twist_timeout_ns: u64,
     master_timeout_ns: u64,
     stop_time: f64,
     margin: f64,
     settle_tol: f64,
+    gripper_settle_tol: f64,
+    /// Position gain, 1/s.
+    kp: f64,
     teleop_scale: [f64; 6],
     max_lin: f64,
     max_ang: f64,
@@ -118,28 +230,23 @@ pub struct ServoCore {
     model: Titan2,
     p: Params,
     // Commanded joint state: the limiter integrates it; the setpoint sends it.
+    /// The command state starts from the measured pose (false at start-up and after a link loss).
     initialized: bool,
     q_cmd: [f64; 6],
     qd_cmd: [f64; 6],
     gripper_cmd: f64,
     motion: MotionState,
     stop_decel: [f64; 6],
-    // Last valid controller feedback.
+    // Last valid controller feedback, and when it arrived (None: never).
     fb: Feedback,
-    fb_stamp_ns: u64,
-    have_fb: bool,
+    fb_stamp_ns: Option<u64>,
     link_healthy: bool,
     // Safety latch and re-arming.
-    estop: bool,
-    /// After an operator reset, RESET_FAULT goes to the controller until this time (ns), and
-    /// the controller's own e-stop status does not re-latch meanwhile.
-    controller_reset_until_ns: u64,
-    reset_pending: bool,
-    resetting: bool,
-    armed: bool,
-    disarmed_at: (u8, u64),
+    safety: Safety,
+    controller_reset: ControllerReset,
+    /// The executive's last readable, non-stale request.
+    requested: ModeRequest,
     mode_in_force: ControllerMode,
-    requested: (u8, u64),
     teleop: TeleopIndex,
     seg: ActiveSegment,
     rejected_segment: u64,
@@ -148,11 +255,6 @@ pub struct ServoCore {
     events: u32,
     rejected_inputs: u64,
 }
-
-/// How long RESET_FAULT is sent after an operator reset while the controller still reports its
-/// e-stop (it answers within a cycle or two; this leaves room for a slow one). A controller
-/// that still reports ESTOP after this re-latches ours: it refused the reset.
-const CONTROLLER_RESET_NS: u64 = 1_000_000_000;
 
 /// Closer than this to a still target counts as there (rad).
 const SNAP_RAD: f64 = 1e-6;
@@ -167,12 +269,15 @@ impl ServoCore {
         let p = Params {
             dt: 1.0 / cfg.rate_hz,
             link_timeout_ns: ms(cfg.link.timeout_ms),
+            reset_confirm_ns: ms(cfg.link.reset_confirm_ms),
             mode_timeout_ns: ms(cfg.timeouts.mode_ms),
             twist_timeout_ns: ms(cfg.timeouts.twist_ms),
             master_timeout_ns: ms(cfg.timeouts.master_ms),
             stop_time: cfg.motion.stop_time_s,
             margin: cfg.motion.position_margin_deg.to_radians(),
             settle_tol: cfg.motion.settle_tolerance_deg.to_radians(),
+            gripper_settle_tol: cfg.motion.gripper_settle_tolerance,
+            kp: cfg.motion.position_gain,
             teleop_scale: cfg.motion.teleop_scale,
             max_lin: cfg.motion.max_linear_speed,
             max_ang: cfg.motion.max_angular_speed,
@@ -189,17 +294,12 @@ impl ServoCore {
             motion: MotionState::Holding,
             stop_decel: [0.0; 6],
             fb: Feedback::default(),
-            fb_stamp_ns: 0,
-            have_fb: false,
+            fb_stamp_ns: None,
             link_healthy: false,
-            estop: false,
-            controller_reset_until_ns: 0,
-            reset_pending: false,
-            resetting: false,
-            armed: true,
-            disarmed_at: (u8::MAX, 0),
+            safety: Safety::Armed,
+            controller_reset: ControllerReset::Idle,
+            requested: ModeRequest::PAUSE,
             mode_in_force: ControllerMode::Pause,
-            requested: (ControllerMode::Pause as u8, 0),
             teleop: TeleopIndex::default(),
             seg: ActiveSegment::default(),
             rejected_segment: 0,
@@ -214,39 +314,36 @@ impl ServoCore {
         &self.model
     }
 
-    /// An e-stop request from `hmctr/safety/estop`, in arrival order. Unknown actions count as
-    /// rejected input and latch nothing... except that anything unreadable on the safety topic
-    /// is treated as a stop: when in doubt, stop.
+    /// An e-stop request from `hmctr/safety/estop`, in arrival order. Anything unreadable on
+    /// the safety topic counts as rejected input and is treated as a stop: when in doubt, stop.
     pub fn estop_request(&mut self, action: u8) {
         match EstopAction::from_u8(action) {
-            Some(EstopAction::Reset) => {
-                if self.estop {
-                    self.estop = false;
-                    self.reset_pending = true;
-                    self.events |= event::ESTOP_RESET;
-                }
-            }
-            Some(EstopAction::Stop) => self.latch_estop(),
+            Some(EstopAction::Reset) => self.on(SafetyEvent::Reset),
+            Some(EstopAction::Stop) => self.estop(),
             None => {
                 self.reject();
-                self.latch_estop();
+                self.estop();
             }
         }
     }
 
-    fn latch_estop(&mut self) {
-        if !self.estop {
-            self.estop = true;
-            self.events |= event::ESTOP_LATCHED;
-            self.disarm();
-        }
+    fn estop(&mut self) {
+        self.on(SafetyEvent::Estop {
+            in_force: self.requested,
+        });
     }
 
-    /// After an e-stop or a link loss the servo does not pick up where it was by itself: it
-    /// holds until the executive asks for PAUSE or for something other than what was running.
-    fn disarm(&mut self) {
-        self.armed = false;
-        self.disarmed_at = self.requested;
+    /// Applies one [`SafetyEvent`] and reports what changed.
+    fn on(&mut self, ev: SafetyEvent) {
+        let before = self.safety;
+        self.safety = before.next(ev);
+        if self.safety.is_latched() && !before.is_latched() {
+            self.events |= event::ESTOP_LATCHED;
+        } else if before.is_latched() && !self.safety.is_latched() {
+            self.events |= event::ESTOP_RESET;
+            // The controller latched its e-stop with ours; clear it along with ours.
+            self.controller_reset = ControllerReset::Requested;
+        }
     }
 
     fn reject(&mut self) {
@@ -263,20 +360,41 @@ impl ServoCore {
     /// One cycle: decide the setpoint to send.
     pub fn step(&mut self, inp: &Inputs) -> Setpoint {
         self.faults = 0;
-        let now = inp.now_ns;
+        // 1. Controller feedback: only finite frames count; the controller's own state.
+        let link_ok = self.read_feedback(inp);
+        self.watch_controller(inp.now_ns, link_ok);
+        // 2. The master's Estop key latches like any e-stop request.
+        let master = self.poll_master(inp);
+        // 3. What the executive asks for (absent if stale).
+        let requested = self.requested_mode(inp);
+        if !link_ok {
+            return self.brake_without_link();
+        }
+        self.start_from_measured_pose();
+        if self.safety.is_latched() {
+            return self.hold_estopped();
+        }
+        // 4. Re-arm after an e-stop reset or a link recovery; the mode in force.
+        let mode = self.select_mode(requested);
+        // 5. The mode's wish, then the limiter.
+        self.drive(mode, inp, master)
+    }
 
-        // 1. Controller feedback: only finite frames count.
+    /// (1) Keeps the newest finite feedback frame; the link is up while one arrived within
+    /// `link.timeout_ms`.
+    fn read_feedback(&mut self, inp: &Inputs) -> bool {
+        let now = inp.now_ns;
         if let Some(fb) = inp.feedback {
             if finite6(&fb.q) && finite6(&fb.qd) && fb.gripper.is_finite() && finite6(&fb.wrench) {
                 self.fb = fb;
-                self.fb_stamp_ns = now;
-                self.have_fb = true;
+                self.fb_stamp_ns = Some(now);
             } else {
                 self.reject();
             }
         }
-        let link_ok =
-            self.have_fb && now.saturating_sub(self.fb_stamp_ns) <= self.p.link_timeout_ns;
+        let link_ok = self
+            .fb_stamp_ns
+            .is_some_and(|t| now.saturating_sub(t) <= self.p.link_timeout_ns);
         if link_ok != self.link_healthy {
             self.events |= if link_ok {
                 event::LINK_UP
@@ -285,20 +403,27 @@ impl ServoCore {
             };
             self.link_healthy = link_ok;
         }
-        if self.reset_pending {
-            // The controller latched its e-stop with ours; clear it along with ours.
-            self.reset_pending = false;
-            self.controller_reset_until_ns = now + CONTROLLER_RESET_NS;
-        }
+        link_ok
+    }
+
+    /// (1) The controller's status: its own e-stop is ours too (except while it is being reset,
+    /// see [`ControllerReset`]); its faults are reported.
+    fn watch_controller(&mut self, now: u64, link_ok: bool) {
         let st = self.fb.status;
-        // Resetting lasts until the controller confirms (no ESTOP in its feedback) or gives up.
-        self.resetting = now < self.controller_reset_until_ns && st.contains(StatusFlags::ESTOP);
-        if !st.contains(StatusFlags::ESTOP) {
-            self.controller_reset_until_ns = 0;
+        let its_estop = st.contains(StatusFlags::ESTOP);
+        if self.controller_reset == ControllerReset::Requested {
+            self.controller_reset = ControllerReset::Sending {
+                until_ns: now.saturating_add(self.p.reset_confirm_ns),
+            };
         }
-        if link_ok && !self.resetting && st.contains(StatusFlags::ESTOP) {
-            // The controller's own e-stop (its button, its fault logic) is ours too.
-            self.latch_estop();
+        if let ControllerReset::Sending { until_ns } = self.controller_reset {
+            // Until the controller confirms (no ESTOP in its feedback) or gives up.
+            if !(now < until_ns && its_estop) {
+                self.controller_reset = ControllerReset::Idle;
+            }
+        }
+        if link_ok && its_estop && self.controller_reset == ControllerReset::Idle {
+            self.estop();
         }
         if st.contains(StatusFlags::FAULT)
             || st.contains(StatusFlags::SETPOINT_TIMEOUT)
@@ -306,68 +431,95 @@ impl ServoCore {
         {
             self.faults |= servo_fault::CONTROLLER;
         }
+    }
 
-        // 2. The master's Estop key latches like any e-stop request.
-        let master_fresh = inp
+    /// (2) The master's sample if fresh and its link healthy; its Estop key latches.
+    fn poll_master(&mut self, inp: &Inputs) -> Option<Input<MasterState>> {
+        let m = inp
             .master
-            .filter(|m| m.age_ns <= self.p.master_timeout_ns && m.sample.link_healthy == 1);
-        if let Some(m) = master_fresh {
-            if m.sample.buttons & master_button::ESTOP != 0 {
-                self.latch_estop();
+            .filter(|m| m.age_ns <= self.p.master_timeout_ns && m.sample.link_healthy == 1)?;
+        if m.sample.buttons & master_button::ESTOP != 0 {
+            self.estop();
+        }
+        Some(m)
+    }
+
+    /// (3) The executive's request, if readable and not stale; remembered as the one in force.
+    fn requested_mode(&mut self, inp: &Inputs) -> Option<ModeRequest> {
+        let m = inp.mode?;
+        if m.age_ns > self.p.mode_timeout_ns {
+            return None;
+        }
+        match ControllerMode::from_u8(m.sample.controller_mode) {
+            Some(mode) => {
+                self.requested = ModeRequest {
+                    mode,
+                    segment_id: m.sample.segment_id,
+                };
+                Some(self.requested)
+            }
+            None => {
+                self.reject();
+                None
             }
         }
+    }
 
-        // 3. What the executive asks for (absent if stale).
-        let requested = self.requested_mode(inp);
-
-        if !link_ok {
-            // Nothing can be driven: ask the controller to brake, forget the command state so
-            // it restarts from the measured pose when the link returns.
-            self.faults |= servo_fault::LINK_STALE;
-            if self.initialized {
-                self.initialized = false;
-                self.interrupt_motion();
-                self.disarm();
-            }
-            if self.estop {
-                self.faults |= servo_fault::ESTOP;
-            }
-            self.mode_in_force = ControllerMode::Pause;
-            self.motion = MotionState::Holding;
-            return self.setpoint_brake();
-        }
-        if !self.initialized {
-            self.q_cmd = self.fb.q;
-            self.qd_cmd = [0.0; 6];
-            self.gripper_cmd = self.fb.gripper.clamp(0.0, 1.0);
-            self.motion = MotionState::Holding;
-            self.initialized = true;
-        }
-
-        if self.estop {
-            self.faults |= servo_fault::ESTOP;
+    /// No link: nothing can be driven. Ask the controller to brake and forget the command
+    /// state, so it restarts from the measured pose when the link returns. Losing a link that
+    /// was up disarms.
+    fn brake_without_link(&mut self) -> Setpoint {
+        self.faults |= servo_fault::LINK_STALE;
+        if self.initialized {
+            self.initialized = false;
             self.interrupt_motion();
-            self.mode_in_force = ControllerMode::Pause;
-            // Follow the measured pose so a reset starts from where the arm is.
-            self.q_cmd = self.fb.q;
-            self.qd_cmd = [0.0; 6];
-            self.motion = MotionState::Holding;
-            return self.setpoint_estop();
+            self.on(SafetyEvent::LinkLost {
+                in_force: self.requested,
+            });
         }
+        if self.safety.is_latched() {
+            self.faults |= servo_fault::ESTOP;
+        }
+        self.mode_in_force = ControllerMode::Pause;
+        self.motion = MotionState::Holding;
+        self.setpoint_brake()
+    }
 
-        // 4. Re-arm after an e-stop reset or a link recovery.
-        if !self.armed {
-            match requested {
-                Some(ControllerMode::Pause) => self.armed = true,
-                Some(_) if self.requested != self.disarmed_at => self.armed = true,
-                _ => {}
-            }
+    /// With the link (back) up, the command state starts at rest where the arm is measured.
+    fn start_from_measured_pose(&mut self) {
+        if self.initialized {
+            return;
         }
-        if !self.armed {
+        self.q_cmd = self.fb.q;
+        self.qd_cmd = [0.0; 6];
+        self.gripper_cmd = self.fb.gripper.clamp(0.0, 1.0);
+        self.motion = MotionState::Holding;
+        self.initialized = true;
+    }
+
+    /// E-stop latched: brake, and follow the measured pose so a reset starts from where the
+    /// arm is.
+    fn hold_estopped(&mut self) -> Setpoint {
+        self.faults |= servo_fault::ESTOP;
+        self.interrupt_motion();
+        self.mode_in_force = ControllerMode::Pause;
+        self.q_cmd = self.fb.q;
+        self.qd_cmd = [0.0; 6];
+        self.motion = MotionState::Holding;
+        self.setpoint_estop()
+    }
+
+    /// (4) The mode in force this cycle: the request once armed (a fresh one re-arms), PAUSE
+    /// otherwise. Leaving TRAJ interrupts the segment; any change drops the teleop index.
+    fn select_mode(&mut self, requested: Option<ModeRequest>) -> ControllerMode {
+        if let Some(r) = requested {
+            self.on(SafetyEvent::Request(r));
+        }
+        if !self.safety.is_armed() {
             self.faults |= servo_fault::NOT_ARMED;
         }
         let mode = match requested {
-            Some(m) if self.armed => m,
+            Some(r) if self.safety.is_armed() => r.mode,
             _ => ControllerMode::Pause,
         };
         if requested.is_none() && self.mode_in_force != ControllerMode::Pause {
@@ -382,12 +534,20 @@ impl ServoCore {
             self.events |= event::MODE_CHANGED;
             self.mode_in_force = mode;
         }
+        mode
+    }
 
-        // 5. The mode's wish, then the limiter.
+    /// (5) The mode's wish through the joint limiter, and the setpoint that drives it.
+    fn drive(
+        &mut self,
+        mode: ControllerMode,
+        inp: &Inputs,
+        master: Option<Input<MasterState>>,
+    ) -> Setpoint {
         let desire = match mode {
             ControllerMode::Pause => Desire::Hold,
-            ControllerMode::Teleop => self.teleop_desire(master_fresh),
-            ControllerMode::Teleopas => self.teleopas_desire(inp, master_fresh),
+            ControllerMode::Teleop => self.teleop_desire(master),
+            ControllerMode::Teleopas => self.teleopas_desire(inp, master),
             ControllerMode::Traj => self.traj_desire(inp),
         };
         match desire {
@@ -399,23 +559,6 @@ impl ServoCore {
             self.check_segment_done();
         }
         self.setpoint_drive()
-    }
-
-    fn requested_mode(&mut self, inp: &Inputs) -> Option<ControllerMode> {
-        let m = inp.mode?;
-        if m.age_ns > self.p.mode_timeout_ns {
-            return None;
-        }
-        match ControllerMode::from_u8(m.sample.controller_mode) {
-            Some(mode) => {
-                self.requested = (mode as u8, m.sample.segment_id);
-                Some(mode)
-            }
-            None => {
-                self.reject();
-                None
-            }
-        }
     }
 
     fn teleop_desire(&mut self, master: Option<Input<MasterState>>) -> Desire {
@@ -496,7 +639,7 @@ impl ServoCore {
     }
 
     fn traj_desire(&mut self, inp: &Inputs) -> Desire {
-        let wanted = inp.mode.map(|m| m.sample.segment_id).unwrap_or(0);
+        let wanted = self.requested.segment_id;
         let Some(seg) = inp
             .segment
             .map(|s| s.sample)
@@ -595,7 +738,7 @@ impl ServoCore {
             .iter()
             .zip(&self.fb.q)
             .all(|(g, q)| (g - q).abs() <= self.p.settle_tol)
-            && (self.fb.gripper - self.seg.gripper).abs() <= 0.02;
+            && (self.fb.gripper - self.seg.gripper).abs() <= self.p.gripper_settle_tol;
         if settled {
             self.seg.done = true;
             self.events |= event::SEGMENT_DONE;
@@ -688,8 +831,8 @@ impl ServoCore {
     /// Track a joint position (with velocity feed-forward). A still target (no feed-forward)
     /// is approached no faster than the joint can stop at it, so it is never overshot.
     fn follow_position(&mut self, q_des: &[f64; 6], qd_ff: &[f64; 6]) {
-        // Position gain: the error closes in about five cycles.
-        let kp = 0.2 / self.p.dt;
+        // `motion.position_gain`: the default closes the error in about five cycles at 1 kHz.
+        let kp = self.p.kp;
         let mut v = [0.0; 6];
         let mut arrived = [false; 6];
         for (i, l) in self.model.limits.iter().enumerate() {
@@ -743,7 +886,7 @@ impl ServoCore {
 
     fn setpoint_drive(&self) -> Setpoint {
         let mut flags = SetpointFlags::DRIVE;
-        if self.resetting {
+        if matches!(self.controller_reset, ControllerReset::Sending { .. }) {
             flags |= SetpointFlags::RESET_FAULT;
         }
         Setpoint {
@@ -756,7 +899,7 @@ impl ServoCore {
 
     fn setpoint_brake(&self) -> Setpoint {
         let mut flags = SetpointFlags::BRAKE;
-        if self.estop {
+        if self.safety.is_latched() {
             flags |= SetpointFlags::ESTOP;
         }
         Setpoint {
@@ -795,13 +938,16 @@ impl ServoCore {
         s.faults = self.faults;
         s.mode = self.mode_in_force as u8;
         s.motion = self.motion as u8;
-        s.estop_latched = self.estop as u8;
+        s.estop_latched = self.safety.is_latched() as u8;
         s.link_healthy = self.link_healthy as u8;
         s.rejected_inputs = self.rejected_inputs;
     }
 
     pub fn estop_latched(&self) -> bool {
-        self.estop
+        self.safety.is_latched()
+    }
+    pub fn safety(&self) -> Safety {
+        self.safety
     }
     pub fn link_healthy(&self) -> bool {
         self.link_healthy

@@ -6,11 +6,12 @@ mod common;
 
 use common::*;
 use hmctr_kinematics::Titan2;
-use hmctr_servo::core::{Input, Inputs};
+use hmctr_servo::core::{event, Input, Inputs, ModeRequest, Safety, SafetyEvent};
+use hmctr_servo::ServoConfig;
 use hmctr_titan_link::SetpointFlags;
 use shared_types::{
-    master_button, servo_fault, AssistedTwist, ControllerMode, EstopAction, MasterState,
-    MotionState,
+    master_button, servo_fault, AssistedTwist, ControllerMode, EstopAction, ExecutiveMode,
+    MasterState, MotionState,
 };
 
 fn twist(v: [f64; 6], age_ns: u64) -> Option<Input<AssistedTwist>> {
@@ -498,4 +499,320 @@ fn the_controllers_own_estop_latches_ours_and_a_reset_clears_both() {
         b.core.estop_latched(),
         "a refused reset must not leave the arm driven"
     );
+}
+
+// ---- The safety state machine -------------------------------------------------------------
+
+fn req(mode: ControllerMode, segment_id: u64) -> ModeRequest {
+    ModeRequest { mode, segment_id }
+}
+
+/// An executive mode sample with an explicit `seq` and age (the bench's is always seq 1, age 0).
+fn mode_sample(mode: u8, segment_id: u64, seq: u64, age_ns: u64) -> Option<Input<ExecutiveMode>> {
+    Some(Input {
+        sample: ExecutiveMode {
+            seq,
+            segment_id,
+            controller_mode: mode,
+            ..Default::default()
+        },
+        age_ns,
+    })
+}
+
+/// Runs TRAJ toward `goal` as segment `id` for `n` cycles.
+fn run_traj(b: &mut Bench, id: u64, goal: [f64; 6], n: usize) -> hmctr_titan_link::Setpoint {
+    let mut sp = b.last;
+    for _ in 0..n {
+        let m = b.mode(ControllerMode::Traj, id);
+        sp = b.step(Inputs {
+            mode: m,
+            segment: segment(id, goal, 2.0),
+            ..Default::default()
+        });
+    }
+    sp
+}
+
+#[test]
+fn safety_transitions_follow_the_rule() {
+    use Safety::*;
+    let traj1 = req(ControllerMode::Traj, 1);
+    let traj2 = req(ControllerMode::Traj, 2);
+    let teleop1 = req(ControllerMode::Teleop, 1);
+    let pause = ModeRequest::PAUSE;
+    let estop = |r| SafetyEvent::Estop { in_force: r };
+    let lost = |r| SafetyEvent::LinkLost { in_force: r };
+    let ask = SafetyEvent::Request;
+    let latched = EstopLatched { since: traj1 };
+    let not_armed = NotArmed { since: traj1 };
+    // Any e-stop latches, from every state; a second one keeps the first `since`.
+    assert_eq!(Armed.next(estop(traj1)), latched);
+    assert_eq!(not_armed.next(estop(traj2)), EstopLatched { since: traj2 });
+    assert_eq!(latched.next(estop(traj2)), latched);
+    // Nothing but a reset clears the latch, and it clears it to not-armed.
+    for r in [pause, traj1, traj2] {
+        assert_eq!(latched.next(ask(r)), latched, "{r:?}");
+    }
+    assert_eq!(latched.next(lost(traj2)), EstopLatched { since: traj2 });
+    assert_eq!(latched.next(SafetyEvent::Reset), not_armed);
+    assert_eq!(Armed.next(SafetyEvent::Reset), Armed);
+    assert_eq!(not_armed.next(SafetyEvent::Reset), not_armed);
+    // Link loss disarms.
+    assert_eq!(Armed.next(lost(traj1)), not_armed);
+    // Not armed: the request in force when it disarmed does not re-arm; PAUSE, another segment
+    // or another mode does.
+    assert_eq!(not_armed.next(ask(traj1)), not_armed);
+    assert_eq!(not_armed.next(ask(pause)), Armed);
+    assert_eq!(not_armed.next(ask(traj2)), Armed);
+    assert_eq!(not_armed.next(ask(teleop1)), Armed);
+    assert_eq!(NotArmed { since: pause }.next(ask(pause)), Armed);
+    assert_eq!(Armed.next(ask(traj1)), Armed);
+}
+
+#[test]
+fn after_an_estop_reset_only_a_fresh_request_rearms() {
+    let model = Titan2::nominal();
+    let q0 = home(&model);
+    let mut goal = q0;
+    goal[0] += 0.5;
+    let mut b = Bench::new(q0);
+    run_traj(&mut b, 1, goal, 300);
+    b.core.take_events();
+    b.core.estop_request(EstopAction::Stop as u8);
+    let sp = run_traj(&mut b, 1, goal, 300);
+    assert!(sp.flags.contains(SetpointFlags::ESTOP));
+    assert_eq!(
+        b.core.safety(),
+        Safety::EstopLatched {
+            since: req(ControllerMode::Traj, 1)
+        }
+    );
+    assert_eq!(
+        b.core.take_events() & event::ESTOP_LATCHED,
+        event::ESTOP_LATCHED
+    );
+    let held = b.fb.q;
+
+    // The reset clears the latch, not the hold.
+    b.core.estop_request(EstopAction::Reset as u8);
+    assert_eq!(
+        b.core.safety(),
+        Safety::NotArmed {
+            since: req(ControllerMode::Traj, 1)
+        }
+    );
+    assert_eq!(
+        b.core.take_events() & event::ESTOP_RESET,
+        event::ESTOP_RESET
+    );
+    let not_armed_holds = |b: &mut Bench, inputs: Inputs, what: &str| {
+        for _ in 0..100 {
+            let sp = b.step(inputs);
+            assert!(sp.flags.contains(SetpointFlags::DRIVE), "{what}");
+            assert_eq!(sp.q, held, "{what}: held");
+            assert!(b.core.faults() & servo_fault::NOT_ARMED != 0, "{what}");
+            assert!(matches!(b.core.safety(), Safety::NotArmed { .. }), "{what}");
+        }
+    };
+    // The interrupted request again, even republished with a new seq (a heartbeat): old.
+    for seq in [1, 2, 3] {
+        let inputs = Inputs {
+            mode: mode_sample(ControllerMode::Traj as u8, 1, seq, 0),
+            segment: segment(1, goal, 2.0),
+            ..Default::default()
+        };
+        not_armed_holds(&mut b, inputs, "same request");
+    }
+    // A PAUSE or another segment that is stale, or a mode that cannot be read: no request.
+    let stale = 400_000_000;
+    for (mode, seg, what) in [
+        (ControllerMode::Pause as u8, 0, "stale pause"),
+        (ControllerMode::Traj as u8, 2, "stale new segment"),
+    ] {
+        let inputs = Inputs {
+            mode: mode_sample(mode, seg, 9, stale),
+            segment: segment(2, q0, 2.0),
+            ..Default::default()
+        };
+        not_armed_holds(&mut b, inputs, what);
+    }
+    let rejected = b.core.rejected_inputs();
+    let inputs = Inputs {
+        mode: mode_sample(77, 2, 9, 0),
+        ..Default::default()
+    };
+    not_armed_holds(&mut b, inputs, "unreadable mode");
+    assert_eq!(b.core.rejected_inputs(), rejected + 100);
+
+    // A fresh request (another segment) re-arms and runs.
+    let mut goal2 = held;
+    goal2[1] -= 0.2;
+    let sp = run_traj(&mut b, 2, goal2, 1);
+    assert_eq!(b.core.safety(), Safety::Armed);
+    assert_eq!(b.core.faults() & servo_fault::NOT_ARMED, 0);
+    assert!(sp.flags.contains(SetpointFlags::DRIVE));
+    run_traj(&mut b, 2, goal2, 5000);
+    assert_eq!(b.core.segment().0, 2);
+    assert!(b.core.segment().2, "the new segment finished");
+}
+
+#[test]
+fn link_loss_holds_not_armed_until_a_fresh_request() {
+    let model = Titan2::nominal();
+    let q0 = home(&model);
+    let mut goal = q0;
+    goal[0] += 0.5;
+    let mut b = Bench::new(q0);
+    run_traj(&mut b, 1, goal, 300);
+    assert_eq!(b.core.safety(), Safety::Armed);
+    // No feedback for longer than link.timeout_ms, while the executive keeps asking.
+    let mut now = b.now;
+    for _ in 0..60 {
+        now += DT_NS;
+        let m = b.mode(ControllerMode::Traj, 1);
+        let sp = b.core.step(&Inputs {
+            now_ns: now,
+            mode: m,
+            segment: segment(1, goal, 2.0),
+            ..Default::default()
+        });
+        assert!(!sp.flags.contains(SetpointFlags::ESTOP));
+    }
+    assert!(b.core.faults() & servo_fault::LINK_STALE != 0);
+    assert_eq!(
+        b.core.safety(),
+        Safety::NotArmed {
+            since: req(ControllerMode::Traj, 1)
+        }
+    );
+    assert!(!b.core.estop_latched(), "a link loss is not an e-stop");
+    // The link returns; the same request does not pick the move up again.
+    b.now = now;
+    let held = b.fb.q;
+    for _ in 0..200 {
+        let sp = run_traj(&mut b, 1, goal, 1);
+        assert!(sp.flags.contains(SetpointFlags::DRIVE));
+        assert_eq!(sp.q, held);
+        assert!(b.core.faults() & servo_fault::NOT_ARMED != 0);
+        assert_eq!(b.core.faults() & servo_fault::LINK_STALE, 0);
+    }
+    // PAUSE re-arms; TRAJ again then resumes toward the same goal.
+    let m = b.mode(ControllerMode::Pause, 0);
+    b.step(Inputs {
+        mode: m,
+        ..Default::default()
+    });
+    assert_eq!(b.core.safety(), Safety::Armed);
+    assert_eq!(b.core.faults() & servo_fault::NOT_ARMED, 0);
+    for _ in 0..5000 {
+        run_traj(&mut b, 1, goal, 1);
+        if b.core.segment().2 {
+            break;
+        }
+    }
+    assert!(b.core.segment().2, "resumed move finished");
+    assert!((b.fb.q[0] - goal[0]).abs() < 1e-3);
+}
+
+#[test]
+fn an_estop_while_not_armed_stays_latched() {
+    let mut b = Bench::new(home(&Titan2::nominal()));
+    let pause = |b: &Bench| Inputs {
+        mode: b.mode(ControllerMode::Pause, 0),
+        ..Default::default()
+    };
+    b.step(pause(&b));
+    b.core.estop_request(EstopAction::Stop as u8);
+    b.step(pause(&b));
+    b.core.estop_request(EstopAction::Reset as u8);
+    assert!(matches!(b.core.safety(), Safety::NotArmed { .. }));
+    // Stop again before anything re-armed: latched, and fresh requests do not change that.
+    b.core.estop_request(EstopAction::Stop as u8);
+    for _ in 0..100 {
+        let sp = b.step(pause(&b));
+        assert!(
+            sp.flags.contains(SetpointFlags::ESTOP) && !sp.flags.contains(SetpointFlags::DRIVE)
+        );
+        assert!(b.core.faults() & servo_fault::ESTOP != 0);
+        assert!(b.core.estop_latched());
+    }
+    // A link loss while latched leaves it latched.
+    let mut now = b.now;
+    for _ in 0..60 {
+        now += DT_NS;
+        let sp = b.core.step(&Inputs {
+            now_ns: now,
+            ..Default::default()
+        });
+        assert!(sp.flags.contains(SetpointFlags::ESTOP));
+    }
+    b.now = now;
+    let sp = b.step(pause(&b));
+    assert!(b.core.estop_latched() && sp.flags.contains(SetpointFlags::ESTOP));
+    // The master's key while not armed latches too.
+    b.core.estop_request(EstopAction::Reset as u8);
+    let master = Some(Input {
+        sample: MasterState {
+            buttons: master_button::ESTOP,
+            link_healthy: 1,
+            ..Default::default()
+        },
+        age_ns: 0,
+    });
+    let sp = b.step(Inputs {
+        master,
+        ..pause(&b)
+    });
+    assert!(b.core.estop_latched() && sp.flags.contains(SetpointFlags::ESTOP));
+    // Reset, then PAUSE: armed again.
+    b.core.estop_request(EstopAction::Reset as u8);
+    let sp = b.step(pause(&b));
+    assert_eq!(b.core.safety(), Safety::Armed);
+    assert!(sp.flags.contains(SetpointFlags::DRIVE));
+    assert_eq!(
+        b.core.faults() & (servo_fault::ESTOP | servo_fault::NOT_ARMED),
+        0
+    );
+}
+
+#[test]
+fn tuning_defaults_are_todays_and_bad_values_are_refused_by_name() {
+    const MIN: &str = "[link]\ndevice = \"/dev/null\"\n";
+    let c = ServoConfig::parse(MIN, "servo.toml").unwrap();
+    assert_eq!(
+        c.motion.position_gain,
+        0.2 * c.rate_hz,
+        "error closes in ~5 cycles"
+    );
+    assert_eq!(c.motion.gripper_settle_tolerance, 0.02);
+    assert_eq!(c.link.reset_confirm_ms, 1000.0);
+    for (table, key, value) in [
+        ("motion", "position_gain", "-1"),
+        ("motion", "position_gain", "0"),
+        ("motion", "position_gain", "nan"),
+        ("motion", "position_gain", "5000"),
+        ("motion", "gripper_settle_tolerance", "0"),
+        ("motion", "gripper_settle_tolerance", "1.5"),
+        ("link", "reset_confirm_ms", "-3"),
+    ] {
+        let text = if table == "link" {
+            format!("{MIN}{key} = {value}\n")
+        } else {
+            format!("{MIN}[{table}]\n{key} = {value}\n")
+        };
+        let e = ServoConfig::parse(&text, "servo.toml").unwrap_err();
+        let field = format!("{table}.{key}");
+        assert!(
+            e.0.contains("servo.toml") && e.0.contains(&field),
+            "{field} = {value}: {e}"
+        );
+    }
+    // A gain is relative to the rate: 5000 /s is fine at 10 kHz.
+    let c = ServoConfig::parse(
+        &format!("rate_hz = 10000\n{MIN}[motion]\nposition_gain = 5000\n"),
+        "servo.toml",
+    )
+    .unwrap();
+    assert_eq!(c.motion.position_gain, 5000.0);
 }
