@@ -1,7 +1,11 @@
-//! The topic table: every service name and its quality of service, in one place.
+//! The contract table: every service name, its payload's pinned layout and its quality of
+//! service, in one list ([`contract!`] below).
 //!
 //! iceoryx2 treats the QoS given to `open_or_create` as minimum requirements, so every process
-//! must ask for the same values; they come from here and nowhere else.
+//! must ask for the same values; they come from here and nowhere else. Everything that walks
+//! the topics (the `Topic` impls, [`topic_table`], [`LAYOUTS`], [`for_each_topic!`] and through
+//! it `hmctl echo/hz/record/replay` and the contract tests) is generated from that one list, so
+//! a topic added there is recorded, echoed and tested without another edit.
 
 use crate::samples::*;
 use iceoryx2::prelude::ZeroCopySend;
@@ -16,9 +20,45 @@ pub struct TopicQos {
     pub max_publishers: usize,
     pub max_subscribers: usize,
     pub max_nodes: usize,
-    /// Whether publishers also notify the event service of the same name, so waiters can
-    /// sleep instead of polling (DESIGN.md §6: a subscriber cannot join a WaitSet).
+    /// Whether publishers also notify the event service of the same name (QoS
+    /// [`EVENT_QOS`]), so waiters can sleep instead of polling (DESIGN.md §6: a subscriber
+    /// cannot join a WaitSet).
     pub event: bool,
+}
+
+impl TopicQos {
+    /// What a row of the table leaves out: room for every service, hmctl's
+    /// echo/record/watch and tests.
+    pub const DEFAULT: TopicQos = TopicQos {
+        history: 0,
+        buffer: 2,
+        max_publishers: 1,
+        max_subscribers: 16,
+        max_nodes: 24,
+        event: false,
+    };
+}
+
+/// Quality of service of an event service (the one paired with each topic whose
+/// [`TopicQos::event`] is set).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct EventQos {
+    pub max_notifiers: usize,
+    pub max_listeners: usize,
+    pub max_nodes: usize,
+}
+
+/// Quality of service of a request-response service. Safe overflow is on for requests and
+/// responses alike: a stopped client never blocks a server.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RequestQos {
+    pub max_clients: usize,
+    pub max_servers: usize,
+    pub max_nodes: usize,
+    /// Requests one client may have in flight.
+    pub max_active_requests_per_client: usize,
+    /// Responses a client buffers per request.
+    pub max_response_buffer_size: usize,
 }
 
 /// A sample with the common header: `seq` and `stamp_ns`.
@@ -37,6 +77,15 @@ pub trait Topic: Stamped + ZeroCopySend + core::fmt::Debug + Sized + 'static {
     const NAME: &'static str;
     /// The QoS every process uses for it.
     const QOS: TopicQos;
+}
+
+/// A request-response service of DESIGN.md §3: its name, its two payloads and its QoS.
+pub trait RequestService: 'static {
+    const NAME: &'static str;
+    /// The QoS every process uses for it.
+    const QOS: RequestQos;
+    type Request: Stamped + ZeroCopySend + core::fmt::Debug + Copy + 'static;
+    type Response: Stamped + ZeroCopySend + core::fmt::Debug + Copy + 'static;
 }
 
 /// Implements [`Stamped`] for a type with `seq: u64` and `stamp_ns: u64` fields.
@@ -58,20 +107,8 @@ macro_rules! impl_stamped {
     };
 }
 
-const fn qos(history: usize, buffer: usize, max_publishers: usize, event: bool) -> TopicQos {
-    TopicQos {
-        history,
-        buffer,
-        max_publishers,
-        // Room for every service, hmctl's echo/record/watch and tests.
-        max_subscribers: 16,
-        max_nodes: 24,
-        event,
-    }
-}
-
-/// Binds a sample type to a topic name and QoS (every type here; tests use it for impostor
-/// layouts). The type needs `seq: u64` and `stamp_ns: u64` fields.
+/// Binds a sample type to a topic name and QoS outside the contract table (tests use it for
+/// impostor layouts). The type needs `seq: u64` and `stamp_ns: u64` fields.
 #[macro_export]
 macro_rules! impl_topic {
     ($t:ty, $name:expr, $qos:expr) => {
@@ -83,59 +120,175 @@ macro_rules! impl_topic {
     };
 }
 
-// Streams keep a short buffer (pollers take the latest); latched topics keep history 1 so a
-// process that starts late sees the current value at once. E-stop buffers deep so no request
-// is overwritten between two servo cycles, and allows several publishers (master, hmctl,
-// executive).
-impl_topic!(MasterState, "hmctr/master/state", qos(1, 4, 2, true));
-impl_topic!(AssistedTwist, "hmctr/assist/twist", qos(1, 4, 2, true));
-impl_topic!(AssistConfig, "hmctr/assist/config", qos(1, 4, 4, true));
-impl_topic!(ExecutiveMode, "hmctr/executive/mode", qos(1, 4, 4, true));
-impl_topic!(Segment, "hmctr/executive/segment", qos(1, 4, 4, true));
-// The servo publishes every cycle and never notifies: no extra syscall in the hard-real-time
-// loop. Its readers poll (at 1 kHz there is always a fresh sample).
-impl_topic!(ServoState, "hmctr/servo/state", qos(1, 8, 1, false));
-impl_topic!(EstopRequest, "hmctr/safety/estop", qos(0, 16, 8, true));
-impl_topic!(
-    SensorHeadState,
-    "hmctr/sensor_head/state",
-    qos(1, 4, 1, true)
-);
-impl_topic!(StereoFrame, "hmctr/sensor_head/stereo", qos(0, 2, 1, true));
-impl_topic!(PartList, "hmctr/autoscan/parts", qos(1, 2, 1, true));
+/// Generates the whole contract from one list (invoked once, below). A topic row is
+/// `Type => "name" { QoS fields } pinned("type name", size, align)`: QoS fields a row leaves
+/// out come from [`TopicQos::DEFAULT`]; the pin is written by hand and compared with the
+/// compiled layout by the `layout_is_pinned` test, so a struct change without a version bump
+/// fails. A request row names the marker type, its two payloads with their pins, and its QoS.
+macro_rules! contract {
+    (
+        topics {
+            $(
+                $topic:ident => $tname:literal { $($tq:ident : $tv:expr),* $(,)? }
+                    pinned($tpin:literal, $tsize:literal, $talign:literal)
+            ),* $(,)?
+        }
+        events { $($eq:ident : $ev:expr),* $(,)? }
+        requests {
+            $(
+                $(#[$smeta:meta])*
+                $svc:ident => $sname:literal {
+                    request: $req:ident pinned($qpin:literal, $qsize:literal, $qalign:literal),
+                    response: $resp:ident pinned($rpin:literal, $rsize:literal, $ralign:literal),
+                    qos: { $($sq:ident : $sv:expr),* $(,)? } $(,)?
+                }
+            ),* $(,)?
+        }
+    ) => {
+        $(
+            impl Topic for $topic {
+                const NAME: &'static str = $tname;
+                const QOS: TopicQos = TopicQos { $($tq: $tv,)* ..TopicQos::DEFAULT };
+            }
+            crate::impl_stamped!($topic);
+        )*
 
-/// A request-response service of DESIGN.md §3: its name and its two payloads.
-pub trait RequestService: 'static {
-    const NAME: &'static str;
-    type Request: Stamped + ZeroCopySend + core::fmt::Debug + Copy + 'static;
-    type Response: Stamped + ZeroCopySend + core::fmt::Debug + Copy + 'static;
+        /// The QoS of the event service paired with every topic whose `event` is set.
+        pub const EVENT_QOS: EventQos = EventQos { $($eq: $ev),* };
+
+        $(
+            $(#[$smeta])*
+            pub struct $svc;
+            impl RequestService for $svc {
+                const NAME: &'static str = $sname;
+                const QOS: RequestQos = RequestQos { $($sq: $sv),* };
+                type Request = $req;
+                type Response = $resp;
+            }
+            crate::impl_stamped!($req);
+            crate::impl_stamped!($resp);
+        )*
+
+        /// Position of each topic in [`topic_table`] (the index [`for_each_topic!`] passes).
+        #[doc(hidden)]
+        #[allow(non_camel_case_types, clippy::enum_variant_names)]
+        #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+        pub enum TopicIndex { $($topic),* }
+
+        /// How many topics the contract has.
+        pub const TOPIC_COUNT: usize = [$(TopicIndex::$topic),*].len();
+
+        /// Every topic of DESIGN.md §3, in table order.
+        pub fn topic_table() -> [TopicInfo; TOPIC_COUNT] {
+            [$(topic_info::<$topic>()),*]
+        }
+
+        /// Every request-response service of DESIGN.md §3, in table order.
+        pub fn request_table() -> [RequestInfo; [$($sname),*].len()] {
+            [$(request_info::<$svc>()),*]
+        }
+
+        /// The pinned layout of each type version, `(type name, size, align)`: the topics'
+        /// samples in table order, then each request service's request and response. Written
+        /// by hand in the table; a struct change that keeps its version fails the
+        /// `layout_is_pinned` test: bump the version (and the pin) instead.
+        pub const LAYOUTS: &[(&str, usize, usize)] = &[
+            $(($tpin, $tsize, $talign),)*
+            $(($qpin, $qsize, $qalign), ($rpin, $rsize, $ralign),)*
+        ];
+
+        /// The compiled layouts in [`LAYOUTS`] order.
+        #[cfg(test)]
+        fn compiled_layouts() -> Vec<(&'static str, usize, usize)> {
+            vec![
+                $(layout_of::<$topic>(),)*
+                $(layout_of::<$req>(), layout_of::<$resp>(),)*
+            ]
+        }
+
+        /// Calls `$m!(index, Type)` for every topic of the contract, in [`topic_table`] order
+        /// (`index` is a `usize` constant expression). Tools use it to dispatch by topic
+        /// without a list of their own.
+        #[macro_export]
+        macro_rules! for_each_topic {
+            ($m:ident) => {
+                $( $m!($crate::TopicIndex::$topic as usize, $crate::$topic); )*
+            };
+        }
+    };
 }
 
-crate::impl_stamped!(ExecutiveRequest);
-crate::impl_stamped!(ExecutiveReply);
-
-/// `hmctr/executive/control`: stimuli, plans, status.
-pub struct ExecutiveControl;
-impl RequestService for ExecutiveControl {
-    const NAME: &'static str = "hmctr/executive/control";
-    type Request = ExecutiveRequest;
-    type Response = ExecutiveReply;
+// The one list. Streams keep a short buffer (pollers take the latest); latched topics keep
+// history 1 so a process that starts late sees the current value at once.
+contract! {
+    topics {
+        MasterState => "hmctr/master/state" {
+            history: 1, buffer: 4, max_publishers: 2, event: true,
+        } pinned("hmctr.MasterState.v1", 136, 8),
+        AssistedTwist => "hmctr/assist/twist" {
+            history: 1, buffer: 4, max_publishers: 2, event: true,
+        } pinned("hmctr.AssistedTwist.v1", 128, 8),
+        AssistConfig => "hmctr/assist/config" {
+            history: 1, buffer: 4, max_publishers: 4, event: true,
+        } pinned("hmctr.AssistConfig.v1", 184, 8),
+        ExecutiveMode => "hmctr/executive/mode" {
+            history: 1, buffer: 4, max_publishers: 4, event: true,
+        } pinned("hmctr.ExecutiveMode.v1", 32, 8),
+        Segment => "hmctr/executive/segment" {
+            history: 1, buffer: 4, max_publishers: 4, event: true,
+        } pinned("hmctr.Segment.v1", 96, 8),
+        // The servo publishes every cycle and never notifies: no extra syscall in the
+        // hard-real-time loop. Its readers poll (at 1 kHz there is always a fresh sample).
+        ServoState => "hmctr/servo/state" {
+            history: 1, buffer: 8, max_publishers: 1, event: false,
+        } pinned("hmctr.ServoState.v1", 376, 8),
+        // E-stop buffers deep so no request is overwritten between two servo cycles, and
+        // allows several publishers (master, hmctl, executive).
+        EstopRequest => "hmctr/safety/estop" {
+            history: 0, buffer: 16, max_publishers: 8, event: true,
+        } pinned("hmctr.EstopRequest.v1", 72, 8),
+        SensorHeadState => "hmctr/sensor_head/state" {
+            history: 1, buffer: 4, max_publishers: 1, event: true,
+        } pinned("hmctr.SensorHeadState.v1", 72, 8),
+        StereoFrame => "hmctr/sensor_head/stereo" {
+            history: 0, buffer: 2, max_publishers: 1, event: true,
+        } pinned("hmctr.StereoFrame.v1", 614_432, 8),
+        PartList => "hmctr/autoscan/parts" {
+            history: 1, buffer: 2, max_publishers: 1, event: true,
+        } pinned("hmctr.PartList.v1", 3_096, 8),
+    }
+    // No event-only service exists: every event service is a topic's notification channel.
+    events {
+        max_notifiers: 16, max_listeners: 16, max_nodes: 24,
+    }
+    requests {
+        /// `hmctr/executive/control`: stimuli, plans, status.
+        ExecutiveControl => "hmctr/executive/control" {
+            request: ExecutiveRequest pinned("hmctr.ExecutiveRequest.v2", 16_472, 8),
+            response: ExecutiveReply pinned("hmctr.ExecutiveReply.v1", 8_344, 8),
+            qos: {
+                max_clients: 16, max_servers: 2, max_nodes: 24,
+                max_active_requests_per_client: 4, max_response_buffer_size: 4,
+            },
+        },
+        /// `hmctr/sensor_head/control`: point, range, model parts, the part list, calibrate.
+        SensorHeadControl => "hmctr/sensor_head/control" {
+            request: SensorHeadRequest pinned("hmctr.SensorHeadRequest.v1", 312, 8),
+            response: SensorHeadReply pinned("hmctr.SensorHeadReply.v1", 8_424, 8),
+            qos: {
+                max_clients: 16, max_servers: 2, max_nodes: 24,
+                max_active_requests_per_client: 4, max_response_buffer_size: 4,
+            },
+        },
+    }
 }
 
-crate::impl_stamped!(SensorHeadRequest);
-crate::impl_stamped!(SensorHeadReply);
-
-/// `hmctr/sensor_head/control`: point, range, model parts, the part list, calibrate.
-pub struct SensorHeadControl;
-impl RequestService for SensorHeadControl {
-    const NAME: &'static str = request_service::SENSOR_HEAD_CONTROL;
-    type Request = SensorHeadRequest;
-    type Response = SensorHeadReply;
-}
-
-/// Names of the request services whose payloads later issues define.
+/// Names of request services, including those whose payloads later issues define (they join
+/// the table above with their payloads).
 pub mod request_service {
-    pub const SENSOR_HEAD_CONTROL: &str = "hmctr/sensor_head/control";
+    use super::RequestService;
+    pub const EXECUTIVE_CONTROL: &str = <super::ExecutiveControl as RequestService>::NAME;
+    pub const SENSOR_HEAD_CONTROL: &str = <super::SensorHeadControl as RequestService>::NAME;
     pub const AUTOSCAN_CONTROL: &str = "hmctr/autoscan/control";
 }
 
@@ -151,47 +304,47 @@ pub struct TopicInfo {
 
 /// The table entry of one topic type.
 pub fn topic_info<T: Topic>() -> TopicInfo {
+    let (type_name, size, align) = layout_of::<T>();
     TopicInfo {
         name: T::NAME,
-        // SAFETY: type_name only returns the derive's string; the unsafety is about the
-        // caller promising layout equality, which is what the layout table checks.
-        type_name: unsafe { <T as ZeroCopySend>::type_name() },
-        size: core::mem::size_of::<T>(),
-        align: core::mem::align_of::<T>(),
+        type_name,
+        size,
+        align,
         qos: T::QOS,
     }
 }
 
-/// Every topic of DESIGN.md §3.
-pub fn topic_table() -> [TopicInfo; 10] {
-    [
-        topic_info::<MasterState>(),
-        topic_info::<AssistedTwist>(),
-        topic_info::<AssistConfig>(),
-        topic_info::<ExecutiveMode>(),
-        topic_info::<Segment>(),
-        topic_info::<ServoState>(),
-        topic_info::<EstopRequest>(),
-        topic_info::<SensorHeadState>(),
-        topic_info::<StereoFrame>(),
-        topic_info::<PartList>(),
-    ]
+/// One row of the request-response table.
+#[derive(Debug, Clone, Copy)]
+pub struct RequestInfo {
+    pub name: &'static str,
+    /// `(type name, size, align)` of the request payload.
+    pub request: (&'static str, usize, usize),
+    /// `(type name, size, align)` of the response payload.
+    pub response: (&'static str, usize, usize),
+    pub qos: RequestQos,
 }
 
-/// The pinned layout of each type version: `(type name, size, align)`. A struct change that
-/// keeps its version fails the test below; bump the version (and this table) instead.
-pub const LAYOUTS: &[(&str, usize, usize)] = &[
-    ("hmctr.MasterState.v1", 136, 8),
-    ("hmctr.AssistedTwist.v1", 128, 8),
-    ("hmctr.AssistConfig.v1", 184, 8),
-    ("hmctr.ExecutiveMode.v1", 32, 8),
-    ("hmctr.Segment.v1", 96, 8),
-    ("hmctr.ServoState.v1", 376, 8),
-    ("hmctr.EstopRequest.v1", 72, 8),
-    ("hmctr.SensorHeadState.v1", 72, 8),
-    ("hmctr.StereoFrame.v1", 614_432, 8),
-    ("hmctr.PartList.v1", 3_096, 8),
-];
+/// The table entry of one request service.
+pub fn request_info<S: RequestService>() -> RequestInfo {
+    RequestInfo {
+        name: S::NAME,
+        request: layout_of::<S::Request>(),
+        response: layout_of::<S::Response>(),
+        qos: S::QOS,
+    }
+}
+
+/// `(type name, size, align)` of a payload as compiled.
+fn layout_of<T: ZeroCopySend>() -> (&'static str, usize, usize) {
+    (
+        // SAFETY: type_name only returns the derive's string; the unsafety is about the
+        // caller promising layout equality, which is what the layout table checks.
+        unsafe { <T as ZeroCopySend>::type_name() },
+        core::mem::size_of::<T>(),
+        core::mem::align_of::<T>(),
+    )
+}
 
 #[cfg(test)]
 mod tests {
@@ -199,47 +352,73 @@ mod tests {
 
     #[test]
     fn layout_is_pinned() {
-        let table = topic_table();
-        assert_eq!(table.len(), LAYOUTS.len());
-        for (t, (name, size, align)) in table.iter().zip(LAYOUTS) {
-            assert_eq!(t.type_name, *name, "topic {}", t.name);
+        let compiled = compiled_layouts();
+        assert_eq!(compiled.len(), LAYOUTS.len());
+        assert_eq!(
+            LAYOUTS.len(),
+            topic_table().len() + 2 * request_table().len()
+        );
+        for ((name, size, align), (pin, pin_size, pin_align)) in compiled.iter().zip(LAYOUTS) {
+            assert_eq!(name, pin, "type name differs from its pin");
             assert_eq!(
-                (t.size, t.align),
-                (*size, *align),
-                "{} changed layout without a version bump",
-                t.type_name
-            );
-            assert!(t.type_name.ends_with(".v1") || t.type_name.contains(".v"));
-        }
-    }
-
-    #[test]
-    fn request_layouts_are_pinned() {
-        fn check<T: ZeroCopySend>(name: &str, size: usize) {
-            // SAFETY: type_name returns the derive's string.
-            assert_eq!(unsafe { <T as ZeroCopySend>::type_name() }, name);
-            assert_eq!(
-                core::mem::size_of::<T>(),
-                size,
+                (size, align),
+                (pin_size, pin_align),
                 "{name} changed layout without a version bump"
             );
+            assert!(name
+                .rsplit_once(".v")
+                .is_some_and(|(_, v)| v.parse::<u32>().is_ok()));
         }
-        check::<ExecutiveRequest>("hmctr.ExecutiveRequest.v2", 16_472);
-        check::<ExecutiveReply>("hmctr.ExecutiveReply.v1", 8_344);
-        check::<SensorHeadRequest>("hmctr.SensorHeadRequest.v1", 312);
-        check::<SensorHeadReply>("hmctr.SensorHeadReply.v1", 8_424);
     }
 
     #[test]
     fn names_are_unique_and_namespaced() {
-        let table = topic_table();
-        for (i, a) in table.iter().enumerate() {
-            assert!(a.name.starts_with("hmctr/"), "{}", a.name);
-            for b in &table[i + 1..] {
-                assert_ne!(a.name, b.name);
-                assert_ne!(a.type_name, b.type_name);
-            }
+        let mut names: Vec<&str> = topic_table().iter().map(|t| t.name).collect();
+        names.extend(request_table().iter().map(|s| s.name));
+        names.push(request_service::AUTOSCAN_CONTROL);
+        for (i, a) in names.iter().enumerate() {
+            assert!(a.starts_with("hmctr/"), "{a}");
+            assert!(!names[i + 1..].contains(a), "{a} twice");
         }
+        let types: Vec<&str> = LAYOUTS.iter().map(|l| l.0).collect();
+        for (i, a) in types.iter().enumerate() {
+            assert!(!types[i + 1..].contains(a), "{a} twice");
+        }
+    }
+
+    #[test]
+    fn for_each_topic_walks_the_table_in_order() {
+        let table = topic_table();
+        let mut seen = Vec::new();
+        macro_rules! visit {
+            ($i:expr, $t:ty) => {
+                seen.push(($i, <$t as Topic>::NAME));
+            };
+        }
+        for_each_topic!(visit);
+        assert_eq!(seen.len(), TOPIC_COUNT);
+        for (k, (i, name)) in seen.iter().enumerate() {
+            assert_eq!((*i, *name), (k, table[k].name));
+        }
+    }
+
+    #[test]
+    fn qos_rows_keep_their_values() {
+        // Spot checks that the struct-literal rows mean what the old positional ones did.
+        assert_eq!(
+            ServoState::QOS,
+            TopicQos {
+                history: 1,
+                buffer: 8,
+                max_publishers: 1,
+                max_subscribers: 16,
+                max_nodes: 24,
+                event: false
+            }
+        );
+        assert_eq!(EstopRequest::QOS.buffer, 16);
+        assert_eq!(EstopRequest::QOS.max_publishers, 8);
+        assert_eq!(ExecutiveControl::QOS.max_servers, 2);
     }
 
     #[test]

@@ -28,7 +28,7 @@ fn main() {
     for_each_topic!(subscribe);
     println!("READY");
 
-    let mut done = [false; 10];
+    let mut done = [false; shared_types::TOPIC_COUNT];
     let deadline = Instant::now() + Duration::from_secs(10);
     while Instant::now() < deadline && !done.iter().all(|d| *d) {
         for (i, poll) in polls.iter_mut().enumerate() {

@@ -24,15 +24,16 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use shared_types::{monotonic_ns, Stamped, Topic};
 
-pub mod rt_alloc;
-pub mod sd_notify;
-pub mod shutdown;
-
 /// The iceoryx2 service variant every HMCTR process uses (inter-process, shared memory).
 pub type Svc = ipc::Service;
 
 /// Environment variable that separates labs and tests on one host.
 pub const INSTANCE_ENV: &str = "HMCTR_INSTANCE";
+
+/// The iceoryx2 version this build links: the workspace pins `iceoryx2 = "=0.10.0"`, and a test
+/// checks this against what iceoryx2 writes into the services it creates. A process refuses a
+/// lab whose services another version created ([`foreign_services`], DESIGN.md §6).
+pub const ICEORYX2_VERSION: &str = "0.10.0";
 
 /// Something went wrong setting up or using IPC. Built only at setup, never per cycle.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -126,11 +127,18 @@ impl Ipc {
         if removed > 0 {
             tracing::info!(removed, "removed resources of dead processes");
         }
+        let foreign = foreign_services(&config);
+        if !foreign.is_empty() {
+            return Err(IpcError {
+                context: format!("open node {name} in lab {instance:?}"),
+                reason: foreign_message(&foreign),
+            });
+        }
         let node_name = NodeName::new(name).map_err(|e| err(format!("node name {name}"), e))?;
         let node = NodeBuilder::new()
             .name(&node_name)
             .config(&config)
-            // Each process decides what SIGTERM means (see `shutdown`).
+            // Each process decides what SIGTERM means (hmctr_runtime::signals).
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Svc>()
             .map_err(|e| err(format!("create node {name}"), e))?;
@@ -150,6 +158,7 @@ impl Ipc {
     ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>, IpcError>
     {
         let q = T::QOS;
+        self.refuse_other_versions(T::NAME, "open topic")?;
         self.node
             .service_builder(&service_name(T::NAME)?)
             .publish_subscribe::<T>()
@@ -167,12 +176,13 @@ impl Ipc {
         &self,
         name: &str,
     ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {
+        self.refuse_other_versions(name, "open event")?;
         self.node
             .service_builder(&service_name(name)?)
             .event()
-            .max_notifiers(16)
-            .max_listeners(16)
-            .max_nodes(24)
+            .max_notifiers(shared_types::EVENT_QOS.max_notifiers)
+            .max_listeners(shared_types::EVENT_QOS.max_listeners)
+            .max_nodes(shared_types::EVENT_QOS.max_nodes)
             .open_or_create()
             .map_err(|e| err(format!("open event {name}"), e))
     }
@@ -507,14 +517,15 @@ type RrFactory<S> = iceoryx2::service::port_factory::request_response::PortFacto
 
 impl Ipc {
     fn request_response<S: RequestService>(&self) -> Result<RrFactory<S>, IpcError> {
+        self.refuse_other_versions(S::NAME, "open service")?;
         self.node
             .service_builder(&service_name(S::NAME)?)
             .request_response::<S::Request, S::Response>()
-            .max_clients(16)
-            .max_servers(2)
-            .max_nodes(24)
-            .max_active_requests_per_client(4)
-            .max_response_buffer_size(4)
+            .max_clients(S::QOS.max_clients)
+            .max_servers(S::QOS.max_servers)
+            .max_nodes(S::QOS.max_nodes)
+            .max_active_requests_per_client(S::QOS.max_active_requests_per_client)
+            .max_response_buffer_size(S::QOS.max_response_buffer_size)
             .enable_safe_overflow_for_requests(true)
             .enable_safe_overflow_for_responses(true)
             .open_or_create()
@@ -604,5 +615,256 @@ impl<S: RequestService> ServiceServer<S> {
             n += 1;
         }
         n
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The iceoryx2 version check (DESIGN.md §6). iceoryx2 writes its version into every service's
+// static config file (`<root>/services/<prefix><hash>.service`, TOML) and refuses to open a
+// service of another version, but only with `VersionMismatch`. Worse, the version is part of
+// other resources' names (the node-management segment), so a build whose files are named or
+// laid out differently would silently create services of its own and never meet its peers.
+// So the files are read here directly, by service name, independent of iceoryx2's own parser.
+// ---------------------------------------------------------------------------------------------
+
+/// A service of a lab created by a process built with another iceoryx2 version.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ForeignService {
+    /// The service name (`hmctr/servo/state`).
+    pub name: String,
+    /// The iceoryx2 version that created it (`0.9.3`).
+    pub version: String,
+    /// Its static config file.
+    pub file: std::path::PathBuf,
+}
+
+/// The services of the lab of `config` (its file prefix) that another iceoryx2 version
+/// created. Unreadable files (being created, another user's) are left to iceoryx2.
+pub fn foreign_services(config: &Config) -> Vec<ForeignService> {
+    let dir = std::path::PathBuf::from(config.global.service_dir().to_string());
+    let prefix = String::from_utf8_lossy(config.global.prefix.as_bytes()).into_owned();
+    let suffix = String::from_utf8_lossy(
+        config
+            .global
+            .service
+            .static_config_storage_suffix
+            .as_bytes(),
+    )
+    .into_owned();
+    let Ok(entries) = std::fs::read_dir(&dir) else {
+        return Vec::new();
+    };
+    let mut out: Vec<ForeignService> = entries
+        .flatten()
+        .filter(|e| {
+            let n = e.file_name();
+            let n = n.to_string_lossy();
+            n.starts_with(&prefix) && n.ends_with(&suffix)
+        })
+        .filter_map(|e| {
+            let text = std::fs::read_to_string(e.path()).ok()?;
+            let (name, version) = service_file_version(&text)?;
+            (version != ICEORYX2_VERSION).then(|| ForeignService {
+                name,
+                version,
+                file: e.path(),
+            })
+        })
+        .collect();
+    out.sort_by(|a, b| a.name.cmp(&b.name));
+    out
+}
+
+/// `(service name, iceoryx2 version)` from a service's static config file.
+fn service_file_version(text: &str) -> Option<(String, String)> {
+    let (mut name, mut major, mut minor, mut patch) = (None, None, None, None);
+    let mut table = String::new();
+    for line in text.lines().map(str::trim) {
+        if line.starts_with('[') {
+            table = line.to_string();
+            continue;
+        }
+        let Some((key, value)) = line.split_once('=') else {
+            continue;
+        };
+        let (key, value) = (key.trim(), value.trim());
+        match (table.as_str(), key) {
+            ("", "service_name") => name = Some(value.trim_matches('"').to_string()),
+            ("[iceoryx2_version]", "major") => major = value.parse::<u16>().ok(),
+            ("[iceoryx2_version]", "minor") => minor = value.parse::<u16>().ok(),
+            ("[iceoryx2_version]", "patch") => patch = value.parse::<u16>().ok(),
+            _ => {}
+        }
+    }
+    Some((name?, format!("{}.{}.{}", major?, minor?, patch?)))
+}
+
+/// What an operator reads when services of another iceoryx2 version are in the lab.
+fn foreign_message(foreign: &[ForeignService]) -> String {
+    let mut versions: Vec<&str> = foreign.iter().map(|f| f.version.as_str()).collect();
+    versions.sort_unstable();
+    versions.dedup();
+    let names: Vec<&str> = foreign.iter().map(|f| f.name.as_str()).take(4).collect();
+    let more = foreign.len().saturating_sub(names.len());
+    let files: Vec<String> = foreign
+        .iter()
+        .take(4)
+        .map(|f| f.file.display().to_string())
+        .collect();
+    format!(
+        "{} {}{} created by a process built with iceoryx2 {}; this process is built with \
+         iceoryx2 {ICEORYX2_VERSION}, and processes of different iceoryx2 versions never \
+         meet. Build every process of the lab from one workspace (one iceoryx2 pin); if no \
+         such process runs any more, remove {}",
+        if foreign.len() == 1 {
+            "service"
+        } else {
+            "services"
+        },
+        names.join(", "),
+        if more > 0 {
+            format!(" and {more} more were")
+        } else if foreign.len() == 1 {
+            " was".into()
+        } else {
+            " were".into()
+        },
+        versions.join(" and "),
+        files.join(" "),
+    )
+}
+
+impl Ipc {
+    /// Refuses `name` if a process of another iceoryx2 version created it.
+    fn refuse_other_versions(&self, name: &str, what: &str) -> Result<(), IpcError> {
+        let foreign: Vec<ForeignService> = foreign_services(self.node.config())
+            .into_iter()
+            .filter(|f| f.name == name)
+            .collect();
+        if foreign.is_empty() {
+            return Ok(());
+        }
+        Err(IpcError {
+            context: format!("{what} {name}"),
+            reason: foreign_message(&foreign),
+        })
+    }
+}
+
+#[cfg(test)]
+mod version_tests {
+    use super::*;
+    use shared_types::{ExecutiveControl, MasterState, RequestService, ServoState};
+
+    /// Removes a planted file even when an assertion fails.
+    struct Planted(std::path::PathBuf);
+    impl Drop for Planted {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_file(&self.0);
+        }
+    }
+
+    fn service_file(config: &Config, name: &str) -> (std::path::PathBuf, String) {
+        let dir = std::path::PathBuf::from(config.global.service_dir().to_string());
+        let prefix = String::from_utf8_lossy(config.global.prefix.as_bytes()).into_owned();
+        std::fs::read_dir(&dir)
+            .unwrap()
+            .flatten()
+            .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+            .filter_map(|e| Some((e.path(), std::fs::read_to_string(e.path()).ok()?)))
+            .find(|(_, t)| service_file_version(t).is_some_and(|(n, _)| n == name))
+            .unwrap_or_else(|| panic!("no service file for {name}"))
+    }
+
+    #[test]
+    fn the_version_const_is_what_iceoryx2_writes() {
+        let instance = format!("ipcverconst{}", std::process::id());
+        let ipc = Ipc::open_instance("ver_const", &instance).unwrap();
+        let _p = ipc.publisher::<MasterState>().unwrap();
+        let (_, text) = service_file(&instance_config(&instance).unwrap(), MasterState::NAME);
+        assert_eq!(
+            service_file_version(&text),
+            Some((MasterState::NAME.to_string(), ICEORYX2_VERSION.to_string()))
+        );
+        assert!(foreign_services(&instance_config(&instance).unwrap()).is_empty());
+    }
+
+    #[test]
+    fn services_of_another_iceoryx2_version_are_refused_naming_both_versions() {
+        let instance = format!("ipcver{}", std::process::id());
+        let config = instance_config(&instance).unwrap();
+        let ipc = Ipc::open_instance("ver_a", &instance).unwrap();
+        let _p = ipc.publisher::<MasterState>().unwrap();
+        let (_, real) = service_file(&config, MasterState::NAME);
+        let dir = std::path::PathBuf::from(config.global.service_dir().to_string());
+
+        // A peer built with iceoryx2 0.9.3 made hmctr/servo/state; its file name (hash) is not
+        // the one this version computes, so iceoryx2 alone would silently create a second
+        // service and the two processes would never meet.
+        let planted = Planted(dir.join(format!("hmctr{instance}_{}.service", "0".repeat(40))));
+        let fake = real
+            .replace(MasterState::NAME, ServoState::NAME)
+            .replace("minor = 10", "minor = 9")
+            .replace("patch = 0", "patch = 3");
+        assert_ne!(fake, real);
+        std::fs::write(&planted.0, fake).unwrap();
+
+        let e = ipc.subscriber::<ServoState>().err().expect("refused");
+        let msg = e.to_string();
+        assert!(msg.contains("open topic hmctr/servo/state"), "{msg}");
+        assert!(msg.contains("iceoryx2 0.9.3"), "{msg}");
+        assert!(
+            msg.contains(&format!("iceoryx2 {ICEORYX2_VERSION}")),
+            "{msg}"
+        );
+        assert!(msg.contains(&planted.0.display().to_string()), "{msg}");
+        // Its topics of this version still open; a request service is checked the same way.
+        assert!(ipc.subscriber::<MasterState>().is_ok());
+        assert!(ipc.client::<ExecutiveControl>().is_ok());
+        // A process that joins this lab now is refused at once, naming the same.
+        let e = Ipc::open_instance("ver_b", &instance)
+            .err()
+            .expect("refused at open");
+        let msg = e.to_string();
+        assert!(
+            msg.contains("hmctr/servo/state") && msg.contains("0.9.3"),
+            "{msg}"
+        );
+        assert!(msg.contains(ICEORYX2_VERSION), "{msg}");
+
+        // The same for a request service, with the version iceoryx2 itself would reject.
+        let planted_rr = Planted(dir.join(format!("hmctr{instance}_{}.service", "1".repeat(40))));
+        std::fs::write(
+            &planted_rr.0,
+            real.replace(MasterState::NAME, ExecutiveControl::NAME)
+                .replace("patch = 0", "patch = 1"),
+        )
+        .unwrap();
+        let e = ipc.client::<ExecutiveControl>().err().expect("refused");
+        let msg = e.to_string();
+        assert!(
+            msg.contains("open service hmctr/executive/control") && msg.contains("0.10.1"),
+            "{msg}"
+        );
+
+        drop((planted, planted_rr));
+        assert!(Ipc::open_instance("ver_c", &instance).is_ok());
+        assert!(ipc.subscriber::<ServoState>().is_ok());
+    }
+
+    #[test]
+    fn the_service_file_parser_reads_name_and_version() {
+        let text = "service_hash = \"ab\"\nservice_name = \"hmctr/x\"\nattributes = []\n\n\
+                    [iceoryx2_version]\nmajor = 1\nminor = 2\npatch = 3\n\n\
+                    [messaging_pattern.Event]\nmax_nodes = 24\n";
+        assert_eq!(
+            service_file_version(text),
+            Some(("hmctr/x".into(), "1.2.3".into()))
+        );
+        // Half-written: no verdict.
+        assert_eq!(
+            service_file_version("service_name = \"hmctr/x\"\n[iceoryx2_version]\nmajor = 1\n"),
+            None
+        );
     }
 }

@@ -360,6 +360,36 @@ mod tests {
     }
 
     #[test]
+    fn every_topic_of_the_table_is_recordable() {
+        // Walks the contract table itself: a topic added there is covered here.
+        let p = tmp("every");
+        let table = topic_table();
+        let mut w = Writer::create(&p, "test", &table).unwrap();
+        macro_rules! write_one {
+            ($i:expr, $t:ty) => {{
+                // SAFETY: every topic is plain old data; all-zero bytes are a valid value.
+                let mut s: Box<$t> = unsafe { Box::<$t>::new_zeroed().assume_init() };
+                shared_types::Stamped::set_header(&mut *s, $i as u64 + 1, 7);
+                w.write($i as u64, &*s).unwrap();
+            }};
+        }
+        shared_types::for_each_topic!(write_one);
+        w.finish().unwrap();
+        let r = Recording::load(&p).unwrap();
+        assert_eq!(r.records.len(), table.len());
+        macro_rules! read_one {
+            ($i:expr, $t:ty) => {{
+                let got = r.samples::<$t>().unwrap();
+                assert_eq!(got.len(), 1, "{}", <$t as Topic>::NAME);
+                assert_eq!(got[0].0, $i as u64);
+                assert_eq!(shared_types::Stamped::seq(&got[0].1), $i as u64 + 1);
+            }};
+        }
+        shared_types::for_each_topic!(read_one);
+        let _ = std::fs::remove_file(p);
+    }
+
+    #[test]
     fn a_cut_file_keeps_the_complete_records() {
         let p = tmp("cut");
         write_some(&p);

@@ -60,6 +60,20 @@ fn tap<T: Topic + Copy>(ipc: &Ipc) -> Result<Box<dyn Tap>, String> {
     }))
 }
 
+/// A tap for every topic of the contract table that is among `topics`.
+fn taps(ipc: &Ipc, topics: &[TopicInfo]) -> Result<Vec<Box<dyn Tap>>, String> {
+    let mut taps = Vec::new();
+    macro_rules! add {
+        ($i:expr, $t:ty) => {
+            if topics.iter().any(|t| t.name == <$t as Topic>::NAME) {
+                taps.push(tap::<$t>(ipc)?);
+            }
+        };
+    }
+    shared_types::for_each_topic!(add);
+    Ok(taps)
+}
+
 /// Records every topic (the stereo stream only with `stereo`) until Ctrl-C or `duration`.
 pub fn record(
     ipc: &Ipc,
@@ -71,20 +85,7 @@ pub fn record(
     if !stereo {
         topics.retain(|t| t.name != <StereoFrame as Topic>::NAME);
     }
-    let mut taps = vec![
-        tap::<MasterState>(ipc)?,
-        tap::<AssistedTwist>(ipc)?,
-        tap::<AssistConfig>(ipc)?,
-        tap::<ExecutiveMode>(ipc)?,
-        tap::<Segment>(ipc)?,
-        tap::<ServoState>(ipc)?,
-        tap::<EstopRequest>(ipc)?,
-        tap::<SensorHeadState>(ipc)?,
-        tap::<PartList>(ipc)?,
-    ];
-    if stereo {
-        taps.push(tap::<StereoFrame>(ipc)?);
-    }
+    let mut taps = taps(ipc, &topics)?;
     let mut w = Writer::create(path, ipc.instance(), &topics).map_err(|e| e.to_string())?;
     let start = Instant::now();
     let mut counts = vec![0usize; taps.len()];
@@ -97,7 +98,8 @@ pub fn record(
             None => "Ctrl-C stops".into(),
         }
     );
-    while !hmctr_ipc::shutdown::requested() && duration.is_none_or(|d| start.elapsed() < d) {
+    while !hmctr_runtime::signals::stop_requested() && duration.is_none_or(|d| start.elapsed() < d)
+    {
         let t = start.elapsed().as_nanos() as u64;
         for (tap, n) in taps.iter_mut().zip(&mut counts) {
             *n += tap.drain(&mut w, t)?;
@@ -153,11 +155,7 @@ impl<T: Topic + Copy> Tape for TopicTape<T> {
     }
 }
 
-fn open_tape<T: Topic + Copy>(
-    ipc: &Ipc,
-    rec: &Recording,
-    tapes: &mut Vec<(u16, Box<dyn Tape>)>,
-) -> Result<(), String> {
+fn open_tape<T: Topic + Copy>(ipc: &Ipc, rec: &Recording, tapes: &mut Tapes) -> Result<(), String> {
     let Some(i) = rec.topic_index::<T>().map_err(|e| e.to_string())? else {
         return Ok(());
     };
@@ -175,6 +173,21 @@ fn open_tape<T: Topic + Copy>(
     Ok(())
 }
 
+/// A topic's index in a recording's header and the publisher that replays it.
+type Tapes = Vec<(u16, Box<dyn Tape>)>;
+
+/// A tape for every topic of the contract table that has samples in `rec`.
+fn open_tapes(ipc: &Ipc, rec: &Recording) -> Result<Tapes, String> {
+    let mut tapes = Vec::new();
+    macro_rules! add {
+        ($i:expr, $t:ty) => {
+            open_tape::<$t>(ipc, rec, &mut tapes)?;
+        };
+    }
+    shared_types::for_each_topic!(add);
+    Ok(tapes)
+}
+
 /// Publishes a recording's samples again with their timing (`speed` × faster).
 pub fn replay(ipc: &Ipc, path: &Path, speed: f64) -> Result<(), String> {
     let rec = Recording::load(path).map_err(|e| e.to_string())?;
@@ -184,17 +197,7 @@ pub fn replay(ipc: &Ipc, path: &Path, speed: f64) -> Result<(), String> {
             path.display()
         );
     }
-    let mut tapes = Vec::new();
-    open_tape::<MasterState>(ipc, &rec, &mut tapes)?;
-    open_tape::<AssistedTwist>(ipc, &rec, &mut tapes)?;
-    open_tape::<AssistConfig>(ipc, &rec, &mut tapes)?;
-    open_tape::<ExecutiveMode>(ipc, &rec, &mut tapes)?;
-    open_tape::<Segment>(ipc, &rec, &mut tapes)?;
-    open_tape::<ServoState>(ipc, &rec, &mut tapes)?;
-    open_tape::<EstopRequest>(ipc, &rec, &mut tapes)?;
-    open_tape::<SensorHeadState>(ipc, &rec, &mut tapes)?;
-    open_tape::<StereoFrame>(ipc, &rec, &mut tapes)?;
-    open_tape::<PartList>(ipc, &rec, &mut tapes)?;
+    let mut tapes = open_tapes(ipc, &rec)?;
     let span = rec.records.last().map_or(0, |r| r.t_ns);
     eprintln!(
         "replaying {} samples over {:.1} s",
@@ -204,7 +207,7 @@ pub fn replay(ipc: &Ipc, path: &Path, speed: f64) -> Result<(), String> {
     let start = Instant::now();
     let mut sent = 0u64;
     for r in &rec.records {
-        if hmctr_ipc::shutdown::requested() {
+        if hmctr_runtime::signals::stop_requested() {
             break;
         }
         let due = Duration::from_secs_f64(r.t_ns as f64 / 1e9 / speed);
@@ -221,4 +224,50 @@ pub fn replay(ipc: &Ipc, path: &Path, speed: f64) -> Result<(), String> {
         start.elapsed().as_secs_f64()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lab(tag: &str) -> Ipc {
+        Ipc::open_instance("hmctl_test", &format!("hmctl{tag}{}", std::process::id())).unwrap()
+    }
+
+    #[test]
+    fn record_taps_every_topic_of_the_table() {
+        let ipc = lab("rectaps");
+        let table = topic_table();
+        let taps = taps(&ipc, &table).unwrap();
+        let names: Vec<&str> = taps.iter().map(|t| t.name()).collect();
+        let want: Vec<&str> = table.iter().map(|t| t.name).collect();
+        assert_eq!(names, want);
+        assert_eq!(taps.len(), TOPIC_COUNT);
+    }
+
+    #[test]
+    fn replay_plays_every_topic_of_the_table() {
+        let ipc = lab("replaytapes");
+        let path = std::env::temp_dir().join(format!("hmctl-replay-{}.rec", std::process::id()));
+        let table = topic_table();
+        let mut w = Writer::create(&path, "test", &table).unwrap();
+        macro_rules! one {
+            ($i:expr, $t:ty) => {{
+                // SAFETY: every topic is plain old data; all-zero bytes are a valid value.
+                let s: Box<$t> = unsafe { Box::<$t>::new_zeroed().assume_init() };
+                w.write($i as u64, &*s).unwrap();
+            }};
+        }
+        shared_types::for_each_topic!(one);
+        w.finish().unwrap();
+        let rec = Recording::load(&path).unwrap();
+        let _ = std::fs::remove_file(&path);
+        let mut played: Vec<u16> = open_tapes(&ipc, &rec)
+            .unwrap()
+            .iter()
+            .map(|t| t.0)
+            .collect();
+        played.sort();
+        assert_eq!(played, (0..table.len() as u16).collect::<Vec<_>>());
+    }
 }

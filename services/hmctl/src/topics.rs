@@ -6,22 +6,21 @@ use std::time::{Duration, Instant};
 use hmctr_ipc::{Ipc, TopicSubscriber};
 use shared_types::{monotonic_ns, topic_table, StereoFrame, Topic};
 
-/// Calls `$f::<Type>($args)` for the topic named `$name`, or evaluates `$none`.
+/// Calls `$f::<Type>($args)` for the topic named `$name`, or evaluates `$none`. The topics
+/// come from the contract table (`shared_types::for_each_topic!`): a new topic is echoable
+/// without an edit here.
 macro_rules! by_name {
-    ($name:expr, $f:ident, ($($args:expr),*), $none:expr) => {{
-        use shared_types::*;
-        match $name {
-            n if n == <MasterState as Topic>::NAME => $f::<MasterState>($($args),*),
-            n if n == <AssistedTwist as Topic>::NAME => $f::<AssistedTwist>($($args),*),
-            n if n == <AssistConfig as Topic>::NAME => $f::<AssistConfig>($($args),*),
-            n if n == <ExecutiveMode as Topic>::NAME => $f::<ExecutiveMode>($($args),*),
-            n if n == <Segment as Topic>::NAME => $f::<Segment>($($args),*),
-            n if n == <ServoState as Topic>::NAME => $f::<ServoState>($($args),*),
-            n if n == <EstopRequest as Topic>::NAME => $f::<EstopRequest>($($args),*),
-            n if n == <SensorHeadState as Topic>::NAME => $f::<SensorHeadState>($($args),*),
-            n if n == <PartList as Topic>::NAME => $f::<PartList>($($args),*),
-            _ => $none,
+    ($name:expr, $f:ident, ($($args:expr),*), $none:expr) => {'found: {
+        let name: &str = $name;
+        macro_rules! arm {
+            ($i:expr, $t:ty) => {
+                if name == <$t as shared_types::Topic>::NAME {
+                    break 'found $f::<$t>($($args),*);
+                }
+            };
         }
+        shared_types::for_each_topic!(arm);
+        $none
     }};
 }
 
@@ -71,7 +70,7 @@ pub fn list(ipc: &Ipc) -> Result<(), String> {
 fn echo_typed<T: Topic + Copy + std::fmt::Debug>(ipc: &Ipc, count: usize) -> Result<(), String> {
     let mut sub: TopicSubscriber<T> = ipc.subscriber().map_err(|e| e.to_string())?;
     let mut seen = 0;
-    while seen < count && !hmctr_ipc::shutdown::requested() {
+    while seen < count && !hmctr_runtime::signals::stop_requested() {
         sub.drain(|s| {
             if seen < count {
                 println!("{s:#?}");
@@ -88,7 +87,7 @@ pub fn echo(ipc: &Ipc, name: &str, count: usize) -> Result<(), String> {
     if name == <StereoFrame as Topic>::NAME {
         let mut sub: TopicSubscriber<StereoFrame> = ipc.subscriber().map_err(|e| e.to_string())?;
         let mut seen = 0;
-        while seen < count && !hmctr_ipc::shutdown::requested() {
+        while seen < count && !hmctr_runtime::signals::stop_requested() {
             sub.drain_ref(|f| {
                 let mean = f.left.iter().map(|&p| p as u64).sum::<u64>() / f.left.len() as u64;
                 println!("StereoFrame seq {} stamp {} pan {:.4} rad tilt {:.4} rad, left mean grey {mean}", f.seq, f.stamp_ns, f.pan, f.tilt);
@@ -105,7 +104,7 @@ fn hz_typed<T: Topic>(ipc: &Ipc, window: Duration) -> Result<(usize, f64, f64), 
     let mut sub: TopicSubscriber<T> = ipc.subscriber().map_err(|e| e.to_string())?;
     let start = Instant::now();
     let (mut n, mut age_sum, mut age_max) = (0usize, 0.0, 0.0f64);
-    while start.elapsed() < window && !hmctr_ipc::shutdown::requested() {
+    while start.elapsed() < window && !hmctr_runtime::signals::stop_requested() {
         sub.drain_ref(|s| {
             let age = monotonic_ns().saturating_sub(s.stamp_ns()) as f64 / 1e6;
             age_sum += age;
@@ -129,4 +128,21 @@ pub fn hz(ipc: &Ipc, name: &str, window: Duration) -> Result<bool, String> {
     // A poller samples faster topics (the servo's 1 kHz) below their rate: say so.
     println!("{name}: {n} samples in {:.1} s = {rate:.1} Hz; age on arrival mean {mean_age:.2} ms, max {max_age:.2} ms", window.as_secs_f64());
     Ok(n > 0)
+}
+
+#[cfg(test)]
+mod tests {
+    use shared_types::{topic_table, Topic};
+
+    fn name_of<T: Topic>() -> Option<&'static str> {
+        Some(T::NAME)
+    }
+
+    #[test]
+    fn every_topic_of_the_table_is_echoable() {
+        for t in topic_table() {
+            assert_eq!(by_name!(t.name, name_of, (), None), Some(t.name));
+        }
+        assert_eq!(by_name!("hmctr/no/such", name_of, (), None), None);
+    }
 }
