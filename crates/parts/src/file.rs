@@ -17,7 +17,6 @@
 //!   load round trip gives the same bits.
 
 use std::fmt;
-use std::io::Write;
 use std::path::Path;
 
 use nalgebra::Point3;
@@ -158,44 +157,16 @@ impl PartList {
         Ok(())
     }
 
-    /// Saves the model atomically: writes a temporary file beside `path`, syncs it, then
-    /// renames it over `path` (a crash leaves the old file or the new one, never half).
+    /// Saves the model atomically ([`hmctr_runtime::write_atomic`]: a crash leaves the old
+    /// file or the new one, never half).
     pub fn save(&self, path: impl AsRef<Path>) -> Result<(), FileError> {
         let path = path.as_ref();
-        let io_err = |what: &str, e: std::io::Error| FileError {
+        hmctr_runtime::write_atomic(path, self.to_text().as_bytes()).map_err(|e| FileError {
             file: path.display().to_string(),
             line: None,
             field: None,
-            message: format!("cannot {what}: {e}"),
-        };
-        let file_name = path
-            .file_name()
-            .ok_or_else(|| io_err("save", std::io::ErrorKind::InvalidInput.into()))?;
-        let mut tmp_name = std::ffi::OsString::from(".");
-        tmp_name.push(file_name);
-        tmp_name.push(".tmp");
-        let tmp = path.with_file_name(tmp_name);
-        let write = || -> std::io::Result<()> {
-            let mut f = std::fs::File::create(&tmp)?;
-            f.write_all(self.to_text().as_bytes())?;
-            f.sync_all()
-        };
-        if let Err(e) = write() {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(io_err("write a temporary file", e));
-        }
-        std::fs::rename(&tmp, path).map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            io_err("rename the temporary file", e)
-        })?;
-        // The rename is durable once the directory is synced; failing to sync a directory
-        // (some filesystems refuse) does not undo the save.
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            if let Ok(d) = std::fs::File::open(dir) {
-                let _ = d.sync_all();
-            }
-        }
-        Ok(())
+            message: format!("cannot save: {e}"),
+        })
     }
 }
 

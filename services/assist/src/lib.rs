@@ -7,16 +7,60 @@
 //! which is the only safe guess. A definition the library refuses (collinear points, LP1 =
 //! LP2, NaN) is logged and nothing is published until a usable one arrives.
 
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use hmctr_assist::{wrench_sensor_to_constraint, AssistChain};
 use hmctr_ipc::{Ipc, IpcError, TopicPublisher, TopicSubscriber, TopicWaiter};
 use hmctr_kinematics::Titan2;
+use hmctr_runtime::config::{beside, load_toml, ConfigError};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use shared_types::{
     monotonic_ns, AssistConfig, AssistedTwist, ControllerMode, ExecutiveMode, MasterState,
     ServoState,
 };
+
+/// `config/assist.toml`.
+#[derive(Debug, Clone, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServiceConfig {
+    /// The deployed arm model (its F/T sensor frame); relative to this file's directory.
+    pub kinematics: PathBuf,
+    /// Servo state older than this is absent: nothing is published.
+    pub servo_timeout_ms: f64,
+    /// Likewise the mini-master's state.
+    pub master_timeout_ms: f64,
+}
+
+impl Default for ServiceConfig {
+    fn default() -> Self {
+        Self {
+            kinematics: PathBuf::from("titan2.toml"),
+            servo_timeout_ms: 50.0,
+            master_timeout_ms: 100.0,
+        }
+    }
+}
+
+impl ServiceConfig {
+    /// Reads and checks `path`; the error names the file and the key.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let mut cfg: Self = load_toml(path)?;
+        cfg.kinematics = beside(path, &cfg.kinematics);
+        for (key, v) in [
+            ("servo_timeout_ms", cfg.servo_timeout_ms),
+            ("master_timeout_ms", cfg.master_timeout_ms),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(ConfigError::invalid(
+                    path,
+                    format!("{key} must be a positive number, got {v}"),
+                ));
+            }
+        }
+        Ok(cfg)
+    }
+}
 
 pub struct AssistService {
     master: TopicSubscriber<MasterState>,
@@ -40,7 +84,9 @@ pub struct AssistService {
 }
 
 impl AssistService {
-    pub fn new(ipc: &Ipc) -> Result<Self, IpcError> {
+    /// `arm` is the deployed model (the F/T sensor's place on it); timeouts from `cfg`.
+    pub fn new(ipc: &Ipc, arm: Titan2, cfg: &ServiceConfig) -> Result<Self, IpcError> {
+        let ns = |ms: f64| (ms * 1e6) as u64;
         Ok(Self {
             master: ipc.subscriber()?,
             master_events: ipc.waiter()?,
@@ -50,12 +96,12 @@ impl AssistService {
             out: ipc.publisher()?,
             chain: None,
             phase: hmctr_assist::Phase::Task,
-            arm: Titan2::nominal(),
+            arm,
             definition: AssistConfig::default(),
             refused: false,
             last_master_seq: 0,
-            servo_timeout_ns: 50_000_000,
-            master_timeout_ns: 100_000_000,
+            servo_timeout_ns: ns(cfg.servo_timeout_ms),
+            master_timeout_ns: ns(cfg.master_timeout_ms),
             published: 0,
             withheld: 0,
         })
@@ -162,11 +208,38 @@ impl AssistService {
 
     /// Runs until SIGTERM: sleeps until a master sample is announced (or 100 ms pass).
     pub fn run(&mut self) {
-        let mut watchdog = hmctr_ipc::sd_notify::Watchdog::ready("assisting operator twists");
-        while !hmctr_ipc::shutdown::requested() {
+        let mut watchdog = hmctr_runtime::notify::Watchdog::ready("assisting operator twists");
+        while !hmctr_runtime::signals::stop_requested() {
             let _ = self.master_events.wait(Duration::from_millis(100));
             while self.step() {}
             watchdog.tick();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_config_names_the_deployed_arm_and_bad_timeouts_are_refused() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config");
+        let cfg = ServiceConfig::load(&dir.join("assist.toml")).unwrap();
+        assert_eq!(cfg.kinematics, dir.join("titan2.toml"));
+        let d = ServiceConfig::default();
+        assert_eq!(
+            (cfg.servo_timeout_ms, cfg.master_timeout_ms),
+            (d.servo_timeout_ms, d.master_timeout_ms)
+        );
+        let bad =
+            std::env::temp_dir().join(format!("hmctr-assist-cfg-{}.toml", std::process::id()));
+        std::fs::write(
+            &bad,
+            "kinematics = \"x.toml\"\nservo_timeout_ms = 0\nmaster_timeout_ms = 1\n",
+        )
+        .unwrap();
+        let e = ServiceConfig::load(&bad).unwrap_err().to_string();
+        std::fs::remove_file(&bad).unwrap();
+        assert!(e.contains("servo_timeout_ms") && e.contains(".toml"), "{e}");
     }
 }

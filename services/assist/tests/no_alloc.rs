@@ -1,6 +1,6 @@
 //! `hmctr-assist` allocates nothing per operator sample once running: every subscriber read,
 //! the chain, the F/T frame change and the publish. The binary's allocator
-//! (`hmctr_ipc::rt_alloc`) serves iceoryx2's per-loan `Rc` from its pool; this test wraps a
+//! (`hmctr_runtime::rt_alloc`) serves iceoryx2's per-loan `Rc` from its pool; this test wraps a
 //! counting allocator in it and counts what reaches the system while `step` runs.
 //!
 //! Excluded: the first steps after a peer connects, where iceoryx2 builds the connection.
@@ -37,8 +37,8 @@ unsafe impl GlobalAlloc for Counting {
 }
 
 #[global_allocator]
-static GLOBAL: hmctr_ipc::rt_alloc::RtAllocator<Counting> =
-    hmctr_ipc::rt_alloc::RtAllocator(Counting);
+static GLOBAL: hmctr_runtime::rt_alloc::RtAllocator<Counting> =
+    hmctr_runtime::rt_alloc::RtAllocator(Counting);
 
 #[test]
 fn a_sample_never_allocates() {
@@ -48,7 +48,12 @@ fn a_sample_never_allocates() {
     let mut servo = ipc.publisher::<ServoState>().unwrap();
     let mut config = ipc.publisher::<AssistConfig>().unwrap();
     let mut mode = ipc.publisher::<ExecutiveMode>().unwrap();
-    let mut service = AssistService::new(&ipc).unwrap();
+    let mut service = AssistService::new(
+        &ipc,
+        hmctr_kinematics::Titan2::nominal(),
+        &Default::default(),
+    )
+    .unwrap();
     let cfg = AssistConfig {
         functions: assist_fn::FORCE | assist_fn::PLANAR | assist_fn::VELOCITY,
         goal: [1.3, 0.2, 1.2],
@@ -62,7 +67,7 @@ fn a_sample_never_allocates() {
         rotation_accuracy: 0.06,
         ..Default::default()
     };
-    hmctr_ipc::rt_alloc::enter_rt_thread();
+    hmctr_runtime::rt_alloc::enter_rt_thread();
     let mut counted = 0;
     let mut step_misses = 0;
     for k in 0..3000u64 {
@@ -102,12 +107,12 @@ fn a_sample_never_allocates() {
             .unwrap();
         // Steady state only: the first steps connect to the new publishers.
         let measure = k >= 20;
-        let misses = hmctr_ipc::rt_alloc::rt_pool_misses();
+        let misses = hmctr_runtime::rt_alloc::rt_pool_misses();
         COUNT.with(|c| c.set(measure));
         let published = service.step();
         COUNT.with(|c| c.set(false));
         if measure {
-            step_misses += hmctr_ipc::rt_alloc::rt_pool_misses() - misses;
+            step_misses += hmctr_runtime::rt_alloc::rt_pool_misses() - misses;
         }
         if measure {
             assert!(published, "step {k} published nothing");

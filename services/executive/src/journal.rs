@@ -3,8 +3,7 @@
 //! as postcard. A restarted executive resumes at the action that did not finish; none runs
 //! twice. A journal that cannot be read is set aside (renamed, never deleted) and reported.
 
-use std::fs::{self, File};
-use std::io::Write;
+use std::fs;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -66,14 +65,7 @@ impl Journal {
         fs::create_dir_all(dir)?;
         let bytes = postcard::to_allocvec(self)
             .map_err(|e| std::io::Error::other(format!("encode journal: {e}")))?;
-        let tmp = dir.join(format!("{FILE}.tmp"));
-        {
-            let mut f = File::create(&tmp)?;
-            f.write_all(&bytes)?;
-            f.sync_all()?;
-        }
-        fs::rename(&tmp, dir.join(FILE))?;
-        File::open(dir)?.sync_all()
+        hmctr_runtime::write_atomic(&dir.join(FILE), &bytes)
     }
 
     /// Reads the journal in `dir`: `Ok(None)` if there is none; a corrupt one is renamed aside

@@ -145,8 +145,9 @@ impl Service {
     pub fn run(&mut self, rate_hz: f64) {
         let period = Duration::from_secs_f64(1.0 / rate_hz);
         let mut last_mode = None;
-        let mut watchdog = hmctr_ipc::sd_notify::Watchdog::ready("serving hmctr/executive/control");
-        while !hmctr_ipc::shutdown::requested() {
+        let mut watchdog =
+            hmctr_runtime::notify::Watchdog::ready("serving hmctr/executive/control");
+        while !hmctr_runtime::signals::stop_requested() {
             self.cycle(&mut last_mode);
             watchdog.tick();
             std::thread::sleep(period);

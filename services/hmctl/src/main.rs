@@ -351,12 +351,12 @@ fn run(cmd: Cmd) -> Result<ExitCode, String> {
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Echo { topic, count } => {
-            hmctr_ipc::shutdown::install().map_err(|e| e.to_string())?;
+            hmctr_runtime::signals::install().map_err(|e| e.to_string())?;
             topics::echo(&open()?, &topic, count)?;
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Hz { topic, window } => {
-            hmctr_ipc::shutdown::install().map_err(|e| e.to_string())?;
+            hmctr_runtime::signals::install().map_err(|e| e.to_string())?;
             let ok = topics::hz(&open()?, &topic, Duration::from_secs_f64(window.max(0.1)))?;
             Ok(if ok {
                 ExitCode::SUCCESS
@@ -365,9 +365,9 @@ fn run(cmd: Cmd) -> Result<ExitCode, String> {
             })
         }
         Cmd::Watch => {
-            hmctr_ipc::shutdown::install().map_err(|e| e.to_string())?;
+            hmctr_runtime::signals::install().map_err(|e| e.to_string())?;
             let ipc = open()?;
-            while !hmctr_ipc::shutdown::requested() {
+            while !hmctr_runtime::signals::stop_requested() {
                 let text = match status::gather(&ipc, Duration::from_millis(200)) {
                     Ok(r) => r.text(),
                     Err(e) => e,
@@ -409,7 +409,7 @@ fn run(cmd: Cmd) -> Result<ExitCode, String> {
         } => {
             let mut paths = lab::LabPaths::discover(&hmctr_ipc::instance())?;
             paths.time_scale = time_scale;
-            hmctr_ipc::shutdown::install().map_err(|e| e.to_string())?;
+            hmctr_runtime::signals::install().map_err(|e| e.to_string())?;
             let mut lab =
                 lab::Lab::start(paths, operator.as_deref(), &mut |m| println!("[lab] {m}"))?;
             let ipc = open()?;
@@ -418,7 +418,7 @@ fn run(cmd: Cmd) -> Result<ExitCode, String> {
                 "[lab] up (logs in {}). Ctrl-C stops it.",
                 lab.paths().run_dir.display()
             );
-            while !hmctr_ipc::shutdown::requested() {
+            while !hmctr_runtime::signals::stop_requested() {
                 lab.supervise(&mut |m| println!("[lab] {m}"));
                 std::thread::sleep(Duration::from_millis(100));
             }
@@ -465,7 +465,7 @@ fn run(cmd: Cmd) -> Result<ExitCode, String> {
             duration,
             stereo,
         } => {
-            hmctr_ipc::shutdown::install().map_err(|e| e.to_string())?;
+            hmctr_runtime::signals::install().map_err(|e| e.to_string())?;
             let d = duration.map(|s| Duration::from_secs_f64(s.max(0.0)));
             record::record(&open()?, &file, d, stereo)?;
             Ok(ExitCode::SUCCESS)
@@ -474,7 +474,7 @@ fn run(cmd: Cmd) -> Result<ExitCode, String> {
             if !(speed > 0.0 && speed.is_finite()) {
                 return Err(format!("--speed {speed}: must be a positive number"));
             }
-            hmctr_ipc::shutdown::install().map_err(|e| e.to_string())?;
+            hmctr_runtime::signals::install().map_err(|e| e.to_string())?;
             record::replay(&open()?, &file, speed)?;
             Ok(ExitCode::SUCCESS)
         }

@@ -16,18 +16,19 @@ pub struct Encoder {
 /// Removes encoder noise without more than one sample of lag.
 ///
 /// A deadband holds the output while the raw angle stays within `deadband` of it (±1-count
-/// dither never reaches the twist); past it, a first-order low-pass with weight `alpha ≥ 0.5`
+/// dither never reaches the twist; one width per joint, since each encoder has its own
+/// resolution); past it, a first-order low-pass with weight `alpha ≥ 0.5`
 /// follows. A one-pole filter lags a ramp by `(1 − α)/α` samples, so α ≥ 0.5 keeps the lag
 /// at one sample or less.
 #[derive(Debug, Clone, Copy)]
 pub struct JointFilter {
-    deadband: f64,
+    deadband: [f64; 6],
     alpha: f64,
     out: Option<[f64; 6]>,
 }
 
 impl JointFilter {
-    pub fn new(deadband_rad: f64, alpha: f64) -> Self {
+    pub fn new(deadband_rad: [f64; 6], alpha: f64) -> Self {
         Self {
             deadband: deadband_rad,
             alpha: alpha.clamp(0.5, 1.0),
@@ -46,9 +47,9 @@ impl JointFilter {
                 let mut o = prev;
                 for i in 0..6 {
                     let e = raw[i] - prev[i];
-                    if e.abs() > self.deadband {
+                    if e.abs() > self.deadband[i] {
                         // Only the part beyond the deadband moves the output: no step at its edge.
-                        let beyond = e - self.deadband * e.signum();
+                        let beyond = e - self.deadband[i] * e.signum();
                         o[i] = prev[i] + self.alpha * beyond;
                     }
                 }
@@ -181,7 +182,7 @@ mod tests {
         MasterArm::new(
             model,
             enc,
-            JointFilter::new(0.0, 1.0),
+            JointFilter::new([0.0; 6], 1.0),
             6.9,
             UnitQuaternion::identity(),
         )
@@ -193,7 +194,7 @@ mod tests {
 
     #[test]
     fn the_filter_ignores_dither_and_lags_a_ramp_by_at_most_one_sample() {
-        let mut f = JointFilter::new(1.5 / 651.9, 0.6);
+        let mut f = JointFilter::new([1.5 / 651.9; 6], 0.6);
         let base = [0.3; 6];
         f.step(&base);
         for k in 0..50 {
@@ -287,7 +288,7 @@ mod tests {
             zero: 0.0,
         }; 6];
         let mount = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 45f64.to_radians());
-        let a = MasterArm::new(model, enc, JointFilter::new(0.0, 1.0), 1.0, mount);
+        let a = MasterArm::new(model, enc, JointFilter::new([0.0; 6], 1.0), 1.0, mount);
         let p0 = Isometry3::identity();
         let p1 = Isometry3::translation(0.01, 0.0, 0.0);
         let t = a.twist_between(&p0, &p1, 0.01);

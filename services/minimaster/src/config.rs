@@ -4,6 +4,10 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+use hmctr_runtime::config::{beside, load_toml, ConfigError};
+
+use crate::arm::{Encoder, JointFilter};
+
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MinimasterConfig {
@@ -55,17 +59,30 @@ pub struct FilterConfig {
 }
 
 impl MinimasterConfig {
-    pub fn load(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let mut c: Self = toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
-        c.check().map_err(|e| format!("{}: {e}", path.display()))?;
-        let dir = path.parent().unwrap_or(Path::new("."));
-        for p in [&mut c.master_model, &mut c.slave_model] {
-            if p.is_relative() {
-                *p = dir.join(&*p);
-            }
-        }
+    /// Reads and checks `path`; the arm models' paths become relative to its directory.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let mut c: Self = load_toml(path)?;
+        c.check().map_err(|e| ConfigError::invalid(path, e))?;
+        c.master_model = beside(path, &c.master_model);
+        c.slave_model = beside(path, &c.slave_model);
         Ok(c)
+    }
+
+    /// Each joint's encoder calibration.
+    pub fn encoders(&self) -> [Encoder; 6] {
+        std::array::from_fn(|i| Encoder {
+            counts_per_rad: self.encoders.counts_per_rad[i],
+            zero: self.encoders.zero_counts[i],
+        })
+    }
+
+    /// The joint filter. The deadband is set in counts, so it becomes radians per joint
+    /// through that joint's own encoder resolution.
+    pub fn joint_filter(&self) -> JointFilter {
+        let deadband = std::array::from_fn(|i| {
+            self.filter.deadband_counts / self.encoders.counts_per_rad[i].abs()
+        });
+        JointFilter::new(deadband, self.filter.alpha)
     }
 
     fn check(&self) -> Result<(), String> {
@@ -101,5 +118,47 @@ impl MinimasterConfig {
             return Err("filter.deadband_counts must be ≥ 0".into());
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shipped() -> MinimasterConfig {
+        MinimasterConfig::load(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/minimaster.toml"),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn each_joint_s_deadband_follows_its_own_encoder() {
+        // Joint 0 has a finer encoder than the rest. The deadband (in counts) must still hold
+        // ±1-count dither on every joint: taking joint 0's resolution for all six (the old
+        // wiring) made the others' deadband a third of a count, and their dither leaked.
+        let mut cfg = shipped();
+        cfg.filter.deadband_counts = 1.5;
+        cfg.encoders.counts_per_rad = [3000.0, 651.9, 651.9, 651.9, 651.9, -651.9];
+        let mut f = cfg.joint_filter();
+        let base = [0.3; 6];
+        f.step(&base);
+        for k in 0..20 {
+            let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+            let raw: [f64; 6] =
+                std::array::from_fn(|i| base[i] + sign / cfg.encoders.counts_per_rad[i].abs());
+            assert_eq!(
+                f.step(&raw),
+                base,
+                "±1 count on any joint must not move the output"
+            );
+        }
+        // Two counts on joint 3 do get through (half a count beyond the deadband).
+        let mut raw = base;
+        raw[3] += 2.0 / 651.9;
+        assert!(f.step(&raw)[3] > base[3]);
+        let enc = cfg.encoders();
+        assert_eq!(enc[5].counts_per_rad, -651.9);
+        assert_eq!(enc[0].zero, cfg.encoders.zero_counts[0]);
     }
 }

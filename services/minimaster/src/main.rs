@@ -1,62 +1,43 @@
-//! hmctr-minimaster: wires config, the master link, iceoryx2 and the reader loop.
+//! hmctr-minimaster: wires the config, the master link, iceoryx2 and the reader loop.
 
 use std::path::PathBuf;
+use std::process::ExitCode;
 use std::time::Duration;
 
+use anyhow::Context;
+use clap::Parser;
 use hmctr_kinematics::Titan2;
-use hmctr_minimaster::arm::{Encoder, JointFilter, MasterArm};
+use hmctr_minimaster::arm::MasterArm;
 use hmctr_minimaster::config::MinimasterConfig;
 use hmctr_minimaster::link::MasterLink;
 use hmctr_minimaster::service::{spawn_requester, Reader, ReaderConfig};
 
-fn main() {
-    hmctr_ipc::shutdown::init_logging();
-    let mut config = PathBuf::from("config/minimaster.toml");
-    let mut device = None;
-    let mut args = std::env::args().skip(1);
-    while let Some(a) = args.next() {
-        match (a.as_str(), args.next()) {
-            ("--config", Some(v)) => config = v.into(),
-            ("--device", Some(v)) => device = Some(PathBuf::from(v)),
-            _ => {
-                eprintln!("usage: hmctr-minimaster [--config FILE] [--device PATH]");
-                std::process::exit(2);
-            }
-        }
-    }
-    if let Err(e) = run(&config, device) {
-        tracing::error!("{e}");
-        std::process::exit(1);
-    }
+/// The mini-master reader: polls the master arm, publishes the operator's twist, runs the
+/// LCD menus and turns keys into stimuli (seed A.4, B.3.3).
+#[derive(Parser)]
+#[command(name = "hmctr-minimaster", version)]
+struct Args {
+    #[command(flatten)]
+    config: hmctr_runtime::ConfigArg,
+    /// The master's serial device instead of the config's `link.device`.
+    #[arg(long, value_name = "PATH")]
+    device: Option<PathBuf>,
 }
 
-fn run(config: &std::path::Path, device: Option<PathBuf>) -> Result<(), String> {
-    let mut cfg = MinimasterConfig::load(config)?;
-    if let Some(d) = device {
-        cfg.link.device = d;
-    }
-    let master = Titan2::load(&cfg.master_model)
-        .map_err(|e| format!("{}: {e}", cfg.master_model.display()))?;
-    let slave = Titan2::load(&cfg.slave_model)
-        .map_err(|e| format!("{}: {e}", cfg.slave_model.display()))?;
-    hmctr_ipc::shutdown::install().map_err(|e| format!("signal handlers: {e}"))?;
-    let ipc = hmctr_ipc::Ipc::open("hmctr_minimaster").map_err(|e| e.to_string())?;
+fn main() -> ExitCode {
+    hmctr_runtime::main(|_| "info", run)
+}
 
-    let mut encoders = [Encoder {
-        counts_per_rad: 1.0,
-        zero: 0.0,
-    }; 6];
-    for (i, e) in encoders.iter_mut().enumerate() {
-        *e = Encoder {
-            counts_per_rad: cfg.encoders.counts_per_rad[i],
-            zero: cfg.encoders.zero_counts[i],
-        };
-    }
-    let deadband_rad = cfg.filter.deadband_counts / cfg.encoders.counts_per_rad[0].abs();
+fn run(args: Args) -> anyhow::Result<()> {
+    let mut cfg = MinimasterConfig::load(&args.config.path("minimaster.toml"))?;
+    cfg.link.device = args.device.unwrap_or(cfg.link.device);
+    let load = |p: &PathBuf| Titan2::load(p).with_context(|| p.display().to_string());
+    let (master, slave) = (load(&cfg.master_model)?, load(&cfg.slave_model)?);
+    let ipc = hmctr_ipc::Ipc::open("hmctr_minimaster")?;
     let arm = MasterArm::new(
         master,
-        encoders,
-        JointFilter::new(deadband_rad, cfg.filter.alpha),
+        cfg.encoders(),
+        cfg.joint_filter(),
         cfg.workspace_scale,
         slave.mount.rotation,
     )
@@ -69,19 +50,12 @@ fn run(config: &std::path::Path, device: Option<PathBuf>) -> Result<(), String> 
         ms(cfg.link.reconnect_ms),
     );
     let (asks, answers) = spawn_requester(ipc.instance().to_string(), ms(cfg.request_timeout_ms));
-    let mut reader = Reader::new(
-        &ipc,
-        link,
-        arm,
-        ReaderConfig {
-            link_timeout: ms(cfg.link.timeout_ms),
-            executive_timeout: ms(cfg.executive_timeout_ms),
-            gripper_rate: cfg.gripper_rate,
-        },
-        asks,
-        answers,
-    )
-    .map_err(|e| e.to_string())?;
+    let reader_cfg = ReaderConfig {
+        link_timeout: ms(cfg.link.timeout_ms),
+        executive_timeout: ms(cfg.executive_timeout_ms),
+        gripper_rate: cfg.gripper_rate,
+    };
+    let mut reader = Reader::new(&ipc, link, arm, reader_cfg, asks, answers)?;
     tracing::info!(rate_hz = cfg.rate_hz, device = %cfg.link.device.display(), "mini-master reader running");
     reader.run(cfg.rate_hz);
     tracing::info!(

@@ -279,8 +279,8 @@ impl Reader {
     pub fn run(&mut self, rate_hz: f64) {
         let period = Duration::from_secs_f64(1.0 / rate_hz);
         let mut next = Instant::now();
-        let mut watchdog = hmctr_ipc::sd_notify::Watchdog::ready("polling the mini-master");
-        while !hmctr_ipc::shutdown::requested() {
+        let mut watchdog = hmctr_runtime::notify::Watchdog::ready("polling the mini-master");
+        while !hmctr_runtime::signals::stop_requested() {
             self.cycle(period.as_secs_f64());
             watchdog.tick();
             next += period;

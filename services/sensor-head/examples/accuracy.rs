@@ -60,7 +60,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .arg(&ptu_link)
         .arg("--lrf-link")
         .arg(&lrf_link)
-        .env("RUST_LOG", "warn")
+        .env("HMCTR_LOG", "warn")
         .stdout(Stdio::piped())
         .spawn()?;
     let mut line = String::new();

@@ -6,8 +6,11 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use hmctr_head_frames::HeadGeometry;
-use hmctr_stereo::{CaptureError, StereoSource};
-use shared_types::StereoFrame;
+use hmctr_scene::Scene;
+use hmctr_stereo::{CaptureError, FileSource, Playback, SimCamera, SimConfig, StereoSource};
+use shared_types::{StereoFrame, STEREO_HEIGHT, STEREO_WIDTH};
+
+use crate::config::StereoBackend;
 
 /// What the capture needs from the rest of the service, updated as it changes.
 #[derive(Debug, Clone)]
@@ -21,6 +24,59 @@ pub struct CameraInput {
 
 /// Shared between the device loop (writer) and the camera thread (reader).
 pub type SharedInput = Arc<Mutex<CameraInput>>;
+
+/// The stereo source the config names: the scene rendered, or PGM pairs played back.
+pub fn open_source(
+    backend: &StereoBackend,
+    scene: Scene,
+) -> Result<Box<dyn StereoSource + Send>, String> {
+    Ok(match backend {
+        StereoBackend::Sim { threads } => Box::new(SimCamera::new(
+            scene,
+            SimConfig {
+                threads: *threads,
+                ..SimConfig::default()
+            },
+        )),
+        StereoBackend::Files(dir) => Box::new(
+            FileSource::open(dir, Playback::Loop, STEREO_WIDTH, STEREO_HEIGHT)
+                .map_err(|e| format!("stereo files: {e}"))?,
+        ),
+    })
+}
+
+/// Starts the stream's thread: its own iceoryx2 node publishing `hmctr/sensor_head/stereo`
+/// from `source` every `interval` until the process is asked to stop.
+pub fn spawn(
+    source: Box<dyn StereoSource + Send>,
+    input: SharedInput,
+    interval: Duration,
+) -> std::io::Result<std::thread::JoinHandle<()>> {
+    std::thread::Builder::new()
+        .name("stereo".into())
+        .spawn(move || {
+            // The node lives as long as the thread's publisher.
+            let ipc = match hmctr_ipc::Ipc::open("hmctr_sensor_head_stereo") {
+                Ok(ipc) => ipc,
+                Err(e) => return tracing::error!("stereo: {e}"),
+            };
+            let mut publisher = match ipc.publisher::<StereoFrame>() {
+                Ok(p) => p,
+                Err(e) => return tracing::error!("stereo: {e}"),
+            };
+            run(
+                source,
+                input,
+                interval,
+                |fill| {
+                    publisher
+                        .publish_in_place(|f| fill(f))
+                        .map_err(|e| format!("{e:?}"))
+                },
+                hmctr_runtime::signals::stop_requested,
+            );
+        })
+}
 
 /// Captures and publishes pairs every `interval` until `stop()` says so. A pair whose pan/tilt
 /// is not known (PTU not answering) or whose capture failed goes out with NaN pan and tilt:

@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+use hmctr_head_frames::{Calibration, HeadGeometry};
 use serde::Deserialize;
 
 #[derive(Debug, Deserialize)]
@@ -113,7 +114,51 @@ pub struct ServiceConfig {
     pub calibration: CalibrationConfig,
 }
 
+/// The head's geometry at start: the nominal file, and the calibration from the state
+/// directory when there is one.
+#[derive(Debug, Clone)]
+pub struct StartGeometry {
+    pub nominal: HeadGeometry,
+    pub calibration: Option<Calibration>,
+}
+
+impl StartGeometry {
+    /// What the head points with: the nominal geometry, calibrated if a calibration exists.
+    pub fn current(&self) -> HeadGeometry {
+        self.calibration
+            .as_ref()
+            .map_or(self.nominal.clone(), |c| self.nominal.calibrated(c))
+    }
+}
+
 impl ServiceConfig {
+    /// Loads the nominal geometry and the calibration file. A calibration file that is there
+    /// but bad stops the start: a silently nominal head would put every spot centimetres off.
+    pub fn start_geometry(&self) -> Result<StartGeometry, String> {
+        let nominal = HeadGeometry::load(&self.geometry).map_err(|e| e.to_string())?;
+        let file = self.calibration_file();
+        let calibration = if file.exists() {
+            let c = Calibration::load(&file).map_err(|e| e.to_string())?;
+            tracing::info!(
+                "calibration {}: LRF pan offset {:.3} deg, tilt offset {:.3} deg",
+                file.display(),
+                c.lrf_pan_offset.to_degrees(),
+                c.lrf_tilt_offset.to_degrees()
+            );
+            Some(c)
+        } else {
+            tracing::warn!(
+                "no calibration file {}: using the nominal geometry",
+                file.display()
+            );
+            None
+        };
+        Ok(StartGeometry {
+            nominal,
+            calibration,
+        })
+    }
+
     /// The calibration file in the state directory.
     pub fn calibration_file(&self) -> PathBuf {
         self.state_dir.join("calibration.toml")

@@ -111,11 +111,15 @@ impl Servo {
 }
 
 impl Servo {
-    /// Runs cycles on absolute deadlines until `shared.stop` is set; returns the timing.
+    /// Runs cycles on absolute deadlines until `shared.stop` is set; returns the timing. The
+    /// loop alone is the real-time section of the pool allocator, so its miss count speaks of
+    /// the cycles only.
     pub fn run_until_stopped(&mut self, period_ns: u64) -> CycleTiming {
         let mut timing = CycleTiming::new(period_ns);
+        hmctr_runtime::rt_alloc::enter_rt_thread();
         let mut deadline = crate::rt::now_ns() + period_ns;
-        while !self.shared.stop.load(Ordering::Relaxed) && !hmctr_ipc::shutdown::requested() {
+        while !self.shared.stop.load(Ordering::Relaxed) && !hmctr_runtime::signals::stop_requested()
+        {
             crate::rt::sleep_until(deadline);
             let woke = crate::rt::now_ns();
             timing.woke(woke as i64 - deadline as i64);
@@ -129,6 +133,7 @@ impl Servo {
                 deadline += behind * period_ns;
             }
         }
+        hmctr_runtime::rt_alloc::leave_rt_thread();
         timing
     }
 }

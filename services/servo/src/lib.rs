@@ -12,8 +12,6 @@ pub mod cycle;
 pub mod events;
 pub mod link;
 pub mod rt;
-/// The pool allocator lives with the ipc wrapper: iceoryx2 is what allocates per publish.
-pub use hmctr_ipc::rt_alloc;
 pub mod supervisor;
 pub mod trajectory;
 

@@ -1,71 +1,54 @@
-//! hmctr-servo: wires config, the arm controller link, iceoryx2 and the cycle together.
+//! hmctr-servo: wires the config, the arm controller link, iceoryx2 and the cycle together.
 
 use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::Duration;
 
+use anyhow::Context;
+use clap::Parser;
 use hmctr_kinematics::Titan2;
 use hmctr_servo::core::ServoCore;
 use hmctr_servo::cycle::Servo;
 use hmctr_servo::events::Shared;
 use hmctr_servo::link::{open_device, TitanLink};
 use hmctr_servo::supervisor::{self, Notifier, SupervisorConfig};
-use hmctr_servo::{rt, ServoConfig};
+use hmctr_servo::ServoConfig;
 
 /// Small allocations on the cycle thread come from a fixed pool (see `rt_alloc`).
 #[global_allocator]
-static ALLOC: hmctr_servo::rt_alloc::RtAllocator<std::alloc::System> =
-    hmctr_servo::rt_alloc::RtAllocator(std::alloc::System);
+static ALLOC: hmctr_runtime::rt_alloc::RtAllocator<std::alloc::System> =
+    hmctr_runtime::rt_alloc::RtAllocator(std::alloc::System);
 
-fn usage() -> ! {
-    eprintln!("usage: hmctr-servo [--config FILE] [--device PATH]");
-    std::process::exit(2);
+/// The Titan II servo driver: the joint loop, limits, watchdog and e-stop latch; the only
+/// hard-real-time process (seed A.2, A.5, B.2.2.2).
+#[derive(Parser)]
+#[command(name = "hmctr-servo", version)]
+struct Args {
+    #[command(flatten)]
+    config: hmctr_runtime::ConfigArg,
+    /// The arm controller's serial device instead of the config's `link.device`.
+    #[arg(long, value_name = "PATH")]
+    device: Option<PathBuf>,
 }
 
-fn main() {
-    hmctr_ipc::shutdown::init_logging();
-
-    let mut config = PathBuf::from("config/servo.toml");
-    let mut device = None;
-    let mut args = std::env::args().skip(1);
-    while let Some(a) = args.next() {
-        match a.as_str() {
-            "--config" => config = args.next().map(PathBuf::from).unwrap_or_else(|| usage()),
-            "--device" => device = Some(args.next().map(PathBuf::from).unwrap_or_else(|| usage())),
-            _ => usage(),
-        }
-    }
-    if let Err(e) = run(&config, device) {
-        tracing::error!("{e}");
-        std::process::exit(1);
-    }
+fn main() -> ExitCode {
+    hmctr_runtime::main(|_| "info", run)
 }
 
-fn run(config: &std::path::Path, device: Option<PathBuf>) -> Result<(), String> {
-    let mut cfg = ServoConfig::load(config).map_err(|e| e.to_string())?;
-    if let Some(d) = device {
-        cfg.link.device = d;
-    }
+fn run(args: Args) -> anyhow::Result<()> {
+    let mut cfg = ServoConfig::load(&args.config.path("servo.toml"))?;
+    cfg.link.device = args.device.unwrap_or(cfg.link.device);
     let model =
-        Titan2::load(&cfg.kinematics).map_err(|e| format!("{}: {e}", cfg.kinematics.display()))?;
-    hmctr_ipc::shutdown::install().map_err(|e| format!("signal handlers: {e}"))?;
-    let ipc = hmctr_ipc::Ipc::open("hmctr_servo").map_err(|e| e.to_string())?;
-
-    let fd = match open_device(&cfg.link.device, cfg.link.baud) {
-        Ok(fd) => Some(fd),
-        Err(e) => {
-            tracing::warn!("arm controller link not available yet: {e} (retrying)");
-            None
-        }
-    };
+        Titan2::load(&cfg.kinematics).with_context(|| cfg.kinematics.display().to_string())?;
+    let ipc = hmctr_ipc::Ipc::open("hmctr_servo")?;
+    let fd = open_device(&cfg.link.device, cfg.link.baud)
+        .inspect_err(|e| tracing::warn!("arm controller link not available yet: {e} (retrying)"))
+        .ok();
     let shared = Arc::new(Shared::new());
-    let mut servo = Servo::new(
-        ServoCore::new(model, &cfg),
-        TitanLink::new(fd),
-        &ipc,
-        shared.clone(),
-    )
-    .map_err(|e| e.to_string())?;
+    let core = ServoCore::new(model, &cfg);
+    let mut servo = Servo::new(core, TitanLink::new(fd), &ipc, shared.clone())?;
 
     let sup_cfg = SupervisorConfig {
         device: cfg.link.device.clone(),
@@ -77,21 +60,18 @@ fn run(config: &std::path::Path, device: Option<PathBuf>) -> Result<(), String> 
     let supervisor = std::thread::Builder::new()
         .name("servo-supervisor".into())
         .spawn(move || supervisor::run(sup_shared, sup_cfg, Notifier::from_env()))
-        .map_err(|e| format!("supervisor thread: {e}"))?;
+        .context("supervisor thread")?;
 
     // Real-time settings apply to this (the cycle) thread only; the supervisor keeps the
     // normal scheduler.
-    for w in rt::setup(&cfg.realtime) {
+    for w in cfg.realtime.apply() {
         tracing::warn!("{w}");
     }
-    hmctr_servo::rt_alloc::enter_rt_thread();
     let period_ns = (1e9 / cfg.rate_hz) as u64;
     tracing::info!(rate_hz = cfg.rate_hz, device = %cfg.link.device.display(), "servo cycling");
     let timing = servo.run_until_stopped(period_ns);
 
-    shared
-        .stop
-        .store(true, std::sync::atomic::Ordering::Relaxed);
+    shared.stop.store(true, Ordering::Relaxed);
     let _ = supervisor.join();
     let s = timing.summary();
     let link = servo.link.stats();
@@ -108,7 +88,7 @@ fn run(config: &std::path::Path, device: Option<PathBuf>) -> Result<(), String> 
         bad_frames = servo.link.bad_frames(),
         rejected_inputs = servo.core.rejected_inputs(),
         publish_failures = servo.publish_failures(),
-        rt_pool_misses = hmctr_servo::rt_alloc::rt_pool_misses(),
+        rt_pool_misses = hmctr_runtime::rt_alloc::rt_pool_misses(),
         "servo stopped"
     );
     Ok(())

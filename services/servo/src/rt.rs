@@ -1,52 +1,10 @@
-//! Real-time plumbing: scheduling setup, absolute-deadline sleeping, and cycle timing.
+//! Absolute-deadline sleeping and cycle timing (the scheduling setup is
+//! `hmctr_runtime::rt`, shared with the simulated controller).
 
 use nix::sys::time::TimeSpec;
 use nix::time::{clock_nanosleep, ClockId, ClockNanosleepFlags};
 
 use shared_types::LoopTiming;
-
-use crate::config::RealtimeConfig;
-
-/// Applies what `cfg` asks for; returns one warning per thing the OS refused, so the caller
-/// can say it once and carry on without it.
-pub fn setup(cfg: &RealtimeConfig) -> Vec<String> {
-    let mut warnings = Vec::new();
-    if cfg.mlockall {
-        use nix::sys::mman::{mlockall, MlockAllFlags};
-        if let Err(e) = mlockall(MlockAllFlags::MCL_CURRENT | MlockAllFlags::MCL_FUTURE) {
-            warnings.push(format!(
-                "mlockall refused ({e}): page faults may delay cycles"
-            ));
-        }
-    }
-    if cfg.cpu >= 0 {
-        let mut set = nix::sched::CpuSet::new();
-        let pinned = set
-            .set(cfg.cpu as usize)
-            .and_then(|_| nix::sched::sched_setaffinity(nix::unistd::Pid::from_raw(0), &set));
-        if let Err(e) = pinned {
-            warnings.push(format!(
-                "CPU affinity to CPU {} refused ({e}): running unpinned",
-                cfg.cpu
-            ));
-        }
-    }
-    if cfg.fifo_priority > 0 {
-        let param = nix::libc::sched_param {
-            sched_priority: cfg.fifo_priority,
-        };
-        // SAFETY: plain syscall on the calling thread with a valid parameter block.
-        let rc = unsafe { nix::libc::sched_setscheduler(0, nix::libc::SCHED_FIFO, &param) };
-        if rc != 0 {
-            let e = nix::errno::Errno::last();
-            warnings.push(format!(
-                "SCHED_FIFO priority {} refused ({e}): running with the normal scheduler",
-                cfg.fifo_priority
-            ));
-        }
-    }
-    warnings
-}
 
 /// CLOCK_MONOTONIC now, ns.
 pub fn now_ns() -> u64 {
@@ -164,24 +122,6 @@ mod tests {
         assert_eq!(s.p999_us, 2500.0);
         assert_eq!(s.late_over_period, 10);
         assert_eq!(s.max_us, 2500.0);
-    }
-
-    #[test]
-    fn a_refused_setting_gives_one_clear_warning_and_the_rest_still_applies() {
-        // No machine has CPU 4000: affinity is refused, the servo runs on unpinned.
-        let cfg = RealtimeConfig {
-            fifo_priority: 0,
-            cpu: 4000,
-            mlockall: false,
-        };
-        let w = setup(&cfg);
-        assert_eq!(w.len(), 1, "{w:?}");
-        assert!(
-            w[0].contains("CPU 4000") && w[0].contains("unpinned"),
-            "{}",
-            w[0]
-        );
-        assert!(setup(&RealtimeConfig::default()).is_empty());
     }
 
     #[test]

@@ -12,7 +12,7 @@ use crate::core::event;
 use crate::events::Shared;
 use crate::link::open_device;
 
-pub use hmctr_ipc::sd_notify::Notifier;
+pub use hmctr_runtime::notify::Notifier;
 
 /// Settings the supervisor needs.
 pub struct SupervisorConfig {

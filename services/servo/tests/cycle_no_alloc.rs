@@ -53,8 +53,8 @@ unsafe impl GlobalAlloc for Counting {
 }
 
 #[global_allocator]
-static GLOBAL: hmctr_servo::rt_alloc::RtAllocator<Counting> =
-    hmctr_servo::rt_alloc::RtAllocator(Counting);
+static GLOBAL: hmctr_runtime::rt_alloc::RtAllocator<Counting> =
+    hmctr_runtime::rt_alloc::RtAllocator(Counting);
 
 #[test]
 fn a_cycle_never_allocates() {
@@ -100,7 +100,7 @@ fn a_cycle_never_allocates() {
     let mut worst = 0u64;
     let mut goal = q0;
     goal[0] += 0.3;
-    hmctr_servo::rt_alloc::enter_rt_thread();
+    hmctr_runtime::rt_alloc::enter_rt_thread();
     let mut connect_allocs = 0;
 
     for k in 0u64..4000 {
@@ -209,12 +209,12 @@ fn a_cycle_never_allocates() {
         "NaN twists were seen and counted"
     );
     assert_eq!(
-        hmctr_servo::rt_alloc::rt_pool_misses(),
+        hmctr_runtime::rt_alloc::rt_pool_misses(),
         connect_allocs,
         "only connecting missed the pool"
     );
     assert!(
-        hmctr_servo::rt_alloc::rt_pool_in_use() < 8,
+        hmctr_runtime::rt_alloc::rt_pool_in_use() < 8,
         "pool blocks are returned"
     );
     eprintln!("worst cycle {worst} ns; connecting 5 publishers cost {connect_allocs} allocations");

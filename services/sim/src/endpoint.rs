@@ -14,7 +14,7 @@ use tracing::info;
 
 use crate::control_socket::ControlSocket;
 use crate::pty::{Link, Pty};
-use crate::signals;
+use hmctr_runtime::signals;
 
 /// The device's side of the world. Dropping it removes the link and the
 /// control socket.

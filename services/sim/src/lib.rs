@@ -19,10 +19,9 @@
 //! * [`head`] — the sensor head: both of the above in one process, the beam
 //!   following the pan/tilt unit through the head's true frame chain.
 //!
-//! Shared plumbing: [`pty`] (raw pseudo-terminal with a stable symlink),
-//! [`signals`] (SIGTERM/SIGINT/SIGHUP → clean exit flag), [`endpoint`]
-//! (pty + link + control socket + READY line, and the reply queue),
-//! [`control_socket`] (the `--control` datagram socket) and [`rng`].
+//! Shared plumbing: [`pty`] (raw pseudo-terminal with a stable symlink), [`endpoint`] (pty +
+//! link + control socket + READY line, and the reply queue), [`control_socket`] (the
+//! `--control` datagram socket) and [`rng`]; signals come from `hmctr_runtime`.
 
 pub mod control_socket;
 pub mod endpoint;
@@ -32,5 +31,4 @@ pub mod minimaster;
 pub mod ptu;
 pub mod pty;
 pub mod rng;
-pub mod signals;
 pub mod titan;

@@ -1,6 +1,5 @@
 //! `hmctr-sim`: hardware simulators, one subcommand per device.
 
-use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -12,7 +11,7 @@ use hmctr_sim::ptu::{self, PtuConfig, PtuOptions};
 use hmctr_sim::titan::{self, TitanConfig, TitanOptions};
 
 #[derive(Parser)]
-#[command(name = "hmctr-sim", about = "HMCTR hardware simulators")]
+#[command(name = "hmctr-sim", version, about = "HMCTR hardware simulators")]
 struct Cli {
     #[command(subcommand)]
     device: Device,
@@ -108,51 +107,33 @@ struct MiniMasterArgs {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
-    // An interactive screen would be torn up by info logs.
-    let interactive = matches!(&cli.device, Device::Minimaster(a) if a.interactive);
-    // Logs go to stderr: stdout carries only the READY line.
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::stderr().is_terminal())
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-                tracing_subscriber::EnvFilter::new(if interactive { "warn" } else { "info" })
-            }),
-        )
-        .init();
+    // An interactive screen would be torn up by info logs; stdout carries only the READY line.
+    let default_log = |cli: &Cli| match &cli.device {
+        Device::Minimaster(a) if a.interactive => "warn",
+        _ => "info",
+    };
+    hmctr_runtime::main(default_log, |cli| {
+        run(cli).map_err(|e| anyhow::anyhow!("{e}"))
+    })
+}
 
-    let result: Result<(), Box<dyn std::error::Error>> = match cli.device {
-        Device::Titan(args) => TitanConfig::load(&args.config)
-            .map_err(Into::into)
-            .and_then(|config| {
-                titan::run(&TitanOptions {
-                    config,
-                    link: args.link,
-                    control: args.control,
-                })
-                .map(drop)
-            }),
+fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
+    match cli.device {
+        Device::Titan(args) => titan::run(&TitanOptions {
+            config: TitanConfig::load(&args.config)?,
+            link: args.link,
+            control: args.control,
+        })
+        .map(drop),
         Device::Minimaster(args) => run_minimaster(args),
         Device::Lrf(args) => run_lrf(args),
         Device::Head(args) => run_head(args),
-        Device::Ptu(args) => PtuConfig::load(&args.config)
-            .map_err(Into::into)
-            .and_then(|config| {
-                ptu::run(&PtuOptions {
-                    config,
-                    link: args.link,
-                    control: args.control,
-                })
-                .map(drop)
-            }),
-    };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("hmctr-sim: {e}");
-            ExitCode::FAILURE
-        }
+        Device::Ptu(args) => ptu::run(&PtuOptions {
+            config: PtuConfig::load(&args.config)?,
+            link: args.link,
+            control: args.control,
+        })
+        .map(drop),
     }
 }
 

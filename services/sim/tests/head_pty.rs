@@ -58,7 +58,7 @@ impl Lab {
             .arg(self.lrf_link())
             .arg("--control")
             .arg(&control)
-            .env("RUST_LOG", "error")
+            .env("HMCTR_LOG", "error")
             .stdout(Stdio::piped())
             .spawn()
             .unwrap();

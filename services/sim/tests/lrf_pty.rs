@@ -55,7 +55,7 @@ impl Lab {
             .arg(self.link())
             .arg("--control")
             .arg(&control)
-            .env("RUST_LOG", "error")
+            .env("HMCTR_LOG", "error")
             .stdout(Stdio::piped())
             .spawn()
             .unwrap();

@@ -67,7 +67,7 @@ impl Sim {
             .arg(&link)
             .arg("--control")
             .arg(&control)
-            .env("RUST_LOG", "error")
+            .env("HMCTR_LOG", "error")
             .stdout(Stdio::piped());
         if let Some(text) = script {
             let path = dir.join("script.txt");

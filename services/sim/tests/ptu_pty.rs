@@ -142,7 +142,7 @@ fn spawn(config: &Path, link: &Path, control: &Path) -> Child {
         .arg(link)
         .arg("--control")
         .arg(control)
-        .env("RUST_LOG", "error")
+        .env("HMCTR_LOG", "error")
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();

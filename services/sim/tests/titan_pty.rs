@@ -49,7 +49,7 @@ impl Sim {
             .arg(&link)
             .arg("--control")
             .arg(&control)
-            .env("RUST_LOG", "error")
+            .env("HMCTR_LOG", "error")
             .stdout(Stdio::piped())
             .spawn()
             .unwrap();

@@ -26,7 +26,7 @@ use crate::lrf::LrfModel;
 use crate::ptu::PtuModel;
 use crate::pty::{Link, Pty};
 use crate::rng::Rng;
-use crate::signals;
+use hmctr_runtime::signals;
 
 /// Poll timeout while idle: model time resolution.
 const IDLE_POLL: Duration = Duration::from_millis(2);

@@ -19,7 +19,7 @@ use crate::control_socket::ControlSocket;
 use crate::endpoint::{Endpoint, Stall, TxQueue};
 use crate::pty::Pty;
 use crate::rng::Rng;
-use crate::signals;
+use hmctr_runtime::signals;
 
 /// Poll timeout while idle: sample timing resolution.
 const IDLE_POLL: Duration = Duration::from_millis(2);

@@ -23,7 +23,7 @@ use super::script::{Player, Script};
 use super::MiniMasterConfig;
 use crate::endpoint::{Endpoint, Stall, TxQueue};
 use crate::rng::Rng;
-use crate::signals;
+use hmctr_runtime::signals;
 
 /// Poll timeout: script and key-release resolution.
 const IDLE_POLL: Duration = Duration::from_millis(2);

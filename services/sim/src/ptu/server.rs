@@ -17,7 +17,7 @@ use crate::control_socket::ControlSocket;
 use crate::endpoint::{Endpoint, Stall, TxQueue};
 use crate::pty::Pty;
 use crate::rng::Rng;
-use crate::signals;
+use hmctr_runtime::signals;
 
 /// Poll timeout while idle: model time resolution.
 const IDLE_POLL: Duration = Duration::from_millis(2);

@@ -23,10 +23,11 @@ impl Notifier {
             };
             Some((UnixDatagram::unbound().ok()?, addr))
         });
-        let watchdog_every = std::env::var("WATCHDOG_USEC")
-            .ok()
-            .and_then(|v| v.parse::<u64>().ok())
-            .map(|us| Duration::from_micros(us / 2));
+        let watchdog_every = watchdog_interval(
+            std::env::var("WATCHDOG_USEC").ok().as_deref(),
+            std::env::var("WATCHDOG_PID").ok().as_deref(),
+            std::process::id(),
+        );
         Self {
             socket,
             watchdog_every,
@@ -40,6 +41,19 @@ impl Notifier {
             }
         }
     }
+}
+
+/// Half of `WATCHDOG_USEC` (sd_watchdog_enabled(3)): the watchdog is ours only when
+/// `WATCHDOG_PID` is unset or names this process — a child that inherited its parent's
+/// environment must not ping on the parent's behalf.
+pub fn watchdog_interval(usec: Option<&str>, pid: Option<&str>, me: u32) -> Option<Duration> {
+    if let Some(pid) = pid {
+        if pid.trim().parse::<u32>().ok() != Some(me) {
+            return None;
+        }
+    }
+    let us = usec?.trim().parse::<u64>().ok().filter(|us| *us > 0)?;
+    Some(Duration::from_micros(us / 2))
 }
 
 /// Pings the watchdog from a service's main loop, at most as often as systemd asked.
@@ -73,5 +87,22 @@ impl Watchdog {
     /// The longest a loop turn may take and still keep the watchdog fed.
     pub fn interval(&self) -> Option<Duration> {
         self.notifier.watchdog_every
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_watchdog_is_ours_only_when_watchdog_pid_names_us() {
+        let half = Some(Duration::from_secs(1));
+        assert_eq!(watchdog_interval(Some("2000000"), None, 7), half);
+        assert_eq!(watchdog_interval(Some("2000000"), Some("7"), 7), half);
+        assert_eq!(watchdog_interval(Some("2000000"), Some("8"), 7), None);
+        assert_eq!(watchdog_interval(Some("2000000"), Some("x"), 7), None);
+        assert_eq!(watchdog_interval(None, Some("7"), 7), None);
+        assert_eq!(watchdog_interval(Some("0"), None, 7), None);
+        assert_eq!(watchdog_interval(Some("many"), None, 7), None);
     }
 }

@@ -6,7 +6,9 @@
 //! from a fixed pool of blocks claimed with one atomic operation: no system call, no lock, a
 //! bounded number of steps. Any thread may free a pool block (a single `fetch_or`). Every other
 //! request goes to the wrapped allocator, and so does an RT request the pool cannot serve,
-//! which [`rt_pool_misses`] counts (the allocation test asserts it stays 0).
+//! which [`rt_pool_misses`] counts (the allocation test asserts it stays 0). Mark only the
+//! real-time work itself (enter before the loop, [`leave_rt_thread`] after it): set-up and
+//! shutdown logging are not the cycle's and would hide a real miss.
 
 use core::alloc::{GlobalAlloc, Layout};
 use core::cell::{Cell, UnsafeCell};
@@ -33,6 +35,13 @@ thread_local! {
 /// Marks the calling thread as the real-time thread: its small allocations use the pool.
 pub fn enter_rt_thread() {
     RT.with(|r| r.set(true));
+}
+
+/// Ends the real-time section of the calling thread: what it allocates from now on (shutdown
+/// logging, summaries) goes to the system allocator and is not counted as a miss, so
+/// [`rt_pool_misses`] speaks of the real-time work alone.
+pub fn leave_rt_thread() {
+    RT.with(|r| r.set(false));
 }
 
 /// RT-thread requests the pool could not serve (too large, or the pool was empty).
