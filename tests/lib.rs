@@ -26,6 +26,22 @@ pub fn unique_instance(tag: &str) -> String {
     )
 }
 
+/// Polls `condition` every 10 ms until it gives a value or `timeout` passes, then panics
+/// naming `what`. Tests wait on conditions with a bound, never for a fixed time.
+pub fn eventually<T>(timeout: Duration, what: &str, mut condition: impl FnMut() -> Option<T>) -> T {
+    let end = std::time::Instant::now() + timeout;
+    loop {
+        if let Some(v) = condition() {
+            return v;
+        }
+        assert!(
+            std::time::Instant::now() < end,
+            "{what}: not within {timeout:?}"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
 /// A child process that is SIGKILLed when dropped (a failing test leaves nothing behind).
 pub struct Proc {
     pub name: String,
@@ -155,20 +171,12 @@ pub fn has_pattern<T>(v: &T, topic: usize) -> bool {
         .all(|(i, b)| *b == pattern_byte(topic, i))
 }
 
-/// Calls `$m!(index, Type)` for every topic type, in `shared_types::topic_table` order.
+/// Calls `$m!(index, Type)` for every topic type, in `shared_types::topic_table` order: the
+/// contract table's own `shared_types::for_each_topic!`, so no list lives here.
 #[macro_export]
 macro_rules! for_each_topic {
     ($m:ident) => {
-        $m!(0, shared_types::MasterState);
-        $m!(1, shared_types::AssistedTwist);
-        $m!(2, shared_types::AssistConfig);
-        $m!(3, shared_types::ExecutiveMode);
-        $m!(4, shared_types::Segment);
-        $m!(5, shared_types::ServoState);
-        $m!(6, shared_types::EstopRequest);
-        $m!(7, shared_types::SensorHeadState);
-        $m!(8, shared_types::StereoFrame);
-        $m!(9, shared_types::PartList);
+        shared_types::for_each_topic!($m)
     };
 }
 
@@ -192,6 +200,68 @@ pub fn config_dir() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config")
 }
 
+/// The repository's lab file (`config/lab.toml`): the processes a test starts are the lab's.
+pub fn lab_file() -> hmctr_lab::Lab {
+    hmctr_lab::Lab::load(&config_dir().join(hmctr_lab::LAB_FILE)).unwrap()
+}
+
+/// A member of the lab file as this test's lab runs it: its binary and arguments with `dir` as
+/// the run directory. A test that needs another value for a flag says so with [`Self::set`].
+pub struct LabMember {
+    pub name: String,
+    binary: String,
+    args: Vec<String>,
+}
+
+impl LabMember {
+    /// The lab file's member `name`, its run directory `dir`, moves at `time_scale`.
+    pub fn new(name: &str, dir: &std::path::Path, time_scale: f64) -> LabMember {
+        let lab = lab_file();
+        let m = lab
+            .member(name)
+            .unwrap_or_else(|| panic!("config/lab.toml has no member {name:?}"));
+        let places = hmctr_lab::Places {
+            config_dir: config_dir(),
+            run_dir: dir.to_path_buf(),
+            time_scale,
+        };
+        LabMember {
+            name: name.into(),
+            binary: m.binary.clone(),
+            args: m.lab_argv(&places),
+        }
+    }
+
+    /// Gives `flag` the value `value`: replaces the one the lab file gives, or adds it.
+    pub fn set(mut self, flag: &str, value: impl AsRef<std::path::Path>) -> LabMember {
+        let value = value.as_ref().display().to_string();
+        match self.args.iter().position(|a| a == flag) {
+            Some(i) if i + 1 < self.args.len() => self.args[i + 1] = value,
+            _ => self.args.extend([flag.to_string(), value]),
+        }
+        self
+    }
+
+    /// The command, in lab `instance`, its stderr appended to `log`.
+    pub fn command(&self, instance: &str, log: &std::path::Path) -> Command {
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(log)
+            .unwrap_or_else(|e| panic!("{}: {e}", log.display()));
+        let mut cmd = Command::new(bin_path(&self.binary));
+        cmd.args(&self.args)
+            .env(hmctr_ipc::INSTANCE_ENV, instance)
+            .stderr(log);
+        cmd
+    }
+
+    /// Starts it: a [`Proc`] named after the member.
+    pub fn spawn(&self, instance: &str, log: &std::path::Path) -> Proc {
+        Proc::spawn(&self.name, self.command(instance, log))
+    }
+}
+
 /// A Titan II simulator and a servo, in their own instance and run directory.
 pub struct ArmLab {
     pub instance: String,
@@ -208,17 +278,8 @@ impl ArmLab {
         let instance = unique_instance(tag);
         let dir = std::env::temp_dir().join(format!("hmctr-test-{instance}"));
         std::fs::create_dir_all(&dir).unwrap();
-        let mut cmd = Command::new(bin_path("hmctr-sim"));
-        cmd.arg("titan")
-            .arg("--config")
-            .arg(config_dir().join("sim-titan.toml"))
-            .arg("--link")
-            .arg(dir.join("titan.tty"))
-            .arg("--control")
-            .arg(dir.join("titan.ctl"))
-            .env(hmctr_ipc::INSTANCE_ENV, &instance)
-            .stderr(std::fs::File::create(dir.join("sim.log")).unwrap());
-        let mut sim = Proc::spawn("hmctr-sim", cmd);
+        let mut sim =
+            LabMember::new("hmctr-sim titan", &dir, 1.0).spawn(&instance, &dir.join("sim.log"));
         sim.wait_line("TITAN_SIM_READY", Duration::from_secs(10));
         let mut lab = ArmLab {
             instance,
@@ -235,31 +296,23 @@ impl ArmLab {
 
     /// Starts (or restarts) the servo.
     pub fn start_servo(&mut self) {
-        let log = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(self.dir.join("servo.log"))
-            .unwrap();
-        let mut cmd = Command::new(bin_path("hmctr-servo"));
-        cmd.arg("--config")
-            .arg(config_dir().join("servo.toml"))
-            .arg("--device")
-            .arg(self.dir.join("titan.tty"))
-            .env(hmctr_ipc::INSTANCE_ENV, &self.instance)
-            .stderr(log);
-        self.servo = Some(Proc::spawn("hmctr-servo", cmd));
+        self.servo = Some(
+            self.member("hmctr-servo", 1.0)
+                .spawn(&self.instance, &self.dir.join("servo.log")),
+        );
+    }
+
+    /// The lab file's member `name` in this lab's run directory.
+    pub fn member(&self, name: &str, time_scale: f64) -> LabMember {
+        LabMember::new(name, &self.dir, time_scale)
     }
 
     /// Starts (or restarts) the assist service.
     pub fn start_assist(&mut self) {
-        let log = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(self.dir.join("assist.log"))
-            .unwrap();
-        let mut cmd = Command::new(bin_path("hmctr-assist"));
-        cmd.env(hmctr_ipc::INSTANCE_ENV, &self.instance).stderr(log);
-        self.assist = Some(Proc::spawn("hmctr-assist", cmd));
+        self.assist = Some(
+            self.member("hmctr-assist", 1.0)
+                .spawn(&self.instance, &self.dir.join("assist.log")),
+        );
     }
 
     /// Adds the mini-master simulator (playing `script`) and the reader to this lab.
@@ -273,21 +326,10 @@ impl ArmLab {
 
     /// Starts (or restarts) the executive with its journal in this lab's directory.
     pub fn start_executive(&mut self, time_scale: f64) {
-        let log = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(self.dir.join("executive.log"))
-            .unwrap();
-        let mut cmd = Command::new(bin_path("hmctr-executive"));
-        cmd.arg("--config")
-            .arg(config_dir().join("executive.toml"))
-            .arg("--state-dir")
-            .arg(self.dir.join("state"))
-            .arg("--time-scale")
-            .arg(time_scale.to_string())
-            .env(hmctr_ipc::INSTANCE_ENV, &self.instance)
-            .stderr(log);
-        self.executive = Some(Proc::spawn("hmctr-executive", cmd));
+        self.executive = Some(
+            self.member("hmctr-executive", time_scale)
+                .spawn(&self.instance, &self.dir.join("executive.log")),
+        );
     }
 
     pub fn executive_log(&self) -> String {
@@ -358,39 +400,18 @@ impl MasterLab {
             script,
         };
         lab.start_sim();
-        let log = std::fs::File::create(lab.dir.join("reader.log")).unwrap();
-        let mut cmd = Command::new(bin_path("hmctr-minimaster"));
-        cmd.arg("--config")
-            .arg(config_dir().join("minimaster.toml"))
-            .arg("--device")
-            .arg(lab.dir.join("minimaster.tty"))
-            .env(hmctr_ipc::INSTANCE_ENV, &lab.instance)
-            .stderr(log);
-        lab.reader = Proc::spawn("hmctr-minimaster", cmd);
+        lab.reader = LabMember::new("hmctr-minimaster", &lab.dir, 1.0)
+            .spawn(&lab.instance, &lab.dir.join("reader.log"));
         lab
     }
 
     /// Starts (or restarts) the simulator.
     pub fn start_sim(&mut self) {
-        let log = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(self.dir.join("sim.log"))
-            .unwrap();
-        let mut cmd = Command::new(bin_path("hmctr-sim"));
-        cmd.arg("minimaster")
-            .arg("--config")
-            .arg(config_dir().join("sim-minimaster.toml"))
-            .arg("--link")
-            .arg(self.dir.join("minimaster.tty"))
-            .arg("--control")
-            .arg(self.dir.join("minimaster.ctl"))
-            .env(hmctr_ipc::INSTANCE_ENV, &self.instance)
-            .stderr(log);
+        let mut member = LabMember::new("hmctr-sim minimaster", &self.dir, 1.0);
         if let Some(s) = &self.script {
-            cmd.arg("--script").arg(s);
+            member = member.set("--script", s);
         }
-        let mut sim = Proc::spawn("hmctr-sim minimaster", cmd);
+        let mut sim = member.spawn(&self.instance, &self.dir.join("sim.log"));
         sim.wait_line("MINIMASTER_SIM_READY", Duration::from_secs(10));
         self.sim = Some(sim);
     }

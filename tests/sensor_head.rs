@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use hmctr_head_frames::{Calibration, HeadGeometry};
 use hmctr_ipc::{Ipc, ServiceClient, TopicSubscriber};
-use hmctr_system_tests::{bin_path, config_dir, unique_instance, Proc};
+use hmctr_system_tests::{bin_path, config_dir, unique_instance, LabMember, Proc};
 use nalgebra::Point3;
 use shared_types::{
     monotonic_ns, HeadControlKind, ModelPartKind, SensorHeadControl, SensorHeadReply,
@@ -106,27 +106,11 @@ impl HeadLab {
         self.dir.join(name)
     }
 
-    fn log(&self, name: &str) -> std::fs::File {
-        std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(self.path(name))
-            .unwrap()
-    }
-
     fn start_sim(&mut self) {
-        let mut cmd = Command::new(bin_path("hmctr-sim"));
-        cmd.arg("head")
-            .arg("--config")
-            .arg(&self.sim_config)
-            .arg("--ptu-link")
-            .arg(self.path("ptu"))
-            .arg("--lrf-link")
-            .arg(self.path("lrf"))
-            .arg("--control")
-            .arg(self.path("head.ctl"))
-            .env("RUST_LOG", "warn")
-            .stderr(self.log("sim.log"));
+        let mut cmd = LabMember::new("hmctr-sim head", &self.dir, 1.0)
+            .set("--config", &self.sim_config)
+            .command(&self.instance, &self.path("sim.log"));
+        cmd.env("HMCTR_LOG", "warn");
         let mut sim = Proc::spawn("hmctr-sim head", cmd);
         sim.wait_line("HEAD_SIM_READY", Duration::from_secs(20));
         self.sim = Some(sim);
@@ -145,19 +129,18 @@ impl HeadLab {
             state = self.path("state"),
             geometry = c.join("sensor-head.toml"),
             scene = c.join("scene/mockup.toml"),
-            ptu = self.path("ptu"),
-            lrf = self.path("lrf"),
+            ptu = self.path("ptu.tty"),
+            lrf = self.path("lrf.tty"),
         );
         std::fs::write(self.path("service.toml"), text).unwrap();
     }
 
     fn start_service(&mut self) {
-        let mut cmd = Command::new(bin_path("hmctr-sensor-head"));
-        cmd.arg("--config")
-            .arg(self.path("service.toml"))
-            .env(hmctr_ipc::INSTANCE_ENV, &self.instance)
-            .env("HMCTR_LOG", "info")
-            .stderr(self.log("service.log"));
+        let mut cmd = LabMember::new("hmctr-sensor-head", &self.dir, 1.0)
+            .set("--config", self.path("service.toml"))
+            .set("--state-dir", self.path("state"))
+            .command(&self.instance, &self.path("service.log"));
+        cmd.env("HMCTR_LOG", "info");
         self.service = Some(Proc::spawn("hmctr-sensor-head", cmd));
     }
 
@@ -764,8 +747,8 @@ fn pipes_at_one_to_three_metres_are_modelled_within_the_goal() {
 
     let lab = HeadLab::start_with("headacc", None, sim_config, false);
     let mut svc = ServiceConfig::load(&c.join("sensor-head-service.toml")).unwrap();
-    svc.ptu.device = lab.path("ptu");
-    svc.lrf.device = lab.path("lrf");
+    svc.ptu.device = lab.path("ptu.tty");
+    svc.lrf.device = lab.path("lrf.tty");
     let mut head = Head::new(svc.ptu, svc.lrf, nominal.clone()).unwrap();
     let t0 = Instant::now();
     while !(head.ptu_healthy() && head.lrf_healthy()) {

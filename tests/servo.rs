@@ -504,16 +504,10 @@ fn sd_notify_ready_after_the_link_and_watchdog_only_while_cycling() {
     };
 
     // The servo starts before its device exists.
-    let tty = dir.join("titan.tty");
-    let mut cmd = Command::new(bin_path("hmctr-servo"));
-    cmd.arg("--config")
-        .arg(hmctr_system_tests::config_dir().join("servo.toml"))
-        .arg("--device")
-        .arg(&tty)
-        .env(hmctr_ipc::INSTANCE_ENV, &instance)
-        .env("NOTIFY_SOCKET", &sock_path)
-        .env("WATCHDOG_USEC", "100000")
-        .stderr(std::fs::File::create(dir.join("servo.log")).unwrap());
+    let mut cmd = hmctr_system_tests::LabMember::new("hmctr-servo", &dir, 1.0)
+        .command(&instance, &dir.join("servo.log"));
+    cmd.env("NOTIFY_SOCKET", &sock_path)
+        .env("WATCHDOG_USEC", "100000");
     let servo = Proc::spawn("hmctr-servo", cmd);
     let before = recv_all(Duration::from_millis(700));
     assert!(
@@ -521,15 +515,8 @@ fn sd_notify_ready_after_the_link_and_watchdog_only_while_cycling() {
         "READY before the link: {before:?}"
     );
 
-    let mut cmd = Command::new(bin_path("hmctr-sim"));
-    cmd.arg("titan")
-        .arg("--config")
-        .arg(hmctr_system_tests::config_dir().join("sim-titan.toml"))
-        .arg("--link")
-        .arg(&tty)
-        .env(hmctr_ipc::INSTANCE_ENV, &instance)
-        .stderr(std::fs::File::create(dir.join("sim.log")).unwrap());
-    let mut sim = Proc::spawn("hmctr-sim", cmd);
+    let mut sim = hmctr_system_tests::LabMember::new("hmctr-sim titan", &dir, 1.0)
+        .spawn(&instance, &dir.join("sim.log"));
     sim.wait_line("TITAN_SIM_READY", Duration::from_secs(10));
     let after = recv_all(Duration::from_millis(1500));
     assert!(

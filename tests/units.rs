@@ -115,41 +115,14 @@ fn the_services_send_ready_and_watchdog_while_their_loops_turn() {
     let instance = hmctr_system_tests::unique_instance("notify2");
     let dir = std::env::temp_dir().join(format!("hmctr-test-{instance}"));
     std::fs::create_dir_all(&dir).unwrap();
-    let services: [(&str, Vec<std::ffi::OsString>); 4] = [
-        (
-            "hmctr-executive",
-            vec![
-                "--config".into(),
-                config_dir().join("executive.toml").into(),
-                "--state-dir".into(),
-                dir.join("state").into(),
-            ],
-        ),
-        (
-            "hmctr-minimaster",
-            vec![
-                "--config".into(),
-                config_dir().join("minimaster.toml").into(),
-                "--device".into(),
-                dir.join("no-master.tty").into(),
-            ],
-        ),
-        ("hmctr-assist", vec![]),
-        (
-            "hmctr-sensor-head",
-            vec![
-                "--config".into(),
-                config_dir().join("sensor-head-service.toml").into(),
-                "--state-dir".into(),
-                dir.join("head").into(),
-                "--ptu-device".into(),
-                dir.join("no-ptu.tty").into(),
-                "--lrf-device".into(),
-                dir.join("no-lrf.tty").into(),
-            ],
-        ),
+    // As the lab file runs them, with no devices behind their device paths.
+    let services = [
+        "hmctr-executive",
+        "hmctr-minimaster",
+        "hmctr-assist",
+        "hmctr-sensor-head",
     ];
-    for (exe, args) in services {
+    for exe in services {
         let sock_path = dir.join(format!("{exe}.sock"));
         let sock = UnixDatagram::bind(&sock_path).unwrap();
         sock.set_read_timeout(Some(Duration::from_millis(50)))
@@ -165,12 +138,10 @@ fn the_services_send_ready_and_watchdog_while_their_loops_turn() {
             }
             got
         };
-        let mut cmd = Command::new(bin_path(exe));
-        cmd.args(&args)
-            .env(hmctr_ipc::INSTANCE_ENV, &instance)
-            .env("NOTIFY_SOCKET", &sock_path)
-            .env("WATCHDOG_USEC", "200000")
-            .stderr(std::fs::File::create(dir.join(format!("{exe}.log"))).unwrap());
+        let mut cmd = hmctr_system_tests::LabMember::new(exe, &dir, 1.0)
+            .command(&instance, &dir.join(format!("{exe}.log")));
+        cmd.env("NOTIFY_SOCKET", &sock_path)
+            .env("WATCHDOG_USEC", "200000");
         let p = hmctr_system_tests::Proc::spawn(exe, cmd);
         let got = recv_all(Duration::from_millis(2500));
         assert!(

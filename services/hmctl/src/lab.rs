@@ -1,5 +1,6 @@
-//! The simulated lab: simulators first, then services, each a real process, supervised with
-//! the same policy as the systemd units (restart a crashed process after a second).
+//! The simulated lab of `config/lab.toml`: each member a real process, started in the file's
+//! order and supervised with the units' policy (a crashed process is started again after the
+//! file's restart delay).
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -47,28 +48,27 @@ impl LabPaths {
 }
 
 /// One supervised process.
-struct Member {
-    name: &'static str,
+struct Running {
+    member: hmctr_lab::Member,
     args: Vec<String>,
     child: Option<Child>,
     restarts: u32,
     died_at: Option<Instant>,
-    /// A line on stdout that means "up" (read once at start).
-    ready_line: Option<&'static str>,
 }
 
 /// A running lab.
 pub struct Lab {
     paths: LabPaths,
-    members: Vec<Member>,
+    restart_delay: Duration,
+    members: Vec<Running>,
 }
 
 impl Lab {
-    /// Starts the simulators (Titan II controller, mini-master), then the services (servo,
-    /// mini-master reader); returns once the simulators are ready. `operator` is a script for
-    /// the simulated mini-master (without one it holds still), or `external`: no simulated
-    /// master is started, and the reader waits for one (e.g. an interactive `hmctr-sim
-    /// minimaster` in another terminal) on the lab's link path.
+    /// Starts the members of the lab file (`config/lab.toml`) in its order, each once the one
+    /// before is up; returns once all are started. `operator` is a script for the simulated
+    /// mini-master (without one it holds still), or `external`: the simulated operator is left
+    /// out, and the reader waits for one (e.g. an interactive `hmctr-sim minimaster` in another
+    /// terminal) on the lab's link path.
     pub fn start(
         paths: LabPaths,
         operator: Option<&Path>,
@@ -76,128 +76,39 @@ impl Lab {
     ) -> Result<Self, String> {
         std::fs::create_dir_all(&paths.run_dir)
             .map_err(|e| format!("{}: {e}", paths.run_dir.display()))?;
-        let cfg = |f: &str| paths.config_dir.join(f).display().to_string();
-        let run = |f: &str| paths.run_dir.join(f).display().to_string();
-        let bin = |f: &str| paths.bin(f).display().to_string();
-        let member = |name, args: Vec<String>, ready_line| Member {
-            name,
-            args,
-            child: None,
-            restarts: 0,
-            died_at: None,
-            ready_line,
+        let file = hmctr_lab::Lab::load(&paths.config_dir.join(hmctr_lab::LAB_FILE))
+            .map_err(|e| e.to_string())?;
+        let places = hmctr_lab::Places {
+            config_dir: paths.config_dir.clone(),
+            run_dir: paths.run_dir.clone(),
+            time_scale: paths.time_scale,
         };
-        let mut master_sim = vec![
-            bin("hmctr-sim"),
-            "minimaster".into(),
-            "--config".into(),
-            cfg("sim-minimaster.toml"),
-            "--link".into(),
-            run("minimaster.tty"),
-            "--control".into(),
-            run("minimaster.ctl"),
-        ];
-        let state_dir = run("state");
         let external = operator.is_some_and(|o| o == Path::new("external"));
-        if let Some(script) = operator.filter(|_| !external) {
-            master_sim.extend(["--script".into(), script.display().to_string()]);
-        }
-        let mut members = vec![
-            member(
-                "hmctr-sim titan",
-                vec![
-                    bin("hmctr-sim"),
-                    "titan".into(),
-                    "--config".into(),
-                    cfg("sim-titan.toml"),
-                    "--link".into(),
-                    run("titan.tty"),
-                    "--control".into(),
-                    run("titan.ctl"),
-                ],
-                Some("TITAN_SIM_READY"),
-            ),
-            member(
-                "hmctr-sim minimaster",
-                master_sim,
-                Some("MINIMASTER_SIM_READY"),
-            ),
-            member(
-                "hmctr-servo",
-                vec![
-                    bin("hmctr-servo"),
-                    "--config".into(),
-                    cfg("servo.toml"),
-                    "--device".into(),
-                    run("titan.tty"),
-                ],
-                None,
-            ),
-            member(
-                "hmctr-executive",
-                vec![
-                    bin("hmctr-executive"),
-                    "--config".into(),
-                    cfg("executive.toml"),
-                    "--state-dir".into(),
-                    state_dir,
-                    "--time-scale".into(),
-                    paths.time_scale.to_string(),
-                ],
-                None,
-            ),
-            member("hmctr-assist", vec![bin("hmctr-assist")], None),
-            // The sensor head: PTU and LRF simulated in one process (the beam follows the
-            // unit), then the service with its drivers on those ptys.
-            member(
-                "hmctr-sim head",
-                vec![
-                    bin("hmctr-sim"),
-                    "head".into(),
-                    "--config".into(),
-                    cfg("sim-head.toml"),
-                    "--ptu-link".into(),
-                    run("ptu.tty"),
-                    "--lrf-link".into(),
-                    run("lrf.tty"),
-                    "--control".into(),
-                    run("head.ctl"),
-                ],
-                Some("HEAD_SIM_READY"),
-            ),
-            member(
-                "hmctr-sensor-head",
-                vec![
-                    bin("hmctr-sensor-head"),
-                    "--config".into(),
-                    cfg("sensor-head-service.toml"),
-                    "--state-dir".into(),
-                    run("sensor-head"),
-                    "--ptu-device".into(),
-                    run("ptu.tty"),
-                    "--lrf-device".into(),
-                    run("lrf.tty"),
-                ],
-                None,
-            ),
-            member(
-                "hmctr-minimaster",
-                vec![
-                    bin("hmctr-minimaster"),
-                    "--config".into(),
-                    cfg("minimaster.toml"),
-                    "--device".into(),
-                    run("minimaster.tty"),
-                ],
-                None,
-            ),
-        ];
-        if external {
-            members.retain(|m| m.name != "hmctr-sim minimaster");
-        }
-        let mut lab = Lab { paths, members };
+        let members = file
+            .members
+            .into_iter()
+            .filter(|m| m.wanted(external))
+            .map(|member| {
+                let mut args = member.lab_argv(&places);
+                if let Some(script) = operator.filter(|_| member.operator && !external) {
+                    args.extend(["--script".into(), script.display().to_string()]);
+                }
+                Running {
+                    member,
+                    args,
+                    child: None,
+                    restarts: 0,
+                    died_at: None,
+                }
+            })
+            .collect();
+        let mut lab = Lab {
+            paths,
+            restart_delay: file.restart_delay,
+            members,
+        };
         for i in 0..lab.members.len() {
-            progress(&format!("starting {}", lab.members[i].name));
+            progress(&format!("starting {}", lab.members[i].member.name));
             lab.spawn(i)?;
         }
         Ok(lab)
@@ -208,39 +119,42 @@ impl Lab {
     }
 
     fn spawn(&mut self, i: usize) -> Result<(), String> {
-        let log = self
-            .paths
-            .run_dir
-            .join(format!("{}.log", self.members[i].name.replace(' ', "-")));
+        let log = self.paths.run_dir.join(self.members[i].member.log_name());
         let m = &mut self.members[i];
+        let bin = self.paths.bin(&m.member.binary);
         let log_file = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
             .open(&log)
             .map_err(|e| format!("{}: {e}", log.display()))?;
-        let mut cmd = Command::new(&m.args[0]);
-        cmd.args(&m.args[1..])
+        let mut cmd = Command::new(&bin);
+        cmd.args(&m.args)
             .env(hmctr_ipc::INSTANCE_ENV, &self.paths.instance)
             .stdin(Stdio::null())
             .stderr(log_file)
-            .stdout(if m.ready_line.is_some() {
+            .stdout(if m.member.ready.is_some() {
                 Stdio::piped()
             } else {
                 Stdio::null()
             });
         let mut child = cmd
             .spawn()
-            .map_err(|e| format!("cannot start {}: {e} ({})", m.name, m.args[0]))?;
-        if let Some(ready) = m.ready_line {
+            .map_err(|e| format!("cannot start {}: {e} ({})", m.member.name, bin.display()))?;
+        if let Some(ready) = &m.member.ready {
             use std::io::BufRead;
             let out = child.stdout.take().expect("piped");
             let mut line = String::new();
             std::io::BufReader::new(out)
                 .read_line(&mut line)
-                .map_err(|e| format!("{}: {e}", m.name))?;
-            if !line.starts_with(ready) {
+                .map_err(|e| format!("{}: {e}", m.member.name))?;
+            if !line.starts_with(ready.as_str()) {
                 let _ = child.kill();
-                return Err(format!("{} did not start (see {})", m.name, log.display()));
+                let _ = child.wait();
+                return Err(format!(
+                    "{} did not start (see {})",
+                    m.member.name,
+                    log.display()
+                ));
             }
         }
         m.child = Some(child);
@@ -248,23 +162,26 @@ impl Lab {
         Ok(())
     }
 
-    /// Restarts members that exited, one second after they did (systemd's RestartSec=1).
+    /// Restarts members that exited, the lab file's delay after they did (the units'
+    /// RestartSec).
     pub fn supervise(&mut self, progress: &mut dyn FnMut(&str)) {
+        let delay = self.restart_delay;
         for i in 0..self.members.len() {
             let m = &mut self.members[i];
             if let Some(child) = &mut m.child {
                 if let Ok(Some(status)) = child.try_wait() {
-                    progress(&format!("{} exited ({status}); restarting in 1 s", m.name));
+                    progress(&format!(
+                        "{} exited ({status}); restarting in {} s",
+                        m.member.name,
+                        delay.as_secs_f64()
+                    ));
                     m.child = None;
                     m.died_at = Some(Instant::now());
                 }
             }
-            if m.child.is_none()
-                && m.died_at
-                    .is_some_and(|t| t.elapsed() >= Duration::from_secs(1))
-            {
+            if m.child.is_none() && m.died_at.is_some_and(|t| t.elapsed() >= delay) {
                 m.restarts += 1;
-                let name = m.name;
+                let name = m.member.name.clone();
                 match self.spawn(i) {
                     Ok(()) => progress(&format!("{name} restarted")),
                     Err(e) => progress(&e),
