@@ -11,7 +11,7 @@ ROOT=$(cd -- "$(dirname -- "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$ROOT"
 SAMPLES=5000
 if [[ ${1:-} == --samples ]]; then SAMPLES=$2; fi
-cargo bench -p hmctr-assist --bench chain 2>/dev/null | grep -E '^[a-z].*|time:'
-cargo build --release -q -p hmctr-assist-service -p hmctr-system-tests \
+cargo bench -p hmctr-benches --bench chain 2>/dev/null | grep -E '^[a-z].*|time:'
+cargo build --release -q -p hmctr-assist-service -p hmctr-benches \
   --bin hmctr-assist --bin hmctr-bench-assist-latency
-RUST_LOG=warn ./target/release/hmctr-bench-assist-latency --samples "$SAMPLES"
+HMCTR_LOG=warn ./target/release/hmctr-bench-assist-latency --samples "$SAMPLES"

@@ -7,7 +7,7 @@
 //! same two hops and wake-ups, no chain. The servo itself reads the latest twist once per
 //! 1 ms cycle, which adds up to one period on top of both.
 //!
-//! `cargo run --release -p hmctr-system-tests --bin hmctr-bench-assist-latency -- [--samples N]`
+//! `cargo run --release -p hmctr-benches --bin hmctr-bench-assist-latency -- [--samples N]`
 //! (scripts/bench-assist.sh builds everything and runs it). Prints p50/p90/p99/max in µs.
 
 use std::process::{Child, Command};
@@ -36,12 +36,12 @@ fn percentiles(name: &str, v: &mut [f64]) {
 
 /// The baseline peer: republishes every master sample as an assisted twist, unchanged.
 fn echo(instance: &str) {
-    hmctr_ipc::shutdown::install().unwrap();
+    hmctr_runtime::signals::install().unwrap();
     let ipc = Ipc::open_instance("bench_echo", instance).unwrap();
     let mut sub = ipc.subscriber::<MasterState>().unwrap();
     let wait = ipc.waiter::<MasterState>().unwrap();
     let mut out = ipc.publisher::<AssistedTwist>().unwrap();
-    while !hmctr_ipc::shutdown::requested() {
+    while !hmctr_runtime::signals::stop_requested() {
         let _ = wait.wait(Duration::from_millis(100));
         sub.drain(|m| {
             let _ = out.publish(AssistedTwist {
@@ -150,7 +150,7 @@ fn spawn(instance: &str, args: &[&str], program: std::path::PathBuf) -> Child {
     Command::new(program)
         .args(args)
         .env(hmctr_ipc::INSTANCE_ENV, instance)
-        .env("RUST_LOG", "warn")
+        .env("HMCTR_LOG", "warn")
         .spawn()
         .expect("spawn")
 }
@@ -184,7 +184,8 @@ fn main() {
     stop(peer);
 
     let inst = format!("benchassist{}", std::process::id());
-    let assist = spawn(&inst, &[], dir.join("hmctr-assist"));
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/assist.toml");
+    let assist = spawn(&inst, &["--config", config], dir.join("hmctr-assist"));
     let mut two = measure(&inst, n);
     stop(assist);
 
