@@ -20,7 +20,6 @@
 //! so a sensor (or simulator) that comes back is picked up without restarting the host.
 
 use std::collections::VecDeque;
-use std::fmt;
 use std::os::fd::{AsFd, OwnedFd};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -28,7 +27,7 @@ use std::time::{Duration, Instant};
 use hmctr_serial::{read_now, wait_readable, write_now, Read};
 
 use crate::protocol::{
-    Command, Output, OutputMode, Parser, Range, Record, Sample, DEFAULT_MAX_RANGE_IN,
+    Command, CommandError, Output, OutputMode, Parser, Range, Record, Sample, DEFAULT_MAX_RANGE_IN,
     DEFAULT_SAMPLE_INTERVAL_US, INCH,
 };
 
@@ -43,30 +42,28 @@ const SETTLE: Duration = Duration::from_secs(1);
 /// Slack on the maximum range for a plausible reading (the reading's own error).
 const RANGE_SLACK: f64 = INCH;
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum Error {
     /// Nothing arrived within the timeout (the sensor is silent).
+    #[error("LRF: no sample within {0:?}")]
     Timeout(Duration),
     /// Bytes arrived within the timeout, but only garbled records (this many).
+    #[error("LRF: only garbled records ({0}) within the timeout")]
     Garbled(u64),
     /// The device is gone (unplugged, simulator killed) or could not be opened.
+    #[error("LRF device gone: {0}")]
     Gone(String),
     /// A request the driver refused to send, and why.
+    #[error("LRF: refused, not sent: {0}")]
     Refused(String),
 }
 
-impl fmt::Display for Error {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Error::Timeout(t) => write!(f, "LRF: no sample within {t:?}"),
-            Error::Garbled(n) => write!(f, "LRF: only garbled records ({n}) within the timeout"),
-            Error::Gone(why) => write!(f, "LRF device gone: {why}"),
-            Error::Refused(why) => write!(f, "LRF: refused, not sent: {why}"),
-        }
+/// A setting the sensor does not take is refused before anything is sent.
+impl From<CommandError> for Error {
+    fn from(e: CommandError) -> Self {
+        Error::Refused(e.to_string())
     }
 }
-
-impl std::error::Error for Error {}
 
 /// What the driver keeps the sensor set to, in SI units.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -92,8 +89,8 @@ impl Settings {
     /// The commands that establish these settings, or why one cannot be sent.
     fn commands(&self) -> Result<[Command; 3], Error> {
         Ok([
-            Command::sample_interval(self.sample_interval).map_err(Error::Refused)?,
-            Command::max_range(self.max_range).map_err(Error::Refused)?,
+            Command::sample_interval(self.sample_interval)?,
+            Command::max_range(self.max_range)?,
             Command::Output(self.output),
         ])
     }
@@ -201,14 +198,14 @@ impl Lrf {
 
     /// `S`. The setting is kept and re-sent at every reconnect, even if sending fails now.
     pub fn set_sample_interval(&mut self, interval: Duration) -> Result<(), Error> {
-        let cmd = Command::sample_interval(interval).map_err(Error::Refused)?;
+        let cmd = Command::sample_interval(interval)?;
         self.settings.sample_interval = interval;
         self.send(&cmd)
     }
 
     /// `F`, in metres (sent in whole inches). Kept like [`Lrf::set_sample_interval`].
     pub fn set_max_range(&mut self, max_range: f64) -> Result<(), Error> {
-        let cmd = Command::max_range(max_range).map_err(Error::Refused)?;
+        let cmd = Command::max_range(max_range)?;
         self.settings.max_range = max_range;
         self.range_changed = Some(Instant::now());
         self.send(&cmd)
@@ -394,7 +391,8 @@ impl Lrf {
         self.fd = None;
         self.last_attempt = Some(Instant::now());
         let target = std::fs::canonicalize(&self.device).ok();
-        let fd = hmctr_serial::open(&self.device, self.baud).map_err(Error::Gone)?;
+        let fd =
+            hmctr_serial::open(&self.device, self.baud).map_err(|e| Error::Gone(e.to_string()))?;
         self.opened_target = target;
         // Samples that waited in the buffer were measured before we came.
         let _ = nix::sys::termios::tcflush(&fd, nix::sys::termios::FlushArg::TCIFLUSH);

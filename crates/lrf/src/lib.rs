@@ -10,6 +10,6 @@ pub mod protocol;
 
 pub use driver::{Error, Lrf, Reading, Settings, Stats};
 pub use protocol::{
-    Command, Format, Output, OutputMode, Parser, ParserStats, Range, Raw, Record, Sample,
-    DEFAULT_BAUD, INCH, UNCALIBRATED_FULL_SCALE,
+    Command, CommandError, Format, Output, OutputMode, Parser, ParserStats, Range, Raw, Record,
+    Sample, DEFAULT_BAUD, INCH, UNCALIBRATED_FULL_SCALE,
 };

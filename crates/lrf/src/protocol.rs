@@ -135,6 +135,18 @@ impl Default for OutputMode {
     }
 }
 
+/// A setting outside what the sensor takes (the command is not built).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum CommandError {
+    #[error(
+        "sample interval {0:?} is outside {MIN_SAMPLE_INTERVAL_US} ..= {MAX_SAMPLE_INTERVAL_US} µs"
+    )]
+    SampleInterval(Duration),
+    /// Metres.
+    #[error("maximum range {0} m is outside 0 ..= {MAX_MAX_RANGE_IN} in")]
+    MaxRange(f64),
+}
+
 /// A command to the sensor.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Command {
@@ -150,25 +162,20 @@ pub enum Command {
 
 impl Command {
     /// `S` for `interval`, refused (with the reason) outside 20 µs ..= 9.999999 s.
-    pub fn sample_interval(interval: Duration) -> Result<Self, String> {
+    pub fn sample_interval(interval: Duration) -> Result<Self, CommandError> {
         let us = interval.as_micros();
         if !(u128::from(MIN_SAMPLE_INTERVAL_US)..=u128::from(MAX_SAMPLE_INTERVAL_US)).contains(&us)
         {
-            return Err(format!(
-                "sample interval {interval:?} is outside {MIN_SAMPLE_INTERVAL_US} ..= \
-                 {MAX_SAMPLE_INTERVAL_US} µs"
-            ));
+            return Err(CommandError::SampleInterval(interval));
         }
         Ok(Command::SampleInterval(us as u32))
     }
 
     /// `F` for `max_range` metres (rounded to whole inches), refused outside 0 ..= 99 999 in.
-    pub fn max_range(max_range: f64) -> Result<Self, String> {
+    pub fn max_range(max_range: f64) -> Result<Self, CommandError> {
         let inches = (max_range / INCH).round();
         if !(0.0..=f64::from(MAX_MAX_RANGE_IN)).contains(&inches) {
-            return Err(format!(
-                "maximum range {max_range} m is outside 0 ..= {MAX_MAX_RANGE_IN} in"
-            ));
+            return Err(CommandError::MaxRange(max_range));
         }
         Ok(Command::MaxRange(inches as u32))
     }
@@ -562,7 +569,11 @@ mod tests {
     #[test]
     fn out_of_range_arguments_are_refused_with_the_reason() {
         let e = Command::sample_interval(Duration::from_micros(19)).unwrap_err();
-        assert!(e.contains("20"), "{e}");
+        assert_eq!(e, CommandError::SampleInterval(Duration::from_micros(19)));
+        assert_eq!(
+            e.to_string(),
+            "sample interval 19µs is outside 20 ..= 9999999 µs"
+        );
         assert!(Command::sample_interval(Duration::from_secs(10)).is_err());
         assert!(Command::sample_interval(Duration::from_micros(20)).is_ok());
         assert!(Command::max_range(-1.0).is_err());

@@ -16,19 +16,23 @@
 //! * Millimetres are written as the exact decimal shift of the metre value, so a save →
 //!   load round trip gives the same bits.
 
-use std::fmt;
 use std::path::Path;
 
 use nalgebra::Point3;
 
-use crate::catalogue::{NominalSize, PartKind, Schedule};
+use crate::catalogue::{CatalogueError, NominalSize, PartKind, Schedule};
 use crate::part::{unit_quaternion, Part, PartError, PartList};
 
 /// The first line of every model file this build writes and reads.
 pub const VERSION_LINE: &str = "hmctr-model 1";
 
-/// A model file that could not be read or written.
-#[derive(Debug, Clone, PartialEq)]
+/// A model file that could not be read or written: `file[:line]: [field: ]problem`.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error(
+    "{file}{}: {}{problem}",
+    line.map(|l| format!(":{l}")).unwrap_or_default(),
+    field.as_ref().map(|f| format!("{f}: ")).unwrap_or_default()
+)]
 pub struct FileError {
     /// The file as named to `load`/`save` (or `parse`).
     pub file: String,
@@ -36,24 +40,47 @@ pub struct FileError {
     pub line: Option<usize>,
     /// The field at fault (`kind`, `size`, `position`, …), when there is one.
     pub field: Option<String>,
-    pub message: String,
+    pub problem: FileProblem,
 }
 
-impl fmt::Display for FileError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}", self.file)?;
-        if let Some(line) = self.line {
-            write!(f, ":{line}")?;
-        }
-        write!(f, ": ")?;
-        if let Some(field) = &self.field {
-            write!(f, "{field}: ")?;
-        }
-        f.write_str(&self.message)
-    }
+/// What is wrong with a model file (or a part line in it).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FileProblem {
+    /// The OS error's text.
+    #[error("cannot read: {0}")]
+    Read(String),
+    /// The OS error's text.
+    #[error("cannot save: {0}")]
+    Save(String),
+    /// `hmctr-model <version>` of another version.
+    #[error("model file version {0} is not readable by this build (it reads `{VERSION_LINE}`)")]
+    Version(String),
+    /// No version line: what the first line is instead.
+    #[error("expected `{VERSION_LINE}` as the first line, found {0:?}")]
+    FirstLine(String),
+    #[error("unknown field {key:?}, expected one of {}", field_names())]
+    UnknownField { key: String },
+    #[error("given twice")]
+    GivenTwice,
+    #[error("needs {needs} number(s), found {found}")]
+    NumberCount { needs: usize, found: usize },
+    /// The word given for a number.
+    #[error("{0:?} is not a finite number")]
+    NotANumber(String),
+    #[error("missing")]
+    Missing,
+    /// A schedule number the library lacks (or not a whole number).
+    #[error("no schedule {0} parts in the library (schedules 40, 80)")]
+    Schedule(f64),
+    #[error(transparent)]
+    Catalogue(#[from] CatalogueError),
+    #[error(transparent)]
+    Part(#[from] PartError),
 }
 
-impl std::error::Error for FileError {}
+fn field_names() -> String {
+    FIELDS.map(|(name, _)| name).join(", ")
+}
 
 /// Fields of a part line and how many numbers each takes.
 const FIELDS: [(&str, usize); 5] = [
@@ -67,23 +94,22 @@ const FIELDS: [(&str, usize); 5] = [
 impl PartList {
     /// Parses model text into a new list; `name` is used in error messages.
     pub fn parse(text: &str, name: &str) -> Result<PartList, FileError> {
-        let err = |line: usize, field: Option<&str>, message: String| FileError {
+        let err = |line: usize, field: Option<&str>, problem: FileProblem| FileError {
             file: name.to_string(),
             line: Some(line),
             field: field.map(str::to_string),
-            message,
+            problem,
         };
         let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l));
         let first = lines.next().map_or("", |(_, l)| l).trim();
         if first != VERSION_LINE {
-            let message = match first.strip_prefix("hmctr-model") {
-                Some(v) if !v.is_empty() && v.starts_with(char::is_whitespace) => format!(
-                    "model file version {} is not readable by this build (it reads `{VERSION_LINE}`)",
-                    v.trim()
-                ),
-                _ => format!("expected `{VERSION_LINE}` as the first line, found {first:?}"),
+            let problem = match first.strip_prefix("hmctr-model") {
+                Some(v) if !v.is_empty() && v.starts_with(char::is_whitespace) => {
+                    FileProblem::Version(v.trim().into())
+                }
+                _ => FileProblem::FirstLine(first.into()),
             };
-            return Err(err(1, Some("version"), message));
+            return Err(err(1, Some("version"), problem));
         }
         let mut parts = Vec::new();
         for (number, line) in lines {
@@ -93,7 +119,7 @@ impl PartList {
                 continue;
             };
             let part = parse_part(kind_word, words)
-                .map_err(|(field, message)| err(number, field, message))?;
+                .map_err(|(field, problem)| err(number, field, problem))?;
             parts.push(part);
         }
         Ok(PartList::from_parts(parts).expect("parse_part checks every part"))
@@ -143,7 +169,7 @@ impl PartList {
             file: name.clone(),
             line: None,
             field: None,
-            message: format!("cannot read: {e}"),
+            problem: FileProblem::Read(e.to_string()),
         })?;
         PartList::parse(&text, &name)
     }
@@ -165,7 +191,7 @@ impl PartList {
             file: path.display().to_string(),
             line: None,
             field: None,
-            message: format!("cannot save: {e}"),
+            problem: FileProblem::Save(e.to_string()),
         })
     }
 }
@@ -174,30 +200,26 @@ impl PartList {
 fn parse_part<'a>(
     kind_word: &str,
     mut words: impl Iterator<Item = &'a str>,
-) -> Result<Part, (Option<&'static str>, String)> {
-    let kind = PartKind::parse(kind_word).map_err(|e| (Some("kind"), e.to_string()))?;
+) -> Result<Part, (Option<&'static str>, FileProblem)> {
+    let kind = PartKind::parse(kind_word).map_err(|e| (Some("kind"), e.into()))?;
     let mut values: [Option<Vec<f64>>; FIELDS.len()] = Default::default();
     while let Some(key) = words.next() {
         let Some(slot) = FIELDS.iter().position(|(name, _)| *name == key) else {
-            let names: Vec<_> = FIELDS.iter().map(|(n, _)| *n).collect();
-            return Err((
-                None,
-                format!(
-                    "unknown field {key:?}, expected one of {}",
-                    names.join(", ")
-                ),
-            ));
+            return Err((None, FileProblem::UnknownField { key: key.into() }));
         };
         let (field, count) = FIELDS[slot];
         if values[slot].is_some() {
-            return Err((Some(field), "given twice".to_string()));
+            return Err((Some(field), FileProblem::GivenTwice));
         }
         let mut numbers = Vec::with_capacity(count);
         for _ in 0..count {
             let Some(word) = words.next() else {
                 return Err((
                     Some(field),
-                    format!("needs {count} number(s), found {}", numbers.len()),
+                    FileProblem::NumberCount {
+                        needs: count,
+                        found: numbers.len(),
+                    },
                 ));
             };
             let value = if field == "position" || field == "length" {
@@ -207,38 +229,30 @@ fn parse_part<'a>(
             };
             match value {
                 Some(v) if v.is_finite() => numbers.push(v),
-                _ => return Err((Some(field), format!("{word:?} is not a finite number"))),
+                _ => return Err((Some(field), FileProblem::NotANumber(word.into()))),
             }
         }
         values[slot] = Some(numbers);
     }
     let [size, schedule, position, orientation, length] = values;
-    let missing = |field: &'static str| (Some(field), "missing".to_string());
+    let missing = |field: &'static str| (Some(field), FileProblem::Missing);
     let size = size.ok_or_else(|| missing("size"))?[0];
-    let size = NominalSize::from_inches(size).map_err(|e| (Some("size"), e.to_string()))?;
+    let size = NominalSize::from_inches(size).map_err(|e| (Some("size"), e.into()))?;
     let schedule = schedule.ok_or_else(|| missing("schedule"))?[0];
     let schedule = (schedule.fract() == 0.0 && (0.0..=f64::from(u32::MAX)).contains(&schedule))
         .then(|| Schedule::from_number(schedule as u32).ok())
         .flatten()
-        .ok_or_else(|| {
-            (
-                Some("schedule"),
-                format!("no schedule {schedule} parts in the library (schedules 40, 80)"),
-            )
-        })?;
+        .ok_or((Some("schedule"), FileProblem::Schedule(schedule)))?;
     let p = position.ok_or_else(|| missing("position"))?;
     let q = orientation.ok_or_else(|| missing("orientation"))?;
-    let orientation = unit_quaternion([q[0], q[1], q[2], q[3]])
-        .map_err(|e| (Some("orientation"), e.to_string()))?;
+    let orientation =
+        unit_quaternion([q[0], q[1], q[2], q[3]]).map_err(|e| (Some("orientation"), e.into()))?;
     let length = match (kind, length) {
         (PartKind::Pipe, None) => return Err(missing("length")),
         (PartKind::Pipe, Some(l)) => Some(l[0]),
         (_, None) => None,
         (k, Some(_)) => {
-            return Err((
-                Some("length"),
-                format!("a {k} has the catalogue's size, it takes no length"),
-            ))
+            return Err((Some("length"), PartError::LengthOnFitting(k).into()));
         }
     };
     let part = Part {
@@ -254,7 +268,7 @@ fn parse_part<'a>(
             PartError::BadLength(_) => Some("length"),
             _ => None,
         };
-        (field, e.to_string())
+        (field, e.into())
     })?;
     Ok(part)
 }
@@ -404,7 +418,10 @@ mod tests {
         );
         assert!(shown.contains("60"), "{shown}");
         let e = list.load(dir.join("missing.model")).unwrap_err();
-        assert!(e.line.is_none() && e.message.contains("cannot read"), "{e}");
+        assert!(
+            e.line.is_none() && e.problem.to_string().contains("cannot read"),
+            "{e}"
+        );
         assert_eq!(list, before);
         std::fs::remove_dir_all(&dir).unwrap();
     }
@@ -474,7 +491,7 @@ mod tests {
             let e = PartList::parse(text, "m.model").unwrap_err();
             assert_eq!(e.line, Some(line), "{text:?}: {e}");
             assert_eq!(e.field.as_deref(), field, "{text:?}: {e}");
-            assert!(e.message.contains(needle), "{text:?}: {e}");
+            assert!(e.problem.to_string().contains(needle), "{text:?}: {e}");
         }
     }
 

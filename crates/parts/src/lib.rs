@@ -18,6 +18,6 @@ pub mod modeler;
 mod part;
 
 pub use catalogue::{Catalogue, CatalogueError, Dimensions, Form, NominalSize, PartKind, Schedule};
-pub use file::{FileError, VERSION_LINE};
+pub use file::{FileError, FileProblem, VERSION_LINE};
 pub use modeler::{model_elbow, model_pipe, model_tee, ModelerConfig, PlacementError, Spot};
 pub use part::{Part, PartError, PartList};

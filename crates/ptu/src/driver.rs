@@ -16,7 +16,6 @@
 
 use std::collections::VecDeque;
 use std::f64::consts::PI;
-use std::fmt;
 use std::os::fd::{AsFd, OwnedFd};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -39,17 +38,22 @@ const LATE_LONG_REPLY: Duration = Duration::from_secs(60);
 /// Longest single wait for input, so a deadline is noticed promptly.
 const POLL_SLICE: Duration = Duration::from_millis(50);
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum Error {
     /// No reply to `command` within the timeout.
+    #[error("PTU: no reply to `{command}` within {after:?}")]
     Timeout { command: String, after: Duration },
     /// The unit answered `command` with `! text`.
+    #[error("PTU refused `{command}`: {text}")]
     Refused { command: String, text: String },
     /// Only unparseable lines came back; the last one, lossily decoded.
+    #[error("PTU: garbled reply {0:?}")]
     Garbled(String),
     /// The device is gone (unplugged, simulator killed) or could not be opened.
+    #[error("PTU device gone: {0}")]
     Gone(String),
     /// A command the driver refused to send: `value` is outside `min..=max` (SI units).
+    #[error("PTU {axis} {quantity} {value} is outside {min}..={max}; not sent")]
     OutOfRange {
         axis: Axis,
         quantity: &'static str,
@@ -58,31 +62,6 @@ pub enum Error {
         max: f64,
     },
 }
-
-impl fmt::Display for Error {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Error::Timeout { command, after } => {
-                write!(f, "PTU: no reply to `{command}` within {after:?}")
-            }
-            Error::Refused { command, text } => write!(f, "PTU refused `{command}`: {text}"),
-            Error::Garbled(line) => write!(f, "PTU: garbled reply {line:?}"),
-            Error::Gone(why) => write!(f, "PTU device gone: {why}"),
-            Error::OutOfRange {
-                axis,
-                quantity,
-                value,
-                min,
-                max,
-            } => write!(
-                f,
-                "PTU {axis} {quantity} {value} is outside {min}..={max}; not sent"
-            ),
-        }
-    }
-}
-
-impl std::error::Error for Error {}
 
 /// What the unit said about one axis at connect (or after reset / a limit change). Positions
 /// and positions/s as the unit counts them.
@@ -226,7 +205,8 @@ impl Ptu {
     pub fn reconnect(&mut self) -> Result<(), Error> {
         self.port = None;
         self.stale.clear();
-        let fd = hmctr_serial::open(&self.path, self.baud).map_err(Error::Gone)?;
+        let fd =
+            hmctr_serial::open(&self.path, self.baud).map_err(|e| Error::Gone(e.to_string()))?;
         self.port = Some(Port {
             fd,
             lines: LineReader::new(),

@@ -51,17 +51,84 @@ pub struct Record {
     pub bytes: Vec<u8>,
 }
 
-/// A recording that cannot be read or written, and where.
-#[derive(Debug)]
-pub struct RecordError(pub String);
-
-impl std::fmt::Display for RecordError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
+/// A recording that cannot be read or written, and where (`file` is the path as given).
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    #[error("{file}: cannot create: {error}")]
+    Create { file: String, error: std::io::Error },
+    #[error("{file}: write: {error}")]
+    Write { file: String, error: std::io::Error },
+    /// A header or record could not be encoded.
+    #[error("{0}")]
+    Encode(postcard::Error),
+    /// [`Writer::write`] of a topic the writer was not created for.
+    #[error("{0} is not among this recording's topics")]
+    NotRecorded(&'static str),
+    #[error("{file}: {error}")]
+    Read { file: String, error: std::io::Error },
+    #[error("{file}: not an HMCTR recording (no HMCTR-REC line)")]
+    NotARecording { file: String },
+    #[error("{file}: no header")]
+    NoHeader { file: String },
+    /// The header's frame is cut short or corrupt.
+    #[error("{file}: header {frame}")]
+    HeaderFrame { file: String, frame: FrameError },
+    #[error("{file}: header: {error}")]
+    Header {
+        file: String,
+        error: postcard::Error,
+    },
+    #[error("{file}: format version {version} (this build reads {VERSION})")]
+    Version { file: String, version: u32 },
+    /// Record `record` (1-based), starting at byte `offset`, does not decode.
+    #[error("{file}: record {record} (byte {offset}): {error}")]
+    Record {
+        file: String,
+        record: usize,
+        offset: usize,
+        error: postcard::Error,
+    },
+    /// Record `record` (1-based) names topic `topic` of a header with `topics`.
+    #[error("{file}: record {record} names topic #{topic} of {topics}")]
+    UnknownTopic {
+        file: String,
+        record: usize,
+        topic: u16,
+        topics: usize,
+    },
+    /// Record `record` (1-based) of `topic` has `len` bytes, the header says `size`.
+    #[error("{file}: record {record} of {topic} has {len} bytes, not {size}")]
+    SampleSize {
+        file: String,
+        record: usize,
+        topic: String,
+        len: usize,
+        size: u32,
+    },
+    /// `topic` was recorded with another type version (or size) than this build's.
+    #[error(
+        "{topic} was recorded as {recorded} ({recorded_size} bytes); this build reads \
+         {type_name} ({size} bytes)"
+    )]
+    TypeVersion {
+        topic: String,
+        recorded: String,
+        recorded_size: u32,
+        type_name: &'static str,
+        size: usize,
+    },
 }
 
-impl std::error::Error for RecordError {}
+/// A length-prefixed frame that cannot be taken from the file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum FrameError {
+    /// The file ends inside the frame that starts at this byte.
+    #[error("cut short at byte {0}")]
+    CutShort(usize),
+    /// The frame at byte `offset` claims `len` bytes, more than any sample.
+    #[error("frame of {len} bytes at byte {offset}: corrupt")]
+    TooLong { len: usize, offset: usize },
+}
 
 fn entry(t: &TopicInfo) -> TopicEntry {
     TopicEntry {
@@ -90,8 +157,10 @@ impl Writer {
     /// Creates `path` for these topics (as in `shared_types::topic_table()`).
     pub fn create(path: &Path, instance: &str, topics: &[TopicInfo]) -> Result<Self, RecordError> {
         let name = path.display().to_string();
-        let file = std::fs::File::create(path)
-            .map_err(|e| RecordError(format!("{name}: cannot create: {e}")))?;
+        let file = std::fs::File::create(path).map_err(|error| RecordError::Create {
+            file: name.clone(),
+            error,
+        })?;
         let mut w = Self {
             out: BufWriter::new(file),
             topics: topics.iter().map(entry).collect(),
@@ -108,15 +177,16 @@ impl Writer {
             topics: w.topics.clone(),
         };
         w.raw(MAGIC)?;
-        let bytes = postcard::to_stdvec(&header).map_err(|e| RecordError(e.to_string()))?;
+        let bytes = postcard::to_stdvec(&header).map_err(RecordError::Encode)?;
         w.frame(&bytes)?;
         Ok(w)
     }
 
     fn raw(&mut self, b: &[u8]) -> Result<(), RecordError> {
-        self.out
-            .write_all(b)
-            .map_err(|e| RecordError(format!("{}: write: {e}", self.path)))
+        self.out.write_all(b).map_err(|error| RecordError::Write {
+            file: self.path.clone(),
+            error,
+        })
     }
 
     fn frame(&mut self, b: &[u8]) -> Result<(), RecordError> {
@@ -127,17 +197,14 @@ impl Writer {
     /// Appends one sample of `T`, received `t_ns` after the start.
     pub fn write<T: Topic + Copy>(&mut self, t_ns: u64, sample: &T) -> Result<(), RecordError> {
         let Some(i) = self.topics.iter().position(|e| e.name == T::NAME) else {
-            return Err(RecordError(format!(
-                "{} is not among this recording's topics",
-                T::NAME
-            )));
+            return Err(RecordError::NotRecorded(T::NAME));
         };
         let r = Record {
             topic: i as u16,
             t_ns,
             bytes: bytes_of(sample).to_vec(),
         };
-        let bytes = postcard::to_stdvec(&r).map_err(|e| RecordError(e.to_string()))?;
+        let bytes = postcard::to_stdvec(&r).map_err(RecordError::Encode)?;
         self.frame(&bytes)?;
         self.records += 1;
         Ok(())
@@ -145,9 +212,10 @@ impl Writer {
 
     /// Flushes everything to the file.
     pub fn finish(mut self) -> Result<(), RecordError> {
-        self.out
-            .flush()
-            .map_err(|e| RecordError(format!("{}: write: {e}", self.path)))
+        self.out.flush().map_err(|error| RecordError::Write {
+            file: self.path.clone(),
+            error,
+        })
     }
 }
 
@@ -168,31 +236,35 @@ impl Recording {
         let mut data = Vec::new();
         std::fs::File::open(path)
             .and_then(|mut f| f.read_to_end(&mut data))
-            .map_err(|e| RecordError(format!("{name}: {e}")))?;
+            .map_err(|error| RecordError::Read {
+                file: name.clone(),
+                error,
+            })?;
         Self::parse(&data, &name)
     }
 
     /// Parses a recording's bytes; `name` is for messages.
     pub fn parse(data: &[u8], name: &str) -> Result<Self, RecordError> {
         let Some(mut rest) = data.strip_prefix(MAGIC) else {
-            return Err(RecordError(format!(
-                "{name}: not an HMCTR recording (no HMCTR-REC line)"
-            )));
+            return Err(RecordError::NotARecording { file: name.into() });
         };
         let mut offset = MAGIC.len();
-        let next = |rest: &mut &[u8], offset: &mut usize| -> Option<Result<Vec<u8>, String>> {
+        let next = |rest: &mut &[u8], offset: &mut usize| -> Option<Result<Vec<u8>, FrameError>> {
             if rest.is_empty() {
                 return None;
             }
             if rest.len() < 4 {
-                return Some(Err(format!("cut short at byte {offset}")));
+                return Some(Err(FrameError::CutShort(*offset)));
             }
             let n = u32::from_le_bytes(rest[..4].try_into().unwrap()) as usize;
             if n > MAX_FRAME {
-                return Some(Err(format!("frame of {n} bytes at byte {offset}: corrupt")));
+                return Some(Err(FrameError::TooLong {
+                    len: n,
+                    offset: *offset,
+                }));
             }
             if rest.len() < 4 + n {
-                return Some(Err(format!("cut short at byte {offset}")));
+                return Some(Err(FrameError::CutShort(*offset)));
             }
             let frame = rest[4..4 + n].to_vec();
             *rest = &rest[4 + n..];
@@ -201,16 +273,24 @@ impl Recording {
         };
         let header_bytes = match next(&mut rest, &mut offset) {
             Some(Ok(b)) => b,
-            Some(Err(e)) => return Err(RecordError(format!("{name}: header {e}"))),
-            None => return Err(RecordError(format!("{name}: no header"))),
+            Some(Err(frame)) => {
+                return Err(RecordError::HeaderFrame {
+                    file: name.into(),
+                    frame,
+                })
+            }
+            None => return Err(RecordError::NoHeader { file: name.into() }),
         };
-        let header: Header = postcard::from_bytes(&header_bytes)
-            .map_err(|e| RecordError(format!("{name}: header: {e}")))?;
+        let header: Header =
+            postcard::from_bytes(&header_bytes).map_err(|error| RecordError::Header {
+                file: name.into(),
+                error,
+            })?;
         if header.version != VERSION {
-            return Err(RecordError(format!(
-                "{name}: format version {} (this build reads {VERSION})",
-                header.version
-            )));
+            return Err(RecordError::Version {
+                file: name.into(),
+                version: header.version,
+            });
         }
         let mut records = Vec::new();
         let mut truncated = false;
@@ -223,28 +303,28 @@ impl Recording {
                     break;
                 }
             };
-            let r: Record = postcard::from_bytes(&frame).map_err(|e| {
-                RecordError(format!(
-                    "{name}: record {} (byte {at}): {e}",
-                    records.len() + 1
-                ))
+            let r: Record = postcard::from_bytes(&frame).map_err(|error| RecordError::Record {
+                file: name.into(),
+                record: records.len() + 1,
+                offset: at,
+                error,
             })?;
             let Some(t) = header.topics.get(r.topic as usize) else {
-                return Err(RecordError(format!(
-                    "{name}: record {} names topic #{} of {}",
-                    records.len() + 1,
-                    r.topic,
-                    header.topics.len()
-                )));
+                return Err(RecordError::UnknownTopic {
+                    file: name.into(),
+                    record: records.len() + 1,
+                    topic: r.topic,
+                    topics: header.topics.len(),
+                });
             };
             if r.bytes.len() != t.size as usize {
-                return Err(RecordError(format!(
-                    "{name}: record {} of {} has {} bytes, not {}",
-                    records.len() + 1,
-                    t.name,
-                    r.bytes.len(),
-                    t.size
-                )));
+                return Err(RecordError::SampleSize {
+                    file: name.into(),
+                    record: records.len() + 1,
+                    topic: t.name.clone(),
+                    len: r.bytes.len(),
+                    size: t.size,
+                });
             }
             records.push(r);
         }
@@ -264,10 +344,13 @@ impl Recording {
         };
         let e = &self.header.topics[i];
         if e.type_name != want.type_name || e.size as usize != want.size {
-            return Err(RecordError(format!(
-                "{} was recorded as {} ({} bytes); this build reads {} ({} bytes)",
-                e.name, e.type_name, e.size, want.type_name, want.size
-            )));
+            return Err(RecordError::TypeVersion {
+                topic: e.name.clone(),
+                recorded: e.type_name.clone(),
+                recorded_size: e.size,
+                type_name: want.type_name,
+                size: want.size,
+            });
         }
         Ok(Some(i as u16))
     }
@@ -402,8 +485,26 @@ mod tests {
 
     #[test]
     fn bad_files_say_what_is_wrong() {
-        let e = Recording::parse(b"hello", "x.rec").unwrap_err().0;
+        let e = Recording::parse(b"hello", "x.rec").unwrap_err().to_string();
         assert!(e.contains("x.rec: not an HMCTR recording"), "{e}");
+        // A header frame longer than any sample: corrupt, at the byte where it starts.
+        let mut huge = MAGIC.to_vec();
+        huge.extend(u32::MAX.to_le_bytes());
+        let e = Recording::parse(&huge, "h.rec").unwrap_err();
+        assert!(
+            matches!(
+                e,
+                RecordError::HeaderFrame {
+                    frame: FrameError::TooLong { offset: 10, .. },
+                    ..
+                }
+            ),
+            "{e:?}"
+        );
+        assert_eq!(
+            e.to_string(),
+            "h.rec: header frame of 4294967295 bytes at byte 10: corrupt"
+        );
         let p = tmp("bad");
         write_some(&p);
         let mut data = std::fs::read(&p).unwrap();
@@ -414,7 +515,7 @@ mod tests {
             .unwrap();
         data[i + 19] = b'9';
         let r = Recording::parse(&data, "v.rec").unwrap();
-        let e = r.samples::<MasterState>().unwrap_err().0;
+        let e = r.samples::<MasterState>().unwrap_err().to_string();
         assert!(
             e.contains("hmctr.MasterState.v9") && e.contains("this build reads"),
             "{e}"

@@ -30,29 +30,77 @@ use std::path::Path;
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use serde::Deserialize;
 
+use crate::shape::ShapeError;
 use crate::{Scene, Shape, Surface, Texture};
 
 const MM: f64 = 1e-3;
 
-/// A scene file that cannot be used, and where.
-#[derive(Debug, Clone, PartialEq)]
+/// A scene file that cannot be used, and where: `file:line: problem` (`file: problem` when
+/// the line is not known).
+#[derive(Debug, thiserror::Error)]
+#[error("{file}{}: {problem}", line.map(|l| format!(":{l}")).unwrap_or_default())]
 pub struct SceneError {
     pub file: String,
     /// 1-based line, when known.
     pub line: Option<usize>,
-    pub message: String,
+    pub problem: SceneProblem,
 }
 
-impl std::fmt::Display for SceneError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self.line {
-            Some(l) => write!(f, "{}:{l}: {}", self.file, self.message),
-            None => write!(f, "{}: {}", self.file, self.message),
-        }
-    }
+/// What is wrong with a scene file.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneProblem {
+    /// The file could not be read.
+    #[error("{0}")]
+    Read(std::io::Error),
+    /// TOML syntax, a wrong type, an unknown or a missing key: the parser's message.
+    #[error("{0}")]
+    Toml(String),
+    #[error("version {0} is not supported (this build reads 1)")]
+    Version(u32),
+    /// A `[[surface]]` that cannot be used.
+    #[error("surface \"{name}\": {problem}")]
+    Surface { name: String, problem: SurfaceError },
 }
 
-impl std::error::Error for SceneError {}
+/// What is wrong with one `[[surface]]`.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SurfaceError {
+    #[error("the name is used twice")]
+    NameTwice,
+    #[error("unknown shape `{0}` (plane, panel, cylinder, box, sphere)")]
+    UnknownShape(String),
+    /// A field the shape does not use (almost always a typo'd shape).
+    #[error("a {shape} has no `{field}`")]
+    Unused {
+        shape: &'static str,
+        field: &'static str,
+    },
+    #[error("a {shape} needs `{field}`")]
+    Missing {
+        shape: &'static str,
+        field: &'static str,
+    },
+    #[error("`size` of a {shape} has {expected} numbers, not {found}")]
+    SizeCount {
+        shape: &'static str,
+        expected: usize,
+        found: usize,
+    },
+    /// The values given do not make the shape.
+    #[error(transparent)]
+    Shape(#[from] ShapeError),
+    #[error("texture: {0}")]
+    Texture(TextureError),
+}
+
+/// A texture field out of range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TextureError {
+    #[error("`{field}` = {value} is not a reflectance in 0 … 1")]
+    Reflectance { field: &'static str, value: f64 },
+    #[error("`{field}` = {value} must be a positive length (mm)")]
+    Length { field: &'static str, value: f64 },
+}
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -109,7 +157,7 @@ pub(crate) fn load(path: &Path) -> Result<Scene, SceneError> {
     let text = std::fs::read_to_string(path).map_err(|e| SceneError {
         file: file.clone(),
         line: None,
-        message: e.to_string(),
+        problem: SceneProblem::Read(e),
     })?;
     parse(&text, &file)
 }
@@ -118,34 +166,34 @@ pub(crate) fn parse(text: &str, file: &str) -> Result<Scene, SceneError> {
     let raw: RawScene = toml::from_str(text).map_err(|e| SceneError {
         file: file.into(),
         line: e.span().map(|s| line_of(text, s.start)),
-        message: e.message().to_string(),
+        problem: SceneProblem::Toml(e.message().to_string()),
     })?;
     if raw.version != 1 {
         return Err(SceneError {
             file: file.into(),
             line: None,
-            message: format!(
-                "version {} is not supported (this build reads 1)",
-                raw.version
-            ),
+            problem: SceneProblem::Version(raw.version),
         });
     }
     let mut scene = Scene::default();
     for spanned in &raw.surface {
         let line = line_of(text, spanned.span().start);
         let s = spanned.get_ref();
-        let fail = |message: String| SceneError {
+        let fail = |problem: SurfaceError| SceneError {
             file: file.into(),
             line: Some(line),
-            message: format!("surface \"{}\": {message}", s.name),
+            problem: SceneProblem::Surface {
+                name: s.name.clone(),
+                problem,
+            },
         };
         if scene.surface(&s.name).is_some() {
-            return Err(fail("the name is used twice".into()));
+            return Err(fail(SurfaceError::NameTwice));
         }
         let shape = shape(s).map_err(fail)?;
         let texture = match &s.texture {
             None => Texture::Uniform(0.5),
-            Some(t) => texture(t).map_err(|m| fail(format!("texture: {m}")))?,
+            Some(t) => texture(t).map_err(|e| fail(SurfaceError::Texture(e)))?,
         };
         scene.push(Surface {
             name: s.name.clone(),
@@ -160,28 +208,27 @@ fn line_of(text: &str, offset: usize) -> usize {
     text[..offset.min(text.len())].matches('\n').count() + 1
 }
 
-fn need<T: Copy>(v: Option<T>, field: &str, shape: &str) -> Result<T, String> {
-    v.ok_or_else(|| format!("a {shape} needs `{field}`"))
+fn need<T: Copy>(
+    v: Option<T>,
+    field: &'static str,
+    shape: &'static str,
+) -> Result<T, SurfaceError> {
+    v.ok_or(SurfaceError::Missing { shape, field })
 }
 
 fn mm(p: [f64; 3]) -> Point3<f64> {
     Point3::new(p[0] * MM, p[1] * MM, p[2] * MM)
 }
 
-fn shape(s: &RawSurface) -> Result<Shape, String> {
-    let kind = s.shape.as_str();
+fn shape(s: &RawSurface) -> Result<Shape, SurfaceError> {
     // Fields a shape does not use are refused: they are almost always a typo'd shape.
-    let used: &[&str] = match kind {
-        "plane" => &["point", "normal"],
-        "panel" => &["center", "normal", "up", "size"],
-        "cylinder" => &["from", "to", "diameter"],
-        "box" => &["center", "size", "rpy"],
-        "sphere" => &["center", "diameter"],
-        other => {
-            return Err(format!(
-                "unknown shape `{other}` (plane, panel, cylinder, box, sphere)"
-            ))
-        }
+    let (kind, used): (&'static str, &[&'static str]) = match s.shape.as_str() {
+        "plane" => ("plane", &["point", "normal"]),
+        "panel" => ("panel", &["center", "normal", "up", "size"]),
+        "cylinder" => ("cylinder", &["from", "to", "diameter"]),
+        "box" => ("box", &["center", "size", "rpy"]),
+        "sphere" => ("sphere", &["center", "diameter"]),
+        other => return Err(SurfaceError::UnknownShape(other.into())),
     };
     let present = [
         ("point", s.point.is_some()),
@@ -195,22 +242,23 @@ fn shape(s: &RawSurface) -> Result<Shape, String> {
         ("rpy", s.rpy.is_some()),
     ];
     if let Some((field, _)) = present.iter().find(|(f, p)| *p && !used.contains(f)) {
-        return Err(format!("a {kind} has no `{field}`"));
+        return Err(SurfaceError::Unused { shape: kind, field });
     }
-    let size = |n: usize| -> Result<Vec<f64>, String> {
-        let v = s
-            .size
-            .clone()
-            .ok_or_else(|| format!("a {kind} needs `size`"))?;
+    let size = |n: usize| -> Result<Vec<f64>, SurfaceError> {
+        let v = s.size.clone().ok_or(SurfaceError::Missing {
+            shape: kind,
+            field: "size",
+        })?;
         if v.len() != n {
-            return Err(format!(
-                "`size` of a {kind} has {n} numbers, not {}",
-                v.len()
-            ));
+            return Err(SurfaceError::SizeCount {
+                shape: kind,
+                expected: n,
+                found: v.len(),
+            });
         }
         Ok(v.into_iter().map(|x| x * MM).collect())
     };
-    match kind {
+    let built = match kind {
         "plane" => Shape::plane(
             mm(need(s.point, "point", kind)?),
             need(s.normal, "normal", kind)?.into(),
@@ -247,22 +295,23 @@ fn shape(s: &RawSurface) -> Result<Shape, String> {
             mm(need(s.center, "center", kind)?),
             need(s.diameter, "diameter", kind)? * MM / 2.0,
         ),
-    }
+    };
+    Ok(built?)
 }
 
-fn texture(t: &RawTexture) -> Result<Texture, String> {
-    let unit = |name: &str, v: f64| {
-        if (0.0..=1.0).contains(&v) {
-            Ok(v)
+fn texture(t: &RawTexture) -> Result<Texture, TextureError> {
+    let unit = |field: &'static str, value: f64| {
+        if (0.0..=1.0).contains(&value) {
+            Ok(value)
         } else {
-            Err(format!("`{name}` = {v} is not a reflectance in 0 … 1"))
+            Err(TextureError::Reflectance { field, value })
         }
     };
-    let positive = |name: &str, v: f64| {
-        if v > 0.0 && v.is_finite() {
-            Ok(v * MM)
+    let positive = |field: &'static str, value: f64| {
+        if value > 0.0 && value.is_finite() {
+            Ok(value * MM)
         } else {
-            Err(format!("`{name}` = {v} must be a positive length (mm)"))
+            Err(TextureError::Length { field, value })
         }
     };
     Ok(match *t {
@@ -341,17 +390,31 @@ diameter = 60.3
             e.to_string().starts_with("bad.toml:11: surface \"pipe\""),
             "{e}"
         );
-        assert!(e.message.contains("radius"), "{e}");
+        assert!(
+            matches!(
+                &e.problem,
+                SceneProblem::Surface { name, problem: SurfaceError::Shape(ShapeError::Radius(r)) }
+                    if name == "pipe" && *r < 0.0
+            ),
+            "{e:?}"
+        );
+        assert_eq!(
+            e.to_string(),
+            "bad.toml:11: surface \"pipe\": radius -0.0005 must be positive"
+        );
 
         let e = parse(&GOOD.replace("to = [", "too = ["), "bad.toml").unwrap_err();
-        assert!(e.message.contains("too"), "{e}");
+        assert!(e.problem.to_string().contains("too"), "{e}");
 
         let e = parse(
             &GOOD.replace("shape = \"cylinder\"", "shape = \"cylindre\""),
             "b",
         )
         .unwrap_err();
-        assert!(e.message.contains("unknown shape `cylindre`"), "{e}");
+        assert!(
+            e.problem.to_string().contains("unknown shape `cylindre`"),
+            "{e}"
+        );
 
         let e = parse(
             &GOOD.replace("normal = [0, 0, 1]", "normal = [0, 0, 0]"),
@@ -359,18 +422,18 @@ diameter = 60.3
         )
         .unwrap_err();
         assert!(
-            e.message.contains("normal has zero length") && e.line == Some(4),
+            e.problem.to_string().contains("normal has zero length") && e.line == Some(4),
             "{e}"
         );
 
         let e = parse(&GOOD.replace("dark = 0.25", "dark = 2.5"), "b").unwrap_err();
-        assert!(e.message.contains("texture: `dark`"), "{e}");
+        assert!(e.problem.to_string().contains("texture: `dark`"), "{e}");
 
         let e = parse(&GOOD.replace("\"pipe\"", "\"floor\""), "b").unwrap_err();
-        assert!(e.message.contains("twice"), "{e}");
+        assert!(e.problem.to_string().contains("twice"), "{e}");
 
         let e = parse("version = 2", "b").unwrap_err();
-        assert!(e.message.contains("version 2"), "{e}");
+        assert!(e.problem.to_string().contains("version 2"), "{e}");
     }
 
     #[test]

@@ -15,8 +15,8 @@ mod file;
 mod shape;
 mod texture;
 
-pub use file::SceneError;
-pub use shape::Shape;
+pub use file::{SceneError, SceneProblem, SurfaceError, TextureError};
+pub use shape::{Shape, ShapeError};
 pub use texture::Texture;
 
 use nalgebra::{Point3, Unit, Vector3};

@@ -42,7 +42,33 @@ pub enum Shape {
 }
 
 /// Why a shape cannot be built.
-pub type ShapeError = String;
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ShapeError {
+    /// A point of the shape (`point`, `center`, `end point`) has a NaN or infinite coordinate.
+    #[error("{0} is not finite")]
+    NotFinite(&'static str),
+    #[error("normal has zero length")]
+    ZeroNormal,
+    #[error("up is zero or parallel to the normal")]
+    UpAlongNormal,
+    #[error("the two ends coincide")]
+    EndsCoincide,
+    /// A radius that is not a positive number (m).
+    #[error("radius {0} must be positive")]
+    Radius(f64),
+    /// A size with a part that is not a positive number (m).
+    #[error("size {} must be positive", join_sizes(.0))]
+    Size(Vec<f64>),
+}
+
+/// `a × b × c`.
+fn join_sizes(sizes: &[f64]) -> String {
+    sizes
+        .iter()
+        .map(f64::to_string)
+        .collect::<Vec<_>>()
+        .join(" × ")
+}
 
 fn finite(v: &[f64]) -> bool {
     v.iter().all(|x| x.is_finite())
@@ -51,9 +77,9 @@ fn finite(v: &[f64]) -> bool {
 impl Shape {
     pub fn plane(point: Point3<f64>, normal: Vector3<f64>) -> Result<Self, ShapeError> {
         if !finite(point.coords.as_slice()) {
-            return Err("point is not finite".into());
+            return Err(ShapeError::NotFinite("point"));
         }
-        let normal = Unit::try_new(normal, 1e-12).ok_or("normal has zero length")?;
+        let normal = Unit::try_new(normal, 1e-12).ok_or(ShapeError::ZeroNormal)?;
         Ok(Shape::Plane { point, normal })
     }
 
@@ -66,14 +92,14 @@ impl Shape {
         height: f64,
     ) -> Result<Self, ShapeError> {
         if !finite(center.coords.as_slice()) {
-            return Err("center is not finite".into());
+            return Err(ShapeError::NotFinite("center"));
         }
         if !(width > 0.0 && height > 0.0 && width.is_finite() && height.is_finite()) {
-            return Err(format!("size {width} × {height} must be positive"));
+            return Err(ShapeError::Size(vec![width, height]));
         }
-        let n = Unit::try_new(normal, 1e-12).ok_or("normal has zero length")?;
+        let n = Unit::try_new(normal, 1e-12).ok_or(ShapeError::ZeroNormal)?;
         let up = Unit::try_new(up - n.into_inner() * up.dot(&n), 1e-9)
-            .ok_or("up is zero or parallel to the normal")?;
+            .ok_or(ShapeError::UpAlongNormal)?;
         let right = Unit::new_normalize(up.cross(&n));
         Ok(Shape::Panel {
             center,
@@ -86,13 +112,13 @@ impl Shape {
 
     pub fn cylinder(a: Point3<f64>, b: Point3<f64>, radius: f64) -> Result<Self, ShapeError> {
         if !finite(a.coords.as_slice()) || !finite(b.coords.as_slice()) {
-            return Err("end point is not finite".into());
+            return Err(ShapeError::NotFinite("end point"));
         }
         if (b - a).norm() < 1e-9 {
-            return Err("the two ends coincide".into());
+            return Err(ShapeError::EndsCoincide);
         }
         if !(radius > 0.0 && radius.is_finite()) {
-            return Err(format!("radius {radius} must be positive"));
+            return Err(ShapeError::Radius(radius));
         }
         Ok(Shape::Cylinder { a, b, radius })
     }
@@ -103,13 +129,10 @@ impl Shape {
         size: Vector3<f64>,
     ) -> Result<Self, ShapeError> {
         if !finite(center.coords.as_slice()) {
-            return Err("center is not finite".into());
+            return Err(ShapeError::NotFinite("center"));
         }
         if !size.iter().all(|s| *s > 0.0 && s.is_finite()) {
-            return Err(format!(
-                "size {} × {} × {} must be positive",
-                size.x, size.y, size.z
-            ));
+            return Err(ShapeError::Size(size.as_slice().to_vec()));
         }
         Ok(Shape::Cuboid {
             center,
@@ -120,10 +143,10 @@ impl Shape {
 
     pub fn sphere(center: Point3<f64>, radius: f64) -> Result<Self, ShapeError> {
         if !finite(center.coords.as_slice()) {
-            return Err("center is not finite".into());
+            return Err(ShapeError::NotFinite("center"));
         }
         if !(radius > 0.0 && radius.is_finite()) {
-            return Err(format!("radius {radius} must be positive"));
+            return Err(ShapeError::Radius(radius));
         }
         Ok(Shape::Sphere { center, radius })
     }

@@ -4,28 +4,55 @@
 //! PTU, LRF); in the lab the device is a simulator's pseudo-terminal.
 
 use std::os::fd::{AsFd, AsRawFd, BorrowedFd, FromRawFd, IntoRawFd, OwnedFd};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use nix::errno::Errno;
 use nix::fcntl::{fcntl, FcntlArg, OFlag};
 use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
 
+/// Why a serial device could not be opened, and at which step.
+#[derive(Debug, thiserror::Error)]
+pub enum OpenError {
+    /// `serialport` could not open or configure the device.
+    #[error("{}: {error}", device.display())]
+    Open {
+        device: PathBuf,
+        error: serialport::Error,
+    },
+    /// The exclusive flag (`TIOCEXCL`) could not be cleared.
+    #[error("{}: clear exclusive: {error}", device.display())]
+    ClearExclusive {
+        device: PathBuf,
+        error: serialport::Error,
+    },
+    /// `fcntl` `F_GETFL` / `F_SETFL` failed while setting `O_NONBLOCK`.
+    #[error("{call}: {error}")]
+    NonBlocking { call: &'static str, error: Errno },
+}
+
 /// Opens `device` at `baud` in raw mode, not exclusive, and returns its descriptor with
 /// `O_NONBLOCK` set. Not for a real-time loop: it allocates.
-pub fn open(device: &Path, baud: u32) -> Result<OwnedFd, String> {
+pub fn open(device: &Path, baud: u32) -> Result<OwnedFd, OpenError> {
     let mut port = serialport::new(device.to_string_lossy(), baud)
         .timeout(Duration::ZERO)
         .open_native()
-        .map_err(|e| format!("{}: {e}", device.display()))?;
+        .map_err(|error| OpenError::Open {
+            device: device.to_path_buf(),
+            error,
+        })?;
     // Not exclusive: a SIGKILLed process cannot clear TIOCEXCL, and its restart must get in.
     port.set_exclusive(false)
-        .map_err(|e| format!("{}: clear exclusive: {e}", device.display()))?;
+        .map_err(|error| OpenError::ClearExclusive {
+            device: device.to_path_buf(),
+            error,
+        })?;
     // SAFETY: into_raw_fd hands over ownership of a valid open descriptor.
     let fd = unsafe { OwnedFd::from_raw_fd(port.into_raw_fd()) };
-    let flags = fcntl(fd.as_raw_fd(), FcntlArg::F_GETFL).map_err(|e| format!("F_GETFL: {e}"))?;
+    let fcntl_failed = |call| move |error| OpenError::NonBlocking { call, error };
+    let flags = fcntl(fd.as_raw_fd(), FcntlArg::F_GETFL).map_err(fcntl_failed("F_GETFL"))?;
     let flags = OFlag::from_bits_truncate(flags) | OFlag::O_NONBLOCK;
-    fcntl(fd.as_raw_fd(), FcntlArg::F_SETFL(flags)).map_err(|e| format!("F_SETFL: {e}"))?;
+    fcntl(fd.as_raw_fd(), FcntlArg::F_SETFL(flags)).map_err(fcntl_failed("F_SETFL"))?;
     Ok(fd)
 }
 

@@ -24,10 +24,96 @@ pub struct GreyImage {
     pub pixels: Vec<u8>,
 }
 
-fn file_error(path: &Path, message: impl Into<String>) -> CaptureError {
+/// What is wrong with an image file or directory (the path is in [`CaptureError::File`]).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum FileProblem {
+    /// The OS refused: `action` is `read`, `write` or `list`; `error` the OS error's text.
+    #[error("cannot {action}: {error}")]
+    Io { action: &'static str, error: String },
+    /// [`write_pgm`] was given the wrong number of pixels.
+    #[error("{len} bytes of pixels for a {width}×{height} image")]
+    PixelCount {
+        len: usize,
+        width: usize,
+        height: usize,
+    },
+    /// The file does not start with `P5`; `start` is what it starts with.
+    #[error(
+        "not a binary PGM: starts with {start:?}, expected \"P5\"{}",
+        not_pgm_hint(start)
+    )]
+    NotBinaryPgm { start: String },
+    /// A header `field` (width, height, maxval) is not where it should be; `found` is the
+    /// byte there (`None`: the end of the file).
+    #[error("header: {field} expected, found {}", found_text(*found))]
+    HeaderField {
+        field: &'static str,
+        found: Option<u8>,
+    },
+    #[error("header: {field} is too large")]
+    HeaderFieldTooLarge { field: &'static str },
+    #[error("header: image is {width}×{height}")]
+    EmptyImage { width: usize, height: usize },
+    #[error("maxval {0}: only 8-bit images (maxval 1 … 255) are read")]
+    Maxval(usize),
+    #[error("header: no whitespace after maxval")]
+    NoWhitespaceAfterMaxval,
+    #[error("truncated: {found} of {needed} pixel bytes")]
+    Truncated { found: usize, needed: usize },
+    #[error("image is {width}×{height}, expected {expected_width}×{expected_height}")]
+    WrongSize {
+        width: usize,
+        height: usize,
+        expected_width: usize,
+        expected_height: usize,
+    },
+    /// A second file for one side of pair `number`.
+    #[error("pair {number} already has {}", other.display())]
+    SideTwice { number: u64, other: PathBuf },
+    /// One side of a pair without the other (`side` is the one missing: `left`, `right`).
+    #[error("no {side} image ({} is missing)", missing.display())]
+    Unpaired {
+        side: &'static str,
+        missing: PathBuf,
+    },
+    #[error("no image pairs (NNNN-left.pgm and NNNN-right.pgm)")]
+    NoPairs,
+}
+
+fn not_pgm_hint(start: &str) -> &'static str {
+    match start {
+        "P2" => " (ASCII PGM: save as binary)",
+        "P6" | "P3" => " (colour PPM: the camera is monochrome)",
+        _ => "",
+    }
+}
+
+fn found_text(found: Option<u8>) -> String {
+    found.map_or("the end of the file".to_string(), |b| {
+        format!("{:?}", char::from(b))
+    })
+}
+
+fn file_error(path: &Path, problem: FileProblem) -> CaptureError {
     CaptureError::File {
         path: path.to_path_buf(),
-        message: message.into(),
+        problem,
+    }
+}
+
+/// `cannot <action>: <error>` for `path`.
+fn io_error<'a>(
+    path: &'a Path,
+    action: &'static str,
+) -> impl Fn(std::io::Error) -> CaptureError + 'a {
+    move |e| {
+        file_error(
+            path,
+            FileProblem::Io {
+                action,
+                error: e.to_string(),
+            },
+        )
     }
 }
 
@@ -42,10 +128,11 @@ pub fn write_pgm(
     if pixels.len() != width * height {
         return Err(file_error(
             path,
-            format!(
-                "{} bytes of pixels for a {width}×{height} image",
-                pixels.len()
-            ),
+            FileProblem::PixelCount {
+                len: pixels.len(),
+                width,
+                height,
+            },
         ));
     }
     let write = || -> std::io::Result<()> {
@@ -54,13 +141,13 @@ pub fn write_pgm(
         f.write_all(pixels)?;
         f.into_inner().map_err(|e| e.into_error())?.sync_all()
     };
-    write().map_err(|e| file_error(path, format!("cannot write: {e}")))
+    write().map_err(io_error(path, "write"))
 }
 
 /// Reads a binary PGM of any size.
 pub fn read_pgm(path: impl AsRef<Path>) -> Result<GreyImage, CaptureError> {
     let path = path.as_ref();
-    let bytes = std::fs::read(path).map_err(|e| file_error(path, format!("cannot read: {e}")))?;
+    let bytes = std::fs::read(path).map_err(io_error(path, "read"))?;
     let header = parse_header(&bytes).map_err(|m| file_error(path, m))?;
     let mut pixels = vec![0; header.width * header.height];
     header
@@ -87,15 +174,17 @@ pub fn read_pgm_into(
     let limit = (MAX_HEADER + width * height) as u64;
     std::fs::File::open(path)
         .and_then(|f| f.take(limit).read_to_end(scratch))
-        .map_err(|e| file_error(path, format!("cannot read: {e}")))?;
+        .map_err(io_error(path, "read"))?;
     let header = parse_header(scratch).map_err(|m| file_error(path, m))?;
     if (header.width, header.height) != (width, height) {
         return Err(file_error(
             path,
-            format!(
-                "image is {}×{}, expected {width}×{height}",
-                header.width, header.height
-            ),
+            FileProblem::WrongSize {
+                width: header.width,
+                height: header.height,
+                expected_width: width,
+                expected_height: height,
+            },
         ));
     }
     header
@@ -112,11 +201,14 @@ struct Header {
 }
 
 impl Header {
-    fn copy_pixels(&self, bytes: &[u8], out: &mut [u8]) -> Result<(), String> {
+    fn copy_pixels(&self, bytes: &[u8], out: &mut [u8]) -> Result<(), FileProblem> {
         let n = self.width * self.height;
         let data = &bytes[self.offset..];
         if data.len() < n {
-            return Err(format!("truncated: {} of {n} pixel bytes", data.len()));
+            return Err(FileProblem::Truncated {
+                found: data.len(),
+                needed: n,
+            });
         }
         out[..n].copy_from_slice(&data[..n]);
         if self.maxval != 255 {
@@ -132,20 +224,13 @@ impl Header {
 
 /// Parses "P5 <ws> width <ws> height <ws> maxval <one ws>", with `#` comments in the
 /// whitespace (the Netpbm format).
-fn parse_header(bytes: &[u8]) -> Result<Header, String> {
+fn parse_header(bytes: &[u8]) -> Result<Header, FileProblem> {
     if bytes.len() < 2 || &bytes[..2] != b"P5" {
         let start = String::from_utf8_lossy(&bytes[..bytes.len().min(2)]).into_owned();
-        let hint = match start.as_str() {
-            "P2" => " (ASCII PGM: save as binary)",
-            "P6" | "P3" => " (colour PPM: the camera is monochrome)",
-            _ => "",
-        };
-        return Err(format!(
-            "not a binary PGM: starts with {start:?}, expected \"P5\"{hint}"
-        ));
+        return Err(FileProblem::NotBinaryPgm { start });
     }
     let mut at = 2;
-    let mut field = |name: &str| -> Result<usize, String> {
+    let mut field = |field: &'static str| -> Result<usize, FileProblem> {
         let start_ws = at;
         loop {
             match bytes.get(at) {
@@ -164,29 +249,25 @@ fn parse_header(bytes: &[u8]) -> Result<Header, String> {
             .count();
         let text = &bytes[at..at + digits];
         if at == start_ws || digits == 0 {
-            let found = bytes
-                .get(at)
-                .map_or("the end of the file".to_string(), |b| {
-                    format!("{:?}", char::from(*b))
-                });
-            return Err(format!("header: {name} expected, found {found}"));
+            return Err(FileProblem::HeaderField {
+                field,
+                found: bytes.get(at).copied(),
+            });
         }
         at += digits;
         std::str::from_utf8(text)
             .ok()
             .and_then(|t| t.parse().ok())
-            .ok_or_else(|| format!("header: {name} is too large"))
+            .ok_or(FileProblem::HeaderFieldTooLarge { field })
     };
     let width = field("width")?;
     let height = field("height")?;
     let maxval = field("maxval")?;
     if width == 0 || height == 0 {
-        return Err(format!("header: image is {width}×{height}"));
+        return Err(FileProblem::EmptyImage { width, height });
     }
     if !(1..=255).contains(&maxval) {
-        return Err(format!(
-            "maxval {maxval}: only 8-bit images (maxval 1 … 255) are read"
-        ));
+        return Err(FileProblem::Maxval(maxval));
     }
     match bytes.get(at) {
         Some(b) if b.is_ascii_whitespace() => Ok(Header {
@@ -195,7 +276,7 @@ fn parse_header(bytes: &[u8]) -> Result<Header, String> {
             maxval,
             offset: at + 1,
         }),
-        _ => Err("header: no whitespace after maxval".into()),
+        _ => Err(FileProblem::NoWhitespaceAfterMaxval),
     }
 }
 
@@ -262,12 +343,11 @@ impl FileSource {
         height: usize,
     ) -> Result<Self, CaptureError> {
         let dir = dir.as_ref();
-        let entries =
-            std::fs::read_dir(dir).map_err(|e| file_error(dir, format!("cannot list: {e}")))?;
+        let entries = std::fs::read_dir(dir).map_err(io_error(dir, "list"))?;
         // number → (left, right)
         let mut found: BTreeMap<u64, [Option<PathBuf>; 2]> = BTreeMap::new();
         for entry in entries {
-            let entry = entry.map_err(|e| file_error(dir, format!("cannot list: {e}")))?;
+            let entry = entry.map_err(io_error(dir, "list"))?;
             let name = entry.file_name();
             let Some((number, side)) = name.to_str().and_then(parse_pair_name) else {
                 continue;
@@ -276,7 +356,10 @@ impl FileSource {
             if let Some(other) = slot {
                 return Err(file_error(
                     &entry.path(),
-                    format!("pair {number} already has {}", other.display()),
+                    FileProblem::SideTwice {
+                        number,
+                        other: other.clone(),
+                    },
                 ));
             }
             *slot = Some(entry.path());
@@ -289,14 +372,20 @@ impl FileSource {
                     let missing = pair_paths(dir, number).1;
                     return Err(file_error(
                         &l,
-                        format!("no right image ({} is missing)", missing.display()),
+                        FileProblem::Unpaired {
+                            side: "right",
+                            missing,
+                        },
                     ));
                 }
                 (None, Some(r)) => {
                     let missing = pair_paths(dir, number).0;
                     return Err(file_error(
                         &r,
-                        format!("no left image ({} is missing)", missing.display()),
+                        FileProblem::Unpaired {
+                            side: "left",
+                            missing,
+                        },
                     ));
                 }
                 (None, None) => unreachable!("an entry is made with one side"),
@@ -308,10 +397,7 @@ impl FileSource {
             });
         }
         if pairs.is_empty() {
-            return Err(file_error(
-                dir,
-                "no image pairs (NNNN-left.pgm and NNNN-right.pgm)",
-            ));
+            return Err(file_error(dir, FileProblem::NoPairs));
         }
         Ok(Self {
             pairs,

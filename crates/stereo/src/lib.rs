@@ -18,7 +18,8 @@ mod source;
 
 pub use camera::{camera_looking_at, Intrinsics, StereoRig};
 pub use file::{
-    pair_paths, read_pgm, read_pgm_into, write_pair, write_pgm, FileSource, GreyImage, Playback,
+    pair_paths, read_pgm, read_pgm_into, write_pair, write_pgm, FileProblem, FileSource, GreyImage,
+    Playback,
 };
 pub use sim::{SimCamera, SimConfig};
 pub use source::{CaptureError, CaptureInfo, StereoSource};

@@ -4,6 +4,8 @@ use std::path::PathBuf;
 
 use nalgebra::Isometry3;
 
+use crate::file::FileProblem;
+
 /// One stereo pair taken.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct CaptureInfo {
@@ -15,40 +17,22 @@ pub struct CaptureInfo {
 }
 
 /// Why no pair was captured.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CaptureError {
     /// A caller buffer does not have the image's size.
+    #[error("{which} image buffer has {len} bytes, expected {expected}")]
     Buffer {
         which: &'static str,
         len: usize,
         expected: usize,
     },
     /// An image file or directory cannot be used: which one and what is wrong.
-    File { path: PathBuf, message: String },
+    #[error("{}: {problem}", path.display())]
+    File { path: PathBuf, problem: FileProblem },
     /// A file source set to play once has delivered its last pair.
+    #[error("the image sequence ended after {pairs} pairs")]
     Ended { pairs: usize },
 }
-
-impl std::fmt::Display for CaptureError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            CaptureError::Buffer {
-                which,
-                len,
-                expected,
-            } => write!(
-                f,
-                "{which} image buffer has {len} bytes, expected {expected}"
-            ),
-            CaptureError::File { path, message } => write!(f, "{}: {message}", path.display()),
-            CaptureError::Ended { pairs } => {
-                write!(f, "the image sequence ended after {pairs} pairs")
-            }
-        }
-    }
-}
-
-impl std::error::Error for CaptureError {}
 
 /// A stereo camera. `capture` writes the left and right images (row-major, 8-bit grey, top
 /// row first) into the caller's buffers of exactly width × height bytes — the service hands

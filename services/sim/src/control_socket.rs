@@ -74,3 +74,76 @@ impl Drop for ControlSocket {
         let _ = std::fs::remove_file(&self.path);
     }
 }
+
+/// A control command refused by a device's parser; the reply is `error: ` and this text.
+/// `verb` is the command's first word as sent.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CommandError {
+    #[error("empty command")]
+    Empty,
+    #[error("unknown command `{0}`")]
+    Unknown(String),
+    #[error("too many arguments to `{0}`")]
+    TooManyArguments(String),
+    #[error("`{verb}` takes {expected} argument(s), got {found}")]
+    ArgumentCount {
+        verb: String,
+        expected: usize,
+        found: usize,
+    },
+    #[error("`{0}` takes no argument")]
+    NoArgument(String),
+    #[error("`{0}` needs a number")]
+    NeedsNumber(String),
+    #[error("`{0}` needs one number")]
+    NeedsOneNumber(String),
+    #[error("`{verb}`: `{arg}` is not a non-negative integer")]
+    NotAnInteger { verb: String, arg: String },
+    #[error("`{verb}`: {value} exceeds the maximum {max}")]
+    TooLarge { verb: String, value: u64, max: u64 },
+    /// Argument `what` (`J2`, `argument 4`) of `verb` is not a finite number.
+    #[error("`{verb}`: {what} `{arg}` is not a number")]
+    NotANumber {
+        verb: String,
+        what: String,
+        arg: String,
+    },
+    /// The arguments do not fit the command; `usage` shows it (in backquotes).
+    #[error("expected {usage}")]
+    Usage { usage: &'static str },
+    /// mini-master `key`: no such function key.
+    #[error("expected {usage}, got key `{key}`")]
+    Key { usage: &'static str, key: String },
+    /// mini-master `key`: the hold time is not in (0, `max`] seconds.
+    #[error("`key`: HOLD_S `{arg}` is not in (0, {max}]")]
+    KeyHold { arg: String, max: f64 },
+    /// mini-master `joints`: not one angle per joint.
+    #[error("`joints` needs {expected} angles in degrees, got {found}")]
+    JointCount { expected: usize, found: usize },
+    /// head: the DEVICE argument is neither `ptu` nor `lrf`.
+    #[error("`{verb}`: unknown device `{device}` (ptu or lrf)")]
+    UnknownDevice { verb: String, device: String },
+    #[error("`{0}` needs a device (ptu or lrf)")]
+    NeedsDevice(String),
+    /// lrf `aim`: the beam direction is the zero vector.
+    #[error("`aim`: the direction has zero length")]
+    ZeroDirection,
+}
+
+impl CommandError {
+    /// `verb`'s argument `arg` as a whole number at most `max`.
+    pub fn whole_number(verb: &str, arg: &str, max: u64) -> Result<u64, CommandError> {
+        let n: u64 = arg.parse().map_err(|_| CommandError::NotAnInteger {
+            verb: verb.into(),
+            arg: arg.into(),
+        })?;
+        if n > max {
+            return Err(CommandError::TooLarge {
+                verb: verb.into(),
+                value: n,
+                max,
+            });
+        }
+        Ok(n)
+    }
+}

@@ -5,7 +5,7 @@
 
 use std::io::{self, Write};
 use std::os::fd::AsFd;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use nix::errno::Errno;
@@ -15,6 +15,40 @@ use tracing::info;
 use crate::control_socket::ControlSocket;
 use crate::pty::{Link, Pty};
 use hmctr_runtime::signals;
+
+/// Why a device's side of the world could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum EndpointError {
+    /// The signal handlers could not be installed.
+    #[error("{0}")]
+    Signals(Errno),
+    /// No pseudo-terminal could be opened.
+    #[error("{0}")]
+    Pty(Errno),
+    #[error("cannot create link {}: {error}", link.display())]
+    Link { link: PathBuf, error: io::Error },
+    #[error("cannot bind control socket {}: {error}", path.display())]
+    ControlSocket { path: PathBuf, error: io::Error },
+    /// The READY line could not be written to stdout.
+    #[error("{0}")]
+    Stdout(io::Error),
+}
+
+/// Creates `link` → `slave`.
+pub fn create_link(link: &Path, slave: &Path) -> Result<Link, EndpointError> {
+    Link::create(link, slave).map_err(|error| EndpointError::Link {
+        link: link.to_path_buf(),
+        error,
+    })
+}
+
+/// Binds the control socket at `path`.
+pub fn bind_control(path: &Path) -> Result<ControlSocket, EndpointError> {
+    ControlSocket::bind(path).map_err(|error| EndpointError::ControlSocket {
+        path: path.to_path_buf(),
+        error,
+    })
+}
 
 /// The device's side of the world. Dropping it removes the link and the
 /// control socket.
@@ -31,23 +65,17 @@ impl Endpoint {
         link: &Path,
         control: Option<&Path>,
         ready_tag: &str,
-    ) -> Result<Self, Box<dyn std::error::Error>> {
-        signals::install()?;
-        let pty = Pty::open_raw()?;
+    ) -> Result<Self, EndpointError> {
+        signals::install().map_err(EndpointError::Signals)?;
+        let pty = Pty::open_raw().map_err(EndpointError::Pty)?;
         let slave = pty.slave_path().to_owned();
-        let link = Link::create(link, &slave)
-            .map_err(|e| format!("cannot create link {}: {e}", link.display()))?;
-        let control = match control {
-            Some(p) => Some(
-                ControlSocket::bind(p)
-                    .map_err(|e| format!("cannot bind control socket {}: {e}", p.display()))?,
-            ),
-            None => None,
-        };
+        let link = create_link(link, &slave)?;
+        let control = control.map(bind_control).transpose()?;
         info!(slave = %slave.display(), link = %link.path().display(), "{ready_tag}");
         let mut out = io::stdout().lock();
-        writeln!(out, "{ready_tag} {}", slave.display())?;
-        out.flush()?;
+        writeln!(out, "{ready_tag} {}", slave.display())
+            .and_then(|()| out.flush())
+            .map_err(EndpointError::Stdout)?;
         Ok(Self { pty, link, control })
     }
 }

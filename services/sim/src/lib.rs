@@ -32,3 +32,7 @@ pub mod ptu;
 pub mod pty;
 pub mod rng;
 pub mod titan;
+
+/// What a device's serve loop returns when it stops on an error (setup, I/O, the model):
+/// `Send + Sync`, so the binary's `anyhow` takes it with `?`.
+pub type BoxError = Box<dyn std::error::Error + Send + Sync>;

@@ -112,32 +112,35 @@ fn main() -> ExitCode {
         Device::Minimaster(a) if a.interactive => "warn",
         _ => "info",
     };
-    hmctr_runtime::main(default_log, |cli| {
-        run(cli).map_err(|e| anyhow::anyhow!("{e}"))
-    })
+    hmctr_runtime::main(default_log, run)
 }
 
-fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
+fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.device {
-        Device::Titan(args) => titan::run(&TitanOptions {
-            config: TitanConfig::load(&args.config)?,
-            link: args.link,
-            control: args.control,
-        })
-        .map(drop),
-        Device::Minimaster(args) => run_minimaster(args),
-        Device::Lrf(args) => run_lrf(args),
-        Device::Head(args) => run_head(args),
-        Device::Ptu(args) => ptu::run(&PtuOptions {
-            config: PtuConfig::load(&args.config)?,
-            link: args.link,
-            control: args.control,
-        })
-        .map(drop),
+        Device::Titan(args) => {
+            titan::run(&TitanOptions {
+                config: TitanConfig::load(&args.config)?,
+                link: args.link,
+                control: args.control,
+            })
+            .map_err(anyhow::Error::from_boxed)?;
+        }
+        Device::Minimaster(args) => run_minimaster(args)?,
+        Device::Lrf(args) => run_lrf(args)?,
+        Device::Head(args) => run_head(args)?,
+        Device::Ptu(args) => {
+            ptu::run(&PtuOptions {
+                config: PtuConfig::load(&args.config)?,
+                link: args.link,
+                control: args.control,
+            })
+            .map_err(anyhow::Error::from_boxed)?;
+        }
     }
+    Ok(())
 }
 
-fn run_minimaster(args: MiniMasterArgs) -> Result<(), Box<dyn std::error::Error>> {
+fn run_minimaster(args: MiniMasterArgs) -> anyhow::Result<()> {
     let config = MiniMasterConfig::load(&args.config)?;
     // A bad script is refused before anything is created.
     let operator = match (&args.script, args.interactive) {
@@ -151,10 +154,11 @@ fn run_minimaster(args: MiniMasterArgs) -> Result<(), Box<dyn std::error::Error>
         control: args.control,
         operator,
     })
-    .map(drop)
+    .map_err(anyhow::Error::from_boxed)?;
+    Ok(())
 }
 
-fn run_lrf(args: LrfArgs) -> Result<(), Box<dyn std::error::Error>> {
+fn run_lrf(args: LrfArgs) -> anyhow::Result<()> {
     let config = LrfConfig::load(&args.config)?;
     let scene = config.load_scene()?;
     lrf::run(&LrfOptions {
@@ -163,10 +167,11 @@ fn run_lrf(args: LrfArgs) -> Result<(), Box<dyn std::error::Error>> {
         link: args.link,
         control: args.control,
     })
-    .map(drop)
+    .map_err(anyhow::Error::from_boxed)?;
+    Ok(())
 }
 
-fn run_head(args: HeadArgs) -> Result<(), Box<dyn std::error::Error>> {
+fn run_head(args: HeadArgs) -> anyhow::Result<()> {
     let config = HeadConfig::load(&args.config)?;
     let scene = config.load_scene()?;
     head::run(&HeadOptions {
@@ -176,4 +181,6 @@ fn run_head(args: HeadArgs) -> Result<(), Box<dyn std::error::Error>> {
         lrf_link: args.lrf_link,
         control: args.control,
     })
+    .map_err(anyhow::Error::from_boxed)?;
+    Ok(())
 }

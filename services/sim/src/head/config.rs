@@ -5,7 +5,6 @@
 //! `[truth]`, how the simulated head really differs from it. Relative paths are taken from
 //! the file's directory. Degrees and millimetres in the file, SI out.
 
-use std::fmt;
 use std::path::{Path, PathBuf};
 
 use hmctr_head_frames::HeadGeometry;
@@ -57,31 +56,67 @@ pub struct HeadConfig {
     pub truth: TruthConfig,
 }
 
-/// Why the config could not be used; the message names the file and the field.
-#[derive(Debug)]
-pub struct HeadConfigError(pub String);
-
-impl fmt::Display for HeadConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
+/// Why the config could not be used; the message names the file and the field (or the
+/// file it names that could not be used).
+#[derive(Debug, thiserror::Error)]
+pub enum HeadConfigError {
+    #[error("cannot read {}: {error}", path.display())]
+    Read {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// Not TOML, or not this schema; toml's message names the field and shows the line.
+    #[error("{}: {error}", path.display())]
+    Parse {
+        path: PathBuf,
+        error: toml::de::Error,
+    },
+    /// A `[truth]` value (`field`, with its index for an array) beyond ±`max`.
+    #[error("{}: [truth] {field} must be within ±{max}, got {value}", path.display())]
+    Truth {
+        path: PathBuf,
+        field: String,
+        max: f64,
+        value: f64,
+    },
+    /// The PTU config the file names (boxed: a config error holds a parser error).
+    #[error("{}: ptu: {error}", path.display())]
+    Ptu {
+        path: PathBuf,
+        error: Box<crate::ptu::ConfigError>,
+    },
+    /// The LRF config the file names (boxed as `Ptu`).
+    #[error("{}: lrf: {error}", path.display())]
+    Lrf {
+        path: PathBuf,
+        error: Box<crate::lrf::ConfigError>,
+    },
+    /// The nominal geometry file the file names.
+    #[error("{}: geometry: {error}", path.display())]
+    Geometry {
+        path: PathBuf,
+        error: hmctr_head_frames::ConfigError,
+    },
+    /// The scene (the scene error names its file).
+    #[error(transparent)]
+    Scene(#[from] hmctr_scene::SceneError),
 }
-
-impl std::error::Error for HeadConfigError {}
 
 impl HeadConfig {
     /// Reads the file and the files it names.
     pub fn load(path: &Path) -> Result<Self, HeadConfigError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| HeadConfigError(format!("cannot read {}: {e}", path.display())))?;
+        let text = std::fs::read_to_string(path).map_err(|error| HeadConfigError::Read {
+            path: path.to_path_buf(),
+            error,
+        })?;
         Self::parse(&text, path)
     }
 
     /// Parses `text`, read from `path` (relative paths are taken from its directory).
     pub fn parse(text: &str, path: &Path) -> Result<Self, HeadConfigError> {
-        let name = path.display();
+        let at = || path.to_path_buf();
         let raw: RawConfig =
-            toml::from_str(text).map_err(|e| HeadConfigError(format!("{name}: {e}")))?;
+            toml::from_str(text).map_err(|error| HeadConfigError::Parse { path: at(), error })?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let resolve = |p: &Path| {
             if p.is_relative() {
@@ -96,9 +131,12 @@ impl HeadConfig {
             ("lrf_tilt_offset_deg", t.lrf_tilt_offset_deg),
         ] {
             if !(v.is_finite() && v.abs() <= MAX_ERROR_DEG) {
-                return Err(HeadConfigError(format!(
-                    "{name}: [truth] {field} must be within ±{MAX_ERROR_DEG}, got {v}"
-                )));
+                return Err(HeadConfigError::Truth {
+                    path: at(),
+                    field: field.into(),
+                    max: MAX_ERROR_DEG,
+                    value: v,
+                });
             }
         }
         for (field, v, max) in [
@@ -110,17 +148,24 @@ impl HeadConfig {
                 .enumerate()
                 .find(|(_, x)| !(x.is_finite() && x.abs() <= max))
             {
-                return Err(HeadConfigError(format!(
-                    "{name}: [truth] {field}[{i}] must be within ±{max}, got {x}"
-                )));
+                return Err(HeadConfigError::Truth {
+                    path: at(),
+                    field: format!("{field}[{i}]"),
+                    max,
+                    value: *x,
+                });
             }
         }
-        let ptu = PtuConfig::load(&resolve(&raw.ptu))
-            .map_err(|e| HeadConfigError(format!("{name}: ptu: {e}")))?;
-        let lrf = LrfConfig::load(&resolve(&raw.lrf))
-            .map_err(|e| HeadConfigError(format!("{name}: lrf: {e}")))?;
+        let ptu = PtuConfig::load(&resolve(&raw.ptu)).map_err(|e| HeadConfigError::Ptu {
+            path: at(),
+            error: Box::new(e),
+        })?;
+        let lrf = LrfConfig::load(&resolve(&raw.lrf)).map_err(|e| HeadConfigError::Lrf {
+            path: at(),
+            error: Box::new(e),
+        })?;
         let nominal = HeadGeometry::load(resolve(&raw.geometry))
-            .map_err(|e| HeadConfigError(format!("{name}: geometry: {e}")))?;
+            .map_err(|error| HeadConfigError::Geometry { path: at(), error })?;
         let scene_path = raw.scene.as_deref().map_or(lrf.scene.clone(), resolve);
         Ok(Self {
             ptu,
@@ -148,7 +193,7 @@ impl HeadConfig {
     }
 
     pub fn load_scene(&self) -> Result<Scene, HeadConfigError> {
-        Scene::load(&self.scene_path).map_err(|e| HeadConfigError(e.to_string()))
+        Ok(Scene::load(&self.scene_path)?)
     }
 }
 

@@ -12,6 +12,8 @@
 //!
 //! The sim answers `ok` (or `ok <key=value …>` for `status`) or `error: …`.
 
+pub use crate::control_socket::CommandError;
+
 /// Upper bound of `garbage N`, so a typo cannot make the sim write megabytes.
 pub const MAX_GARBAGE: usize = 65_536;
 /// Upper bound of `stall MS`.
@@ -49,35 +51,30 @@ pub enum Command {
 }
 
 /// Parse one datagram. The error text is sent back after `error: `.
-pub fn parse(text: &str) -> Result<Command, String> {
+pub fn parse(text: &str) -> Result<Command, CommandError> {
     let words: Vec<&str> = text.split_whitespace().collect();
-    let (&verb, args) = words.split_first().ok_or("empty command")?;
+    let (&verb, args) = words.split_first().ok_or(CommandError::Empty)?;
     let want = |n: usize| {
         if args.len() == n {
             Ok(())
         } else {
-            Err(format!(
-                "`{verb}` takes {n} argument(s), got {}",
-                args.len()
-            ))
+            Err(CommandError::ArgumentCount {
+                verb: verb.into(),
+                expected: n,
+                found: args.len(),
+            })
         }
     };
     let device = || match args.first() {
         Some(&"ptu") => Ok(Device::Ptu),
         Some(&"lrf") => Ok(Device::Lrf),
-        Some(other) => Err(format!("`{verb}`: unknown device `{other}` (ptu or lrf)")),
-        None => Err(format!("`{verb}` needs a device (ptu or lrf)")),
+        Some(other) => Err(CommandError::UnknownDevice {
+            verb: verb.into(),
+            device: (*other).into(),
+        }),
+        None => Err(CommandError::NeedsDevice(verb.into())),
     };
-    let number = |max: u64| -> Result<u64, String> {
-        let a = args[1];
-        let n: u64 = a
-            .parse()
-            .map_err(|_| format!("`{verb}`: `{a}` is not a non-negative integer"))?;
-        if n > max {
-            return Err(format!("`{verb}`: {n} exceeds the maximum {max}"));
-        }
-        Ok(n)
-    };
+    let number = |max: u64| CommandError::whole_number(verb, args[1], max);
     match verb {
         "status" => want(0).map(|()| Command::Status),
         "garbage" => {
@@ -93,7 +90,7 @@ pub fn parse(text: &str) -> Result<Command, String> {
         }
         "unplug" => want(1).and_then(|()| Ok(Command::Unplug(device()?))),
         "plug" => want(1).and_then(|()| Ok(Command::Plug(device()?))),
-        other => Err(format!("unknown command `{other}`")),
+        other => Err(CommandError::Unknown(other.into())),
     }
 }
 
@@ -112,12 +109,27 @@ mod tests {
         assert_eq!(parse("unplug ptu"), Ok(Command::Unplug(Device::Ptu)));
         assert_eq!(parse("plug lrf"), Ok(Command::Plug(Device::Lrf)));
         assert!(parse("").is_err());
-        assert!(parse("garbage 40").unwrap_err().contains("2 argument"));
-        assert!(parse("garbage cam 40").unwrap_err().contains("cam"));
+        assert!(parse("garbage 40")
+            .unwrap_err()
+            .to_string()
+            .contains("2 argument"));
+        assert!(parse("garbage cam 40")
+            .unwrap_err()
+            .to_string()
+            .contains("cam"));
         assert!(parse("stall lrf -1").is_err());
-        assert!(parse("stall lrf 99999999").unwrap_err().contains("maximum"));
-        assert!(parse("unplug").unwrap_err().contains("1 argument"));
+        assert!(parse("stall lrf 99999999")
+            .unwrap_err()
+            .to_string()
+            .contains("maximum"));
+        assert!(parse("unplug")
+            .unwrap_err()
+            .to_string()
+            .contains("1 argument"));
         assert!(parse("status now").is_err());
-        assert!(parse("explode").unwrap_err().contains("explode"));
+        assert!(parse("explode")
+            .unwrap_err()
+            .to_string()
+            .contains("explode"));
     }
 }

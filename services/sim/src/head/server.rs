@@ -21,11 +21,12 @@ use tracing::{info, warn};
 use super::control::{self, Command, Device};
 use super::{HeadConfig, HeadModel};
 use crate::control_socket::ControlSocket;
-use crate::endpoint::{Stall, TxQueue};
+use crate::endpoint::{bind_control, create_link, EndpointError, Stall, TxQueue};
 use crate::lrf::LrfModel;
 use crate::ptu::PtuModel;
 use crate::pty::{Link, Pty};
 use crate::rng::Rng;
+use crate::BoxError;
 use hmctr_runtime::signals;
 
 /// Poll timeout while idle: model time resolution.
@@ -55,10 +56,9 @@ struct Port {
 }
 
 impl Port {
-    fn open(link: &Path) -> Result<Self, Box<dyn std::error::Error>> {
-        let pty = Pty::open_raw()?;
-        let link = Link::create(link, pty.slave_path())
-            .map_err(|e| format!("cannot create link {}: {e}", link.display()))?;
+    fn open(link: &Path) -> Result<Self, EndpointError> {
+        let pty = Pty::open_raw().map_err(EndpointError::Pty)?;
+        let link = create_link(link, pty.slave_path())?;
         Ok(Self { pty, _link: link })
     }
 }
@@ -78,7 +78,7 @@ struct Line {
 }
 
 impl Line {
-    fn new(device: Device, link: &Path) -> Result<Self, Box<dyn std::error::Error>> {
+    fn new(device: Device, link: &Path) -> Result<Self, EndpointError> {
         Ok(Self {
             device,
             link: link.to_owned(),
@@ -134,9 +134,9 @@ impl Line {
         self.tx = TxQueue::new(TX_LIMIT[self.device.index()]);
     }
 
-    fn plug(&mut self) -> Result<(), String> {
+    fn plug(&mut self) -> Result<(), EndpointError> {
         if self.port.is_none() {
-            self.port = Some(Port::open(&self.link).map_err(|e| e.to_string())?);
+            self.port = Some(Port::open(&self.link)?);
             info!(device = self.device.name(), slave = %self.slave(), "plugged");
         }
         Ok(())
@@ -145,8 +145,8 @@ impl Line {
 
 /// Run the simulator until SIGTERM/SIGINT. Prints `HEAD_SIM_READY <ptu slave> <lrf slave>`
 /// on stdout once both ptys, their links and the control socket exist.
-pub fn run(opts: &HeadOptions) -> Result<(), Box<dyn std::error::Error>> {
-    signals::install()?;
+pub fn run(opts: &HeadOptions) -> Result<(), BoxError> {
+    signals::install().map_err(EndpointError::Signals)?;
     let model = HeadModel::new(
         PtuModel::new(opts.config.ptu.params()),
         LrfModel::new(opts.config.lrf.params(), opts.scene.clone()),
@@ -156,13 +156,7 @@ pub fn run(opts: &HeadOptions) -> Result<(), Box<dyn std::error::Error>> {
         Line::new(Device::Ptu, &opts.ptu_link)?,
         Line::new(Device::Lrf, &opts.lrf_link)?,
     ];
-    let control = match &opts.control {
-        Some(p) => Some(
-            ControlSocket::bind(p)
-                .map_err(|e| format!("cannot bind control socket {}: {e}", p.display()))?,
-        ),
-        None => None,
-    };
+    let control = opts.control.as_deref().map(bind_control).transpose()?;
     info!(ptu = %lines[0].slave(), lrf = %lines[1].slave(), "HEAD_SIM_READY");
     {
         let mut out = std::io::stdout().lock();
@@ -171,8 +165,9 @@ pub fn run(opts: &HeadOptions) -> Result<(), Box<dyn std::error::Error>> {
             "HEAD_SIM_READY {} {}",
             lines[0].slave(),
             lines[1].slave()
-        )?;
-        out.flush()?;
+        )
+        .and_then(|()| out.flush())
+        .map_err(EndpointError::Stdout)?;
     }
     let mut server = Server {
         model,
@@ -193,10 +188,7 @@ struct Server {
 }
 
 impl Server {
-    fn run_loop(
-        &mut self,
-        control: Option<&ControlSocket>,
-    ) -> Result<(), Box<dyn std::error::Error>> {
+    fn run_loop(&mut self, control: Option<&ControlSocket>) -> Result<(), BoxError> {
         let mut buf = [0u8; READ_CHUNK];
         while !signals::stop_requested() {
             let now = Instant::now();

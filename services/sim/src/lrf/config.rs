@@ -1,7 +1,6 @@
 //! Configuration of the simulated AccuRange 4000 (`config/sim-lrf.toml`): the file's mm,
 //! inches, feet and degrees become the model's SI numbers ([`LrfParams`]) here.
 
-use std::fmt;
 use std::path::{Path, PathBuf};
 
 use hmctr_scene::Scene;
@@ -69,32 +68,72 @@ fn default_baud() -> u32 {
 
 /// Why a config could not be loaded; the message names the file and the field (and, for
 /// syntax and type errors, the line).
-#[derive(Debug)]
-pub struct ConfigError(pub String);
-
-impl fmt::Display for ConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read {}: {error}", path.display())]
+    Read {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// Not TOML, or not this schema; toml's message names the field and shows the line.
+    #[error("{}: {error}", path.display())]
+    Parse {
+        path: PathBuf,
+        error: toml::de::Error,
+    },
+    #[error("{}: {problem}", path.display())]
+    Invalid { path: PathBuf, problem: Invalid },
+    /// The scene the file names (the scene error names its file).
+    #[error(transparent)]
+    Scene(#[from] hmctr_scene::SceneError),
 }
 
-impl std::error::Error for ConfigError {}
+/// A value [`LrfConfig`]'s checks refuse, by `[table] field`.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Invalid {
+    #[error("baud must be > 0")]
+    Baud,
+    #[error("[beam] origin_mm must be finite")]
+    BeamOrigin,
+    #[error("[beam] direction must be a finite, non-zero vector")]
+    BeamDirection,
+    #[error(
+        "[sensor] useful_range_ft must be within (0, {MAX_USEFUL_RANGE_FT:.2}] (three integer \
+         digits of inches), got {0}"
+    )]
+    UsefulRange(f64),
+    #[error(
+        "[sensor] calibration_bias_in must be within ±{ACCURACY_IN} in (the seed's accuracy, \
+         §4.1.3), got {0}"
+    )]
+    CalibrationBias(f64),
+    #[error("[sensor] {field} must be ≥ 0, got {value}")]
+    Negative { field: &'static str, value: f64 },
+    #[error("[sensor] spot_rays must be within 1 ..= 1024, got {0}")]
+    SpotRays(usize),
+    #[error("[sensor] max_incidence_deg must be within (0, 90], got {0}")]
+    MaxIncidence(f64),
+    #[error("[sensor] min_return_fraction must be within (0, 1], got {0}")]
+    MinReturnFraction(f64),
+}
 
 impl LrfConfig {
     /// Read, parse and validate a config file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| ConfigError(format!("cannot read {}: {e}", path.display())))?;
+        let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
+            path: path.to_path_buf(),
+            error,
+        })?;
         Self::parse(&text, path)
     }
 
     /// Parse and validate `text`, read from `path` (named in errors; a relative scene path
     /// is taken from its directory).
     pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
-        let name = path.display();
-        // toml's message names the field and shows the line.
-        let raw: RawConfig =
-            toml::from_str(text).map_err(|e| ConfigError(format!("{name}: {e}")))?;
+        let raw: RawConfig = toml::from_str(text).map_err(|error| ConfigError::Parse {
+            path: path.to_path_buf(),
+            error,
+        })?;
         let scene = match path.parent() {
             Some(dir) if raw.scene.is_relative() => dir.join(&raw.scene),
             _ => raw.scene.clone(),
@@ -105,35 +144,29 @@ impl LrfConfig {
             beam: raw.beam,
             sensor: raw.sensor,
         };
-        cfg.validate()
-            .map_err(|msg| ConfigError(format!("{name}: {msg}")))?;
+        cfg.validate().map_err(|problem| ConfigError::Invalid {
+            path: path.to_path_buf(),
+            problem,
+        })?;
         Ok(cfg)
     }
 
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), Invalid> {
         let s = &self.sensor;
         if self.baud == 0 {
-            return Err("baud must be > 0".into());
+            return Err(Invalid::Baud);
         }
         if !self.beam.origin_mm.iter().all(|v| v.is_finite()) {
-            return Err("[beam] origin_mm must be finite".into());
+            return Err(Invalid::BeamOrigin);
         }
         if self.beam_direction().is_none() {
-            return Err("[beam] direction must be a finite, non-zero vector".into());
+            return Err(Invalid::BeamDirection);
         }
         if !(s.useful_range_ft > 0.0 && s.useful_range_ft <= MAX_USEFUL_RANGE_FT) {
-            return Err(format!(
-                "[sensor] useful_range_ft must be within (0, {MAX_USEFUL_RANGE_FT:.2}] \
-                 (three integer digits of inches), got {}",
-                s.useful_range_ft
-            ));
+            return Err(Invalid::UsefulRange(s.useful_range_ft));
         }
         if s.calibration_bias_in.is_nan() || s.calibration_bias_in.abs() > ACCURACY_IN {
-            return Err(format!(
-                "[sensor] calibration_bias_in must be within ±{ACCURACY_IN} in (the seed's \
-                 accuracy, §4.1.3), got {}",
-                s.calibration_bias_in
-            ));
+            return Err(Invalid::CalibrationBias(s.calibration_bias_in));
         }
         for (field, v) in [
             ("repeatability_in", s.repeatability_in),
@@ -141,26 +174,17 @@ impl LrfConfig {
             ("divergence_mrad", s.divergence_mrad),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("[sensor] {field} must be ≥ 0, got {v}"));
+                return Err(Invalid::Negative { field, value: v });
             }
         }
         if !(1..=1024).contains(&s.spot_rays) {
-            return Err(format!(
-                "[sensor] spot_rays must be within 1 ..= 1024, got {}",
-                s.spot_rays
-            ));
+            return Err(Invalid::SpotRays(s.spot_rays));
         }
         if !(s.max_incidence_deg > 0.0 && s.max_incidence_deg <= 90.0) {
-            return Err(format!(
-                "[sensor] max_incidence_deg must be within (0, 90], got {}",
-                s.max_incidence_deg
-            ));
+            return Err(Invalid::MaxIncidence(s.max_incidence_deg));
         }
         if !(s.min_return_fraction > 0.0 && s.min_return_fraction <= 1.0) {
-            return Err(format!(
-                "[sensor] min_return_fraction must be within (0, 1], got {}",
-                s.min_return_fraction
-            ));
+            return Err(Invalid::MinReturnFraction(s.min_return_fraction));
         }
         Ok(())
     }
@@ -198,7 +222,7 @@ impl LrfConfig {
 
     /// The scene named in the file.
     pub fn load_scene(&self) -> Result<Scene, ConfigError> {
-        Scene::load(&self.scene).map_err(|e| ConfigError(e.to_string()))
+        Ok(Scene::load(&self.scene)?)
     }
 }
 

@@ -13,6 +13,8 @@
 
 use nalgebra::{Point3, Unit, Vector3};
 
+pub use crate::control_socket::CommandError;
+
 /// Upper bound of `garbage N`, so a typo cannot make the sim write megabytes.
 pub const MAX_GARBAGE: usize = 65_536;
 /// Upper bound of `stall MS`.
@@ -29,28 +31,23 @@ pub enum Command {
 }
 
 /// Parse one datagram. The error text is sent back after `error: `.
-pub fn parse(text: &str) -> Result<Command, String> {
+pub fn parse(text: &str) -> Result<Command, CommandError> {
     let words: Vec<&str> = text.split_whitespace().collect();
-    let (&verb, args) = words.split_first().ok_or("empty command")?;
+    let (&verb, args) = words.split_first().ok_or(CommandError::Empty)?;
     let count = |n: usize| {
         if args.len() == n {
             Ok(())
         } else {
-            Err(format!(
-                "`{verb}` takes {n} argument(s), got {}",
-                args.len()
-            ))
+            Err(CommandError::ArgumentCount {
+                verb: verb.into(),
+                expected: n,
+                found: args.len(),
+            })
         }
     };
-    let number = |max: u64| -> Result<u64, String> {
+    let number = |max: u64| {
         count(1)?;
-        let n: u64 = args[0]
-            .parse()
-            .map_err(|_| format!("`{verb}`: `{}` is not a non-negative integer", args[0]))?;
-        if n > max {
-            return Err(format!("`{verb}`: {n} exceeds the maximum {max}"));
-        }
-        Ok(n)
+        CommandError::whole_number(verb, args[0], max)
     };
     match verb {
         "garbage" => Ok(Command::Garbage(number(MAX_GARBAGE as u64)? as usize)),
@@ -64,14 +61,18 @@ pub fn parse(text: &str) -> Result<Command, String> {
                     .parse::<f64>()
                     .ok()
                     .filter(|x| x.is_finite())
-                    .ok_or_else(|| format!("`aim`: argument {} `{a}` is not a number", i + 1))?;
+                    .ok_or_else(|| CommandError::NotANumber {
+                        verb: verb.into(),
+                        what: format!("argument {}", i + 1),
+                        arg: (*a).into(),
+                    })?;
             }
             let origin = Point3::new(v[0], v[1], v[2]) * 1e-3;
             let dir = Unit::try_new(Vector3::new(v[3], v[4], v[5]), 1e-12)
-                .ok_or("`aim`: the direction has zero length")?;
+                .ok_or(CommandError::ZeroDirection)?;
             Ok(Command::Aim(origin, dir))
         }
-        other => Err(format!("unknown command `{other}`")),
+        other => Err(CommandError::Unknown(other.into())),
     }
 }
 
@@ -94,16 +95,23 @@ mod tests {
     #[test]
     fn rejects_bad_commands() {
         assert!(parse("").is_err());
-        assert!(parse("explode").unwrap_err().contains("explode"));
+        assert!(parse("explode")
+            .unwrap_err()
+            .to_string()
+            .contains("explode"));
         assert!(parse("garbage").is_err());
         assert!(parse("garbage -1").is_err());
         assert!(parse("garbage 1000000").is_err());
         assert!(parse("status now").is_err());
-        assert!(parse("aim 1 2 3 4 5").unwrap_err().contains("6"));
-        assert!(parse("aim 1 2 3 x 5 6").unwrap_err().contains("argument 4"));
-        assert!(parse("aim 1 2 3 0 0 0")
+        assert!(parse("aim 1 2 3 4 5")
             .unwrap_err()
-            .contains("zero length"));
+            .to_string()
+            .contains("6"));
+        assert!(parse("aim 1 2 3 x 5 6")
+            .unwrap_err()
+            .to_string()
+            .contains("argument 4"));
+        assert_eq!(parse("aim 1 2 3 0 0 0"), Err(CommandError::ZeroDirection));
         assert!(parse("aim 1 2 3 nan 0 1").is_err());
     }
 }

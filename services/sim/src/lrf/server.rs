@@ -19,6 +19,7 @@ use crate::control_socket::ControlSocket;
 use crate::endpoint::{Endpoint, Stall, TxQueue};
 use crate::pty::Pty;
 use crate::rng::Rng;
+use crate::BoxError;
 use hmctr_runtime::signals;
 
 /// Poll timeout while idle: sample timing resolution.
@@ -64,7 +65,7 @@ struct Server {
 
 /// Run the simulator until SIGTERM/SIGINT. Prints `LRF_SIM_READY <slave>` on stdout once
 /// the pty, the symlink and the control socket exist.
-pub fn run(opts: &LrfOptions) -> Result<Counters, Box<dyn std::error::Error>> {
+pub fn run(opts: &LrfOptions) -> Result<Counters, BoxError> {
     let dir = opts
         .config
         .beam_direction()
@@ -93,10 +94,7 @@ pub fn run(opts: &LrfOptions) -> Result<Counters, Box<dyn std::error::Error>> {
 }
 
 impl Server {
-    fn run_loop(
-        &mut self,
-        control: Option<&ControlSocket>,
-    ) -> Result<(), Box<dyn std::error::Error>> {
+    fn run_loop(&mut self, control: Option<&ControlSocket>) -> Result<(), BoxError> {
         let mut readbuf = [0u8; READ_CHUNK];
         while !signals::stop_requested() {
             let (stalled, timeout) = self.stall.poll(Instant::now(), IDLE_POLL);

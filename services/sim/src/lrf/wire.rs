@@ -71,6 +71,25 @@ pub enum DeviceCommand {
     Version,
 }
 
+/// Bytes the sensor did not understand (counted and logged, never fatal).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum BadCommand {
+    /// `A` followed by a byte that is neither an ASCII digit nor a mode value.
+    #[error("A: mode byte 0x{0:02x} is no mode")]
+    ModeByte(u8),
+    #[error("A: unknown mode {0}")]
+    UnknownMode(u8),
+    #[error("V must be followed by 1234")]
+    Version,
+    #[error("unknown command byte 0x{0:02x}")]
+    UnknownByte(u8),
+    #[error("S needs an interval")]
+    NoInterval,
+    /// `S` or `F` (`letter`) with a value outside its range (or too many digits).
+    #[error("{}{value}: out of range", char::from(*letter))]
+    OutOfRange { letter: u8, value: u64 },
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum State {
     Idle,
@@ -102,7 +121,7 @@ impl CommandReader {
     }
 
     /// One byte from the host; commands (or what was wrong) go to `out`.
-    pub fn push(&mut self, b: u8, out: &mut Vec<Result<DeviceCommand, String>>) {
+    pub fn push(&mut self, b: u8, out: &mut Vec<Result<DeviceCommand, BadCommand>>) {
         match self.state {
             State::Idle => self.start(b, out),
             State::Number {
@@ -131,7 +150,7 @@ impl CommandReader {
                     b'0'..=b'9' => (b - b'0', false),
                     0..=9 => (b, true),
                     _ => {
-                        out.push(Err(format!("A: mode byte 0x{b:02x} is no mode")));
+                        out.push(Err(BadCommand::ModeByte(b)));
                         return;
                     }
                 };
@@ -140,7 +159,7 @@ impl CommandReader {
                     2 => Output::Uncalibrated,
                     3 => return out.push(Ok(DeviceCommand::FlowControl)),
                     4 => Output::Millimetres,
-                    _ => return out.push(Err(format!("A: unknown mode {code}"))),
+                    _ => return out.push(Err(BadCommand::UnknownMode(code))),
                 };
                 out.push(Ok(DeviceCommand::Output(Mode { output, binary })));
             }
@@ -155,13 +174,13 @@ impl CommandReader {
                     return;
                 }
                 self.state = State::Idle;
-                out.push(Err("V must be followed by 1234".into()));
+                out.push(Err(BadCommand::Version));
                 self.start(b, out);
             }
         }
     }
 
-    fn start(&mut self, b: u8, out: &mut Vec<Result<DeviceCommand, String>>) {
+    fn start(&mut self, b: u8, out: &mut Vec<Result<DeviceCommand, BadCommand>>) {
         self.state = match b {
             b'S' | b'F' => State::Number {
                 letter: b,
@@ -172,17 +191,16 @@ impl CommandReader {
             b'V' => State::Version(0),
             b'\r' | b'\n' | b' ' => State::Idle,
             _ => {
-                out.push(Err(format!("unknown command byte 0x{b:02x}")));
+                out.push(Err(BadCommand::UnknownByte(b)));
                 State::Idle
             }
         };
     }
 }
 
-fn finish_number(letter: u8, value: u64, digits: usize) -> Result<DeviceCommand, String> {
-    let l = letter as char;
+fn finish_number(letter: u8, value: u64, digits: usize) -> Result<DeviceCommand, BadCommand> {
     match (letter, digits) {
-        (b'S', 0) => Err("S needs an interval".into()),
+        (b'S', 0) => Err(BadCommand::NoInterval),
         (b'S', 1..=7)
             if (u64::from(MIN_INTERVAL_US)..=u64::from(MAX_INTERVAL_US)).contains(&value) =>
         {
@@ -190,7 +208,7 @@ fn finish_number(letter: u8, value: u64, digits: usize) -> Result<DeviceCommand,
         }
         (b'F', 0) => Ok(DeviceCommand::MaxRange(None)),
         (b'F', 1..=5) => Ok(DeviceCommand::MaxRange(Some(value as u32))),
-        _ => Err(format!("{l}{value}: out of range")),
+        _ => Err(BadCommand::OutOfRange { letter, value }),
     }
 }
 
@@ -268,7 +286,7 @@ fn binary(flags: u8, value19: u32, fields14: &[u32]) -> Vec<u8> {
 mod tests {
     use super::*;
 
-    fn read(bytes: &[u8]) -> Vec<Result<DeviceCommand, String>> {
+    fn read(bytes: &[u8]) -> Vec<Result<DeviceCommand, BadCommand>> {
         let mut r = CommandReader::new();
         let mut out = Vec::new();
         for &b in bytes {
@@ -323,6 +341,34 @@ mod tests {
         // S19, S10000000, S, F123456, A7, A\xff, x, V12x (then x, 3 unknown)
         assert_eq!(errors, 10, "{out:?}");
         assert_eq!(out.last(), Some(&Ok(DeviceCommand::SampleInterval(100))));
+        use BadCommand::*;
+        let errors: Vec<BadCommand> = out.into_iter().filter_map(Result::err).collect();
+        assert_eq!(
+            errors,
+            [
+                OutOfRange {
+                    letter: b'S',
+                    value: 19
+                },
+                OutOfRange {
+                    letter: b'S',
+                    value: 10_000_000
+                },
+                NoInterval,
+                OutOfRange {
+                    letter: b'F',
+                    value: 123_456
+                },
+                UnknownMode(7),
+                ModeByte(0xff),
+                UnknownByte(b'x'),
+                Version,
+                UnknownByte(b'x'),
+                UnknownByte(b'3'),
+            ]
+        );
+        assert_eq!(errors[0].to_string(), "S19: out of range");
+        assert_eq!(errors[5].to_string(), "A: mode byte 0xff is no mode");
     }
 
     #[test]

@@ -1,6 +1,5 @@
 //! Configuration of the simulated mini-master (`config/sim-minimaster.toml`).
 
-use std::fmt;
 use std::path::Path;
 
 use hmctr_master_link::JOINTS;
@@ -32,24 +31,42 @@ pub struct MasterJointConfig {
 }
 
 /// Why a config could not be loaded. Messages name the file and the field.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
+    /// The file (named) could not be read.
+    #[error("cannot read {0}: {1}")]
     Io(String, std::io::Error),
+    /// Not TOML, or not this schema; toml's message names the field and shows the line.
+    #[error("{0}: {1}")]
     Parse(String, toml::de::Error),
-    Invalid(String, String),
+    /// The file (named) has a value the checks refuse.
+    #[error("{0}: {1}")]
+    Invalid(String, Invalid),
 }
 
-impl fmt::Display for ConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            ConfigError::Io(path, e) => write!(f, "cannot read {path}: {e}"),
-            ConfigError::Parse(path, e) => write!(f, "{path}: {e}"),
-            ConfigError::Invalid(path, msg) => write!(f, "{path}: {msg}"),
-        }
-    }
+/// A value [`MiniMasterConfig`]'s checks refuse; `joint` is `joints[i] (name)`.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Invalid {
+    #[error("joints: expected {JOINTS} [[joints]] tables, found {0}")]
+    JointCount(usize),
+    #[error("encoder_noise_counts must be at most 1000, got {0}")]
+    EncoderNoise(u32),
+    #[error("{joint}: counts_per_rad must be > 0")]
+    CountsPerRad { joint: String },
+    #[error("{joint}: min_deg must be < max_deg")]
+    Range { joint: String },
+    /// The counts of the whole range would not fit the wire's i32.
+    #[error("{joint}: counts_per_rad too large for the range")]
+    CountsOverflow { joint: String },
+    #[error("home_deg[{index}] = {home} is outside {joint} range {min}..={max}")]
+    Home {
+        index: usize,
+        home: f64,
+        joint: String,
+        min: f64,
+        max: f64,
+    },
 }
-
-impl std::error::Error for ConfigError {}
 
 impl MiniMasterConfig {
     /// Read, parse and validate a config file.
@@ -71,38 +88,35 @@ impl MiniMasterConfig {
         Ok(cfg)
     }
 
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), Invalid> {
         if self.joints.len() != JOINTS {
-            return Err(format!(
-                "joints: expected {JOINTS} [[joints]] tables, found {}",
-                self.joints.len()
-            ));
+            return Err(Invalid::JointCount(self.joints.len()));
         }
         if self.encoder_noise_counts > 1000 {
-            return Err(format!(
-                "encoder_noise_counts must be at most 1000, got {}",
-                self.encoder_noise_counts
-            ));
+            return Err(Invalid::EncoderNoise(self.encoder_noise_counts));
         }
         for (i, j) in self.joints.iter().enumerate() {
-            let at = format!("joints[{i}] ({})", j.name);
+            let joint = format!("joints[{i}] ({})", j.name);
             if !(j.counts_per_rad.is_finite() && j.counts_per_rad > 0.0) {
-                return Err(format!("{at}: counts_per_rad must be > 0"));
+                return Err(Invalid::CountsPerRad { joint });
             }
             if !(j.min_deg.is_finite() && j.max_deg.is_finite() && j.min_deg < j.max_deg) {
-                return Err(format!("{at}: min_deg must be < max_deg"));
+                return Err(Invalid::Range { joint });
             }
             // The counts of the whole range must fit the wire's i32.
             let worst = j.min_deg.abs().max(j.max_deg.abs()).to_radians() * j.counts_per_rad;
             if worst > f64::from(i32::MAX) / 2.0 {
-                return Err(format!("{at}: counts_per_rad too large for the range"));
+                return Err(Invalid::CountsOverflow { joint });
             }
             let h = self.home_deg[i];
             if !(j.min_deg..=j.max_deg).contains(&h) {
-                return Err(format!(
-                    "home_deg[{i}] = {h} is outside {at} range {}..={}",
-                    j.min_deg, j.max_deg
-                ));
+                return Err(Invalid::Home {
+                    index: i,
+                    home: h,
+                    joint,
+                    min: j.min_deg,
+                    max: j.max_deg,
+                });
             }
         }
         Ok(())

@@ -21,6 +21,7 @@
 use hmctr_master_link::{FUNCTION_KEYS, JOINTS};
 
 use super::model::{Squeeze, DEFAULT_KEY_HOLD_S, MAX_KEY_HOLD_S};
+pub use crate::control_socket::CommandError;
 
 /// Upper bound of `garbage N`.
 pub const MAX_GARBAGE: usize = 65_536;
@@ -41,26 +42,20 @@ pub enum Command {
 }
 
 /// Parse one datagram. The error text is sent back after `error: `.
-pub fn parse(text: &str) -> Result<Command, String> {
+pub fn parse(text: &str) -> Result<Command, CommandError> {
     let words: Vec<&str> = text.split_whitespace().collect();
-    let (&verb, args) = words.split_first().ok_or("empty command")?;
-    let number = |max: u64| -> Result<u64, String> {
+    let (&verb, args) = words.split_first().ok_or(CommandError::Empty)?;
+    let number = |max: u64| {
         let [a] = args else {
-            return Err(format!("`{verb}` needs one number"));
+            return Err(CommandError::NeedsOneNumber(verb.into()));
         };
-        let n: u64 = a
-            .parse()
-            .map_err(|_| format!("`{verb}`: `{a}` is not a non-negative integer"))?;
-        if n > max {
-            return Err(format!("`{verb}`: {n} exceeds the maximum {max}"));
-        }
-        Ok(n)
+        CommandError::whole_number(verb, a, max)
     };
     let no_args = |c: Command| {
         if args.is_empty() {
             Ok(c)
         } else {
-            Err(format!("`{verb}` takes no argument"))
+            Err(CommandError::NoArgument(verb.into()))
         }
     };
     match verb {
@@ -74,31 +69,35 @@ pub fn parse(text: &str) -> Result<Command, String> {
             let (k, hold) = match args {
                 [k] => (*k, None),
                 [k, h] => (*k, Some(*h)),
-                _ => return Err(format!("expected {usage}")),
+                _ => return Err(CommandError::Usage { usage }),
             };
             let key = k
                 .parse::<u8>()
                 .ok()
                 .filter(|&k| k < FUNCTION_KEYS)
-                .ok_or_else(|| format!("expected {usage}, got key `{k}`"))?;
+                .ok_or_else(|| CommandError::Key {
+                    usage,
+                    key: k.into(),
+                })?;
             let hold_s = match hold {
                 None => DEFAULT_KEY_HOLD_S,
                 Some(h) => h
                     .parse::<f64>()
                     .ok()
                     .filter(|v| *v > 0.0 && *v <= MAX_KEY_HOLD_S)
-                    .ok_or_else(|| {
-                        format!("`key`: HOLD_S `{h}` is not in (0, {MAX_KEY_HOLD_S}]")
+                    .ok_or_else(|| CommandError::KeyHold {
+                        arg: h.into(),
+                        max: MAX_KEY_HOLD_S,
                     })?,
             };
             Ok(Command::Key { key, hold_s })
         }
         "joints" => {
             if args.len() != JOINTS {
-                return Err(format!(
-                    "`joints` needs {JOINTS} angles in degrees, got {}",
-                    args.len()
-                ));
+                return Err(CommandError::JointCount {
+                    expected: JOINTS,
+                    found: args.len(),
+                });
             }
             let mut q = [0.0; JOINTS];
             for (i, a) in args.iter().enumerate() {
@@ -106,22 +105,31 @@ pub fn parse(text: &str) -> Result<Command, String> {
                     .parse::<f64>()
                     .ok()
                     .filter(|v| v.is_finite())
-                    .ok_or_else(|| format!("`joints`: J{} `{a}` is not a number", i + 1))?;
+                    .ok_or_else(|| CommandError::NotANumber {
+                        verb: verb.into(),
+                        what: format!("J{}", i + 1),
+                        arg: (*a).into(),
+                    })?;
             }
             Ok(Command::Joints(q))
         }
         "freeze" => match args {
             ["on"] => Ok(Command::Freeze(true)),
             ["off"] => Ok(Command::Freeze(false)),
-            _ => Err("expected `freeze on|off`".into()),
+            _ => Err(CommandError::Usage {
+                usage: "`freeze on|off`",
+            }),
         },
-        "squeeze" => match args {
-            [w] => Squeeze::parse(w)
-                .map(Command::Squeeze)
-                .ok_or_else(|| "expected `squeeze open|close|none`".into()),
-            _ => Err("expected `squeeze open|close|none`".into()),
-        },
-        other => Err(format!("unknown command `{other}`")),
+        "squeeze" => {
+            let usage = CommandError::Usage {
+                usage: "`squeeze open|close|none`",
+            };
+            match args {
+                [w] => Squeeze::parse(w).map(Command::Squeeze).ok_or(usage),
+                _ => Err(usage),
+            }
+        }
+        other => Err(CommandError::Unknown(other.into())),
     }
 }
 

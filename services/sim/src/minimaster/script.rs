@@ -43,7 +43,6 @@
 //! A script with an error is refused before the sim starts; the message
 //! names the file, the line and what was expected.
 
-use std::fmt;
 use std::path::Path;
 use std::time::Duration;
 
@@ -85,26 +84,90 @@ pub struct Script {
     pub steps: Vec<Step>,
 }
 
-/// A refused script: `file:line: message`.
-#[derive(Clone, Debug, PartialEq, Eq)]
+/// A refused script: `file:line: problem` (`file: problem` when it could not be read).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{file}{}: {problem}", if *line == 0 { String::new() } else { format!(":{line}") })]
 pub struct ScriptError {
     pub file: String,
     /// 0 when the file could not be read at all.
     pub line: usize,
-    pub message: String,
+    pub problem: ScriptProblem,
 }
 
-impl fmt::Display for ScriptError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        if self.line == 0 {
-            write!(f, "{}: {}", self.file, self.message)
-        } else {
-            write!(f, "{}:{}: {}", self.file, self.line, self.message)
-        }
-    }
+/// What is wrong with a script line (or the file). Most say what was expected (the line's
+/// usage) and what was found.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ScriptProblem {
+    /// The file could not be read; the OS error's text.
+    #[error("cannot read: {0}")]
+    Read(String),
+    /// `what` (the time `T`, a DURATION, TIMEOUT_S) is not a number of seconds in range.
+    #[error("expected {what} in seconds (a number 0..={MAX_SECONDS}), got `{word}`")]
+    Seconds { what: &'static str, word: String },
+    #[error("expected {usage}, got {found} angles")]
+    AngleCount { usage: &'static str, found: usize },
+    /// Joint `joint` (1-based) is not a number.
+    #[error("expected {usage}: J{joint} `{word}` is not a number")]
+    AngleNotANumber {
+        usage: &'static str,
+        joint: usize,
+        word: String,
+    },
+    /// Joint `joint` (1-based) outside the master's range, degrees.
+    #[error("expected J{joint} within the master's range {min}..={max} degrees, got {value}")]
+    AngleRange {
+        joint: usize,
+        min: f64,
+        max: f64,
+        value: f64,
+    },
+    #[error("expected {MOVE_USAGE}, got nothing after `move`")]
+    MoveEmpty,
+    #[error("expected a DURATION > 0 in {MOVE_USAGE}, got {0}")]
+    MoveDuration(String),
+    #[error("expected {KEY_USAGE}, got {0} arguments")]
+    KeyArguments(usize),
+    #[error("expected {KEY_USAGE}: key `{0}` is not 0..11")]
+    Key(String),
+    #[error("expected {KEY_USAGE}: HOLD_S `{0}` is not a number in (0, {MAX_KEY_HOLD_S}]")]
+    KeyHold(String),
+    #[error("expected {FREEZE_USAGE}, got `{0}`")]
+    Freeze(String),
+    #[error("expected {SQUEEZE_USAGE}, got `{0}`")]
+    Squeeze(String),
+    #[error("expected {WAIT_USAGE}: TEXT in double quotes, got `{0}`")]
+    WaitUnquoted(String),
+    #[error("expected {WAIT_USAGE}: closing `\"` missing")]
+    WaitUnclosed,
+    #[error("expected {WAIT_USAGE}: TEXT must be non-empty printable ASCII")]
+    WaitText,
+    #[error(
+        "expected {WAIT_USAGE}: TEXT longer than an LCD line (40 characters) can never appear"
+    )]
+    WaitTooLong,
+    #[error("expected {WAIT_USAGE} with TIMEOUT_S > 0, got {0}")]
+    WaitTimeout(String),
+    #[error("expected {WAIT_USAGE}, got `{0}`")]
+    WaitArguments(String),
+    #[error("expected `T end` without arguments")]
+    EndArguments,
+    #[error("expected a command after the time")]
+    NoCommand,
+    #[error(
+        "expected a command (joints, move, key, freeze, squeeze, wait-screen, end), got `{0}`"
+    )]
+    UnknownCommand(String),
+    /// The time `at` is before the previous step's (`previous` s, on line `previous_line`).
+    #[error(
+        "expected a time of at least {previous} s (times must not decrease; line \
+         {previous_line} is at {previous} s), got {at}"
+    )]
+    TimeDecreases {
+        previous: f64,
+        previous_line: usize,
+        at: f64,
+    },
 }
-
-impl std::error::Error for ScriptError {}
 
 const JOINTS_USAGE: &str = "`T joints J1 J2 J3 J4 J5 J6` (six angles in degrees)";
 const MOVE_USAGE: &str =
@@ -121,7 +184,7 @@ impl Script {
         let text = std::fs::read_to_string(path).map_err(|e| ScriptError {
             file: name.clone(),
             line: 0,
-            message: format!("cannot read: {e}"),
+            problem: ScriptProblem::Read(e.to_string()),
         })?;
         Self::parse(&name, &text, ranges_deg)
     }
@@ -135,20 +198,21 @@ impl Script {
         let mut steps: Vec<Step> = Vec::new();
         for (i, raw) in text.lines().enumerate() {
             let line = i + 1;
-            let err = |message: String| ScriptError {
+            let err = |problem: ScriptProblem| ScriptError {
                 file: name.into(),
                 line,
-                message,
+                problem,
             };
             let Some((at_s, action)) = parse_line(raw, ranges_deg).map_err(err)? else {
                 continue;
             };
             if let Some(prev) = steps.last() {
                 if at_s < prev.at_s {
-                    return Err(err(format!(
-                        "expected a time of at least {} s (times must not decrease; line {} is at {} s), got {at_s}",
-                        prev.at_s, prev.line, prev.at_s
-                    )));
+                    return Err(err(ScriptProblem::TimeDecreases {
+                        previous: prev.at_s,
+                        previous_line: prev.line,
+                        at: at_s,
+                    }));
                 }
             }
             steps.push(Step { at_s, line, action });
@@ -173,22 +237,26 @@ fn strip_comment(line: &str) -> &str {
     line
 }
 
-fn seconds(word: &str, what: &str) -> Result<f64, String> {
+fn seconds(word: &str, what: &'static str) -> Result<f64, ScriptProblem> {
     match word.parse::<f64>() {
         Ok(v) if v.is_finite() && (0.0..=MAX_SECONDS).contains(&v) => Ok(v),
-        _ => Err(format!(
-            "expected {what} in seconds (a number 0..={MAX_SECONDS}), got `{word}`"
-        )),
+        _ => Err(ScriptProblem::Seconds {
+            what,
+            word: word.into(),
+        }),
     }
 }
 
 fn angles(
     words: &[&str],
-    usage: &str,
+    usage: &'static str,
     ranges_deg: &[(f64, f64); JOINTS],
-) -> Result<[f64; JOINTS], String> {
+) -> Result<[f64; JOINTS], ScriptProblem> {
     if words.len() != JOINTS {
-        return Err(format!("expected {usage}, got {} angles", words.len()));
+        return Err(ScriptProblem::AngleCount {
+            usage,
+            found: words.len(),
+        });
     }
     let mut out = [0.0; JOINTS];
     for (j, w) in words.iter().enumerate() {
@@ -196,13 +264,19 @@ fn angles(
             .parse()
             .ok()
             .filter(|v: &f64| v.is_finite())
-            .ok_or_else(|| format!("expected {usage}: J{} `{w}` is not a number", j + 1))?;
+            .ok_or_else(|| ScriptProblem::AngleNotANumber {
+                usage,
+                joint: j + 1,
+                word: (*w).into(),
+            })?;
         let (lo, hi) = ranges_deg[j];
         if !(lo..=hi).contains(&v) {
-            return Err(format!(
-                "expected J{} within the master's range {lo}..={hi} degrees, got {v}",
-                j + 1
-            ));
+            return Err(ScriptProblem::AngleRange {
+                joint: j + 1,
+                min: lo,
+                max: hi,
+                value: v,
+            });
         }
         out[j] = v;
     }
@@ -213,7 +287,7 @@ fn angles(
 fn parse_line(
     raw: &str,
     ranges_deg: &[(f64, f64); JOINTS],
-) -> Result<Option<(f64, Action)>, String> {
+) -> Result<Option<(f64, Action)>, ScriptProblem> {
     let line = strip_comment(raw).trim();
     if line.is_empty() {
         return Ok(None);
@@ -227,11 +301,11 @@ fn parse_line(
         "joints" => Action::Joints(angles(&args, JOINTS_USAGE, ranges_deg)?),
         "move" => {
             let Some((d, js)) = args.split_first() else {
-                return Err(format!("expected {MOVE_USAGE}, got nothing after `move`"));
+                return Err(ScriptProblem::MoveEmpty);
             };
             let duration_s = seconds(d, "the move's DURATION")?;
             if duration_s <= 0.0 {
-                return Err(format!("expected a DURATION > 0 in {MOVE_USAGE}, got {d}"));
+                return Err(ScriptProblem::MoveDuration((*d).into()));
             }
             Action::Move {
                 duration_s,
@@ -242,22 +316,18 @@ fn parse_line(
             let (k, hold) = match args[..] {
                 [k] => (k, None),
                 [k, h] => (k, Some(h)),
-                _ => return Err(format!("expected {KEY_USAGE}, got {} arguments", args.len())),
+                _ => return Err(ScriptProblem::KeyArguments(args.len())),
             };
             let key = k
                 .parse::<u8>()
                 .ok()
                 .filter(|&k| k < FUNCTION_KEYS)
-                .ok_or_else(|| format!("expected {KEY_USAGE}: key `{k}` is not 0..11"))?;
+                .ok_or_else(|| ScriptProblem::Key(k.into()))?;
             let hold_s = match hold {
                 None => DEFAULT_KEY_HOLD_S,
                 Some(h) => match h.parse::<f64>() {
                     Ok(v) if v > 0.0 && v <= MAX_KEY_HOLD_S => v,
-                    _ => {
-                        return Err(format!(
-                            "expected {KEY_USAGE}: HOLD_S `{h}` is not a number in (0, {MAX_KEY_HOLD_S}]"
-                        ))
-                    }
+                    _ => return Err(ScriptProblem::KeyHold(h.into())),
                 },
             };
             Action::Key { key, hold_s }
@@ -265,40 +335,36 @@ fn parse_line(
         "freeze" => match args[..] {
             ["on"] => Action::Freeze(true),
             ["off"] => Action::Freeze(false),
-            _ => return Err(format!("expected {FREEZE_USAGE}, got `{}`", args_text.trim())),
+            _ => return Err(ScriptProblem::Freeze(args_text.trim().into())),
         },
         "squeeze" => match args[..] {
-            [w] if Squeeze::parse(w).is_some() => Action::Squeeze(Squeeze::parse(w).unwrap_or_default()),
-            _ => return Err(format!("expected {SQUEEZE_USAGE}, got `{}`", args_text.trim())),
+            [w] if Squeeze::parse(w).is_some() => {
+                Action::Squeeze(Squeeze::parse(w).unwrap_or_default())
+            }
+            _ => return Err(ScriptProblem::Squeeze(args_text.trim().into())),
         },
         "wait-screen" => {
             let a = args_text.trim();
             let body = a
                 .strip_prefix('"')
-                .ok_or_else(|| format!("expected {WAIT_USAGE}: TEXT in double quotes, got `{a}`"))?;
-            let (text, after) = body
-                .split_once('"')
-                .ok_or_else(|| format!("expected {WAIT_USAGE}: closing `\"` missing"))?;
+                .ok_or_else(|| ScriptProblem::WaitUnquoted(a.into()))?;
+            let (text, after) = body.split_once('"').ok_or(ScriptProblem::WaitUnclosed)?;
             if text.is_empty() || !text.bytes().all(|b| (0x20..=0x7E).contains(&b)) {
-                return Err(format!(
-                    "expected {WAIT_USAGE}: TEXT must be non-empty printable ASCII"
-                ));
+                return Err(ScriptProblem::WaitText);
             }
             if text.len() > hmctr_master_link::LCD_COLUMNS {
-                return Err(format!(
-                    "expected {WAIT_USAGE}: TEXT longer than an LCD line (40 characters) can never appear"
-                ));
+                return Err(ScriptProblem::WaitTooLong);
             }
             let timeout_s = match after.split_whitespace().collect::<Vec<_>>()[..] {
                 [] => DEFAULT_WAIT_TIMEOUT_S,
                 [t] => {
                     let v = seconds(t, "TIMEOUT_S")?;
                     if v <= 0.0 {
-                        return Err(format!("expected {WAIT_USAGE} with TIMEOUT_S > 0, got {t}"));
+                        return Err(ScriptProblem::WaitTimeout(t.into()));
                     }
                     v
                 }
-                _ => return Err(format!("expected {WAIT_USAGE}, got `{a}`")),
+                _ => return Err(ScriptProblem::WaitArguments(a.into())),
             };
             Action::WaitScreen {
                 text: text.into(),
@@ -307,16 +373,12 @@ fn parse_line(
         }
         "end" => {
             if !args.is_empty() {
-                return Err("expected `T end` without arguments".into());
+                return Err(ScriptProblem::EndArguments);
             }
             Action::End
         }
-        "" => return Err("expected a command after the time".into()),
-        other => {
-            return Err(format!(
-                "expected a command (joints, move, key, freeze, squeeze, wait-screen, end), got `{other}`"
-            ))
-        }
+        "" => return Err(ScriptProblem::NoCommand),
+        other => return Err(ScriptProblem::UnknownCommand(other.into())),
     };
     Ok(Some((at_s, action)))
 }

@@ -23,6 +23,7 @@ use super::script::{Player, Script};
 use super::MiniMasterConfig;
 use crate::endpoint::{Endpoint, Stall, TxQueue};
 use crate::rng::Rng;
+use crate::BoxError;
 use hmctr_runtime::signals;
 
 /// Poll timeout: script and key-release resolution.
@@ -110,7 +111,7 @@ struct Server {
 /// Run until SIGTERM/SIGINT/SIGHUP (or `q` in interactive mode). Prints
 /// `MINIMASTER_SIM_READY <slave>` on stdout once the pty, the symlink and
 /// the control socket exist.
-pub fn run(opts: &MiniMasterOptions) -> Result<Counters, Box<dyn std::error::Error>> {
+pub fn run(opts: &MiniMasterOptions) -> Result<Counters, BoxError> {
     let (player, interactive) = match &opts.operator {
         Operator::None => (None, false),
         Operator::Script(s) => (Some(Player::new(s.clone())), false),
@@ -163,7 +164,7 @@ impl Server {
         self.start.elapsed()
     }
 
-    fn run_loop(&mut self) -> Result<(), Box<dyn std::error::Error>> {
+    fn run_loop(&mut self) -> Result<(), BoxError> {
         let mut readbuf = [0u8; READ_CHUNK];
         while !signals::stop_requested() && !self.quit {
             let now = Instant::now();

@@ -3,7 +3,6 @@
 //! Angles in degrees in the file; the model works in the unit's own positions (what the wire
 //! carries), converted here with each axis's resolution.
 
-use std::fmt;
 use std::path::Path;
 
 use serde::Deserialize;
@@ -45,25 +44,19 @@ pub struct AxisConfig {
 }
 
 /// Why a config could not be loaded. Messages name the offending field.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
+    /// The file (named) could not be read.
+    #[error("cannot read {0}: {1}")]
     Io(String, std::io::Error),
+    /// Not TOML, or not this schema; toml's message already names the field and shows the
+    /// line.
+    #[error("{0}: {1}")]
     Parse(String, toml::de::Error),
+    /// A value the checks refuse; the message names the field (and, from a file, the file).
+    #[error("invalid sim-ptu config: {0}")]
     Invalid(String),
 }
-
-impl fmt::Display for ConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            ConfigError::Io(path, e) => write!(f, "cannot read {path}: {e}"),
-            // toml's message already names the field and shows the line.
-            ConfigError::Parse(path, e) => write!(f, "{path}: {e}"),
-            ConfigError::Invalid(msg) => write!(f, "invalid sim-ptu config: {msg}"),
-        }
-    }
-}
-
-impl std::error::Error for ConfigError {}
 
 impl PtuConfig {
     /// Read, parse and validate a config file.

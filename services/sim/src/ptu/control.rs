@@ -11,6 +11,8 @@
 //! The sim answers `ok` (or `ok <key=value …>` for `status`) or `error: …` to the sender if
 //! the sender's socket is bound to a path; otherwise it just applies the command.
 
+pub use crate::control_socket::CommandError;
+
 /// Upper bound of `garbage N`, so a typo cannot make the sim write megabytes.
 pub const MAX_GARBAGE: usize = 65_536;
 /// Upper bound of `stall MS`.
@@ -24,29 +26,23 @@ pub enum Command {
 }
 
 /// Parse one datagram. The error text is sent back after `error: `.
-pub fn parse(text: &str) -> Result<Command, String> {
+pub fn parse(text: &str) -> Result<Command, CommandError> {
     let mut words = text.split_whitespace();
-    let verb = words.next().ok_or("empty command")?;
+    let verb = words.next().ok_or(CommandError::Empty)?;
     let arg = words.next();
     if words.next().is_some() {
-        return Err(format!("too many arguments to `{verb}`"));
+        return Err(CommandError::TooManyArguments(verb.into()));
     }
-    let number = |max: u64| -> Result<u64, String> {
-        let a = arg.ok_or_else(|| format!("`{verb}` needs a number"))?;
-        let n: u64 = a
-            .parse()
-            .map_err(|_| format!("`{verb}`: `{a}` is not a non-negative integer"))?;
-        if n > max {
-            return Err(format!("`{verb}`: {n} exceeds the maximum {max}"));
-        }
-        Ok(n)
+    let number = |max: u64| {
+        let a = arg.ok_or_else(|| CommandError::NeedsNumber(verb.into()))?;
+        CommandError::whole_number(verb, a, max)
     };
     Ok(match verb {
         "garbage" => Command::Garbage(number(MAX_GARBAGE as u64)? as usize),
         "stall" => Command::Stall(number(MAX_STALL_MS)?),
         "status" if arg.is_none() => Command::Status,
-        "status" => return Err("`status` takes no argument".into()),
-        other => return Err(format!("unknown command `{other}`")),
+        "status" => return Err(CommandError::NoArgument(verb.into())),
+        other => return Err(CommandError::Unknown(other.into())),
     })
 }
 
@@ -60,7 +56,7 @@ mod tests {
         assert_eq!(parse("stall 250"), Ok(Command::Stall(250)));
         assert_eq!(parse("status"), Ok(Command::Status));
         assert!(parse("").is_err());
-        assert!(parse("drop 3").unwrap_err().contains("drop"));
+        assert_eq!(parse("drop 3"), Err(CommandError::Unknown("drop".into())));
         assert!(parse("garbage").is_err());
         assert!(parse("garbage -1").is_err());
         assert!(parse("garbage 1000000").is_err());

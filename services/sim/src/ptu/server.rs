@@ -17,6 +17,7 @@ use crate::control_socket::ControlSocket;
 use crate::endpoint::{Endpoint, Stall, TxQueue};
 use crate::pty::Pty;
 use crate::rng::Rng;
+use crate::BoxError;
 use hmctr_runtime::signals;
 
 /// Poll timeout while idle: model time resolution.
@@ -67,7 +68,7 @@ struct Server {
 
 /// Run the simulator until SIGTERM/SIGINT. Prints `PTU_SIM_READY <slave>` on stdout once the
 /// pty, the symlink and the control socket exist.
-pub fn run(opts: &PtuOptions) -> Result<Counters, Box<dyn std::error::Error>> {
+pub fn run(opts: &PtuOptions) -> Result<Counters, BoxError> {
     let Endpoint { pty, link, control } =
         Endpoint::open(&opts.link, opts.control.as_deref(), "PTU_SIM_READY")?;
     let mut server = Server {
@@ -99,10 +100,7 @@ pub fn run(opts: &PtuOptions) -> Result<Counters, Box<dyn std::error::Error>> {
 }
 
 impl Server {
-    fn run_loop(
-        &mut self,
-        control: Option<&ControlSocket>,
-    ) -> Result<(), Box<dyn std::error::Error>> {
+    fn run_loop(&mut self, control: Option<&ControlSocket>) -> Result<(), BoxError> {
         let mut readbuf = [0u8; READ_CHUNK];
         while !signals::stop_requested() {
             let (stalled, timeout) = self.stall.poll(Instant::now(), IDLE_POLL);

@@ -14,6 +14,8 @@
 //! the sender if the sender's socket is bound to a path; otherwise it just
 //! applies the command.
 
+pub use crate::control_socket::CommandError;
+
 /// Upper bound of `garbage N`, so a typo cannot make the sim write megabytes.
 pub const MAX_GARBAGE: usize = 65_536;
 /// Upper bound of `stall MS`.
@@ -30,22 +32,16 @@ pub enum Command {
 }
 
 /// Parse one datagram. The error text is sent back after `error: `.
-pub fn parse(text: &str) -> Result<Command, String> {
+pub fn parse(text: &str) -> Result<Command, CommandError> {
     let mut words = text.split_whitespace();
-    let verb = words.next().ok_or("empty command")?;
+    let verb = words.next().ok_or(CommandError::Empty)?;
     let arg = words.next();
     if words.next().is_some() {
-        return Err(format!("too many arguments to `{verb}`"));
+        return Err(CommandError::TooManyArguments(verb.into()));
     }
-    let number = |max: u64| -> Result<u64, String> {
-        let a = arg.ok_or_else(|| format!("`{verb}` needs a number"))?;
-        let n: u64 = a
-            .parse()
-            .map_err(|_| format!("`{verb}`: `{a}` is not a non-negative integer"))?;
-        if n > max {
-            return Err(format!("`{verb}`: {n} exceeds the maximum {max}"));
-        }
-        Ok(n)
+    let number = |max: u64| {
+        let a = arg.ok_or_else(|| CommandError::NeedsNumber(verb.into()))?;
+        CommandError::whole_number(verb, a, max)
     };
     let cmd = match verb {
         "drop" => Command::Drop(number(u64::from(u32::MAX))? as u32),
@@ -54,11 +50,11 @@ pub fn parse(text: &str) -> Result<Command, String> {
         "corrupt" => Command::Corrupt(number(u64::from(u32::MAX))? as u32),
         "status" => {
             if arg.is_some() {
-                return Err("`status` takes no argument".into());
+                return Err(CommandError::NoArgument(verb.into()));
             }
             Command::Status
         }
-        other => return Err(format!("unknown command `{other}`")),
+        other => return Err(CommandError::Unknown(other.into())),
     };
     Ok(cmd)
 }
@@ -79,7 +75,10 @@ mod tests {
     #[test]
     fn rejects_bad_commands() {
         assert!(parse("").is_err());
-        assert!(parse("explode").unwrap_err().contains("explode"));
+        assert_eq!(
+            parse("explode").unwrap_err().to_string(),
+            "unknown command `explode`"
+        );
         assert!(parse("drop").is_err());
         assert!(parse("drop -1").is_err());
         assert!(parse("drop 1 2").is_err());
