@@ -1,35 +1,13 @@
 //! fk, jacobian, ik_all, ik and resolved_rate must not touch the heap (1 kHz loop).
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+use std::alloc::System;
 
 use hmctr_kinematics::{DlsParams, Joints, Titan2};
+use hmctr_runtime::alloc_count::{allocations, CountingAlloc};
 use nalgebra::Vector6;
 
-struct CountingAlloc;
-
-thread_local! {
-    static COUNT: Cell<usize> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for CountingAlloc {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let _ = COUNT.try_with(|c| c.set(c.get() + 1));
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: CountingAlloc = CountingAlloc;
-
-fn allocations(f: impl FnOnce()) -> usize {
-    let before = COUNT.with(|c| c.get());
-    f();
-    COUNT.with(|c| c.get()) - before
-}
+static GLOBAL: CountingAlloc<System> = CountingAlloc(System);
 
 #[test]
 fn hot_paths_do_not_allocate() {
@@ -40,8 +18,8 @@ fn hot_paths_do_not_allocate() {
     let params = DlsParams::default();
     let singular = Joints::new(0.0, 0.3, 0.0, 0.0, 0.3, 0.0);
     // The counter works at all:
-    assert!(allocations(|| drop(std::hint::black_box(vec![1u8; 16]))) > 0);
-    let n = allocations(|| {
+    assert!(allocations(|| drop(std::hint::black_box(vec![1u8; 16]))).1 > 0);
+    let ((), n) = allocations(|| {
         std::hint::black_box(t.fk(&q));
         std::hint::black_box(t.jacobian(&q));
         std::hint::black_box(t.ik_all(&pose));

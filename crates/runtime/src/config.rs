@@ -8,10 +8,11 @@ use serde::de::DeserializeOwned;
 /// A config file that could not be used: where and why.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("{}: {source}", path.display())]
+    // The io error is in the message, not a `source`: `{:#}` would print it twice.
+    #[error("{}: {error}", path.display())]
     Read {
         path: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// Unparsable, an unknown or missing key, or a value the checks refuse.
     #[error("{}: {message}", path.display())]
@@ -30,9 +31,9 @@ impl ConfigError {
 
 /// Reads and parses `path`.
 pub fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+    let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
         path: path.to_path_buf(),
-        source,
+        error,
     })?;
     toml::from_str(&text).map_err(|e| ConfigError::invalid(path, e))
 }

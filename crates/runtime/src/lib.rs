@@ -10,6 +10,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+pub mod alloc_count;
 pub mod config;
 pub mod fs;
 pub mod logging;

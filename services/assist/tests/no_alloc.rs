@@ -5,40 +5,17 @@
 //!
 //! Excluded: the first steps after a peer connects, where iceoryx2 builds the connection.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::alloc::System;
 
 use hmctr_assist_service::AssistService;
+use hmctr_runtime::alloc_count::{allocations, CountingAlloc};
+use hmctr_runtime::rt_alloc::RtAllocator;
 use shared_types::{
     assist_fn, AssistConfig, ControllerMode, ExecutiveMode, FsmState, MasterState, ServoState,
 };
 
-struct Counting;
-static ALLOCS: AtomicU64 = AtomicU64::new(0);
-thread_local! { static COUNT: Cell<bool> = const { Cell::new(false) }; }
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNT.with(|c| c.get()) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        System.alloc(layout)
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        System.dealloc(ptr, layout)
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new: usize) -> *mut u8 {
-        if COUNT.with(|c| c.get()) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        System.realloc(ptr, layout, new)
-    }
-}
-
 #[global_allocator]
-static GLOBAL: hmctr_runtime::rt_alloc::RtAllocator<Counting> =
-    hmctr_runtime::rt_alloc::RtAllocator(Counting);
+static GLOBAL: RtAllocator<CountingAlloc<System>> = RtAllocator(CountingAlloc(System));
 
 #[test]
 fn a_sample_never_allocates() {
@@ -70,6 +47,7 @@ fn a_sample_never_allocates() {
     hmctr_runtime::rt_alloc::enter_rt_thread();
     let mut counted = 0;
     let mut step_misses = 0;
+    let mut allocs = 0;
     for k in 0..3000u64 {
         let x = k as f64 * 1e-4;
         servo
@@ -108,10 +86,9 @@ fn a_sample_never_allocates() {
         // Steady state only: the first steps connect to the new publishers.
         let measure = k >= 20;
         let misses = hmctr_runtime::rt_alloc::rt_pool_misses();
-        COUNT.with(|c| c.set(measure));
-        let published = service.step();
-        COUNT.with(|c| c.set(false));
+        let (published, n) = allocations(|| service.step());
         if measure {
+            allocs += n;
             step_misses += hmctr_runtime::rt_alloc::rt_pool_misses() - misses;
         }
         if measure {
@@ -120,8 +97,7 @@ fn a_sample_never_allocates() {
         }
     }
     assert_eq!(
-        ALLOCS.load(Ordering::Relaxed),
-        0,
+        allocs, 0,
         "allocations reached the system allocator in {counted} steps"
     );
     assert_eq!(step_misses, 0, "RT requests the pool could not serve");

@@ -12,14 +12,14 @@
 
 mod common;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+use std::alloc::System;
 use std::os::fd::AsRawFd;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
 use common::config;
 use hmctr_kinematics::Titan2;
+use hmctr_runtime::alloc_count::{allocations, CountingAlloc};
+use hmctr_runtime::rt_alloc::RtAllocator;
 use hmctr_servo::core::ServoCore;
 use hmctr_servo::cycle::Servo;
 use hmctr_servo::events::Shared;
@@ -30,31 +30,8 @@ use shared_types::{
     AssistedTwist, ControllerMode, EstopAction, EstopRequest, ExecutiveMode, MasterState, Segment,
 };
 
-struct Counting;
-static ALLOCS: AtomicU64 = AtomicU64::new(0);
-thread_local! { static COUNT: Cell<bool> = const { Cell::new(false) }; }
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNT.with(|c| c.get()) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        System.alloc(layout)
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        System.dealloc(ptr, layout)
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new: usize) -> *mut u8 {
-        if COUNT.with(|c| c.get()) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        System.realloc(ptr, layout, new)
-    }
-}
-
 #[global_allocator]
-static GLOBAL: hmctr_runtime::rt_alloc::RtAllocator<Counting> =
-    hmctr_runtime::rt_alloc::RtAllocator(Counting);
+static GLOBAL: RtAllocator<CountingAlloc<System>> = RtAllocator(CountingAlloc(System));
 
 #[test]
 fn a_cycle_never_allocates() {
@@ -102,6 +79,7 @@ fn a_cycle_never_allocates() {
     goal[0] += 0.3;
     hmctr_runtime::rt_alloc::enter_rt_thread();
     let mut connect_allocs = 0;
+    let mut allocs = 0;
 
     for k in 0u64..4000 {
         // --- the world, outside the counted window ---
@@ -190,16 +168,15 @@ fn a_cycle_never_allocates() {
         // --- one servo cycle, counted ---
         let now = now_ns();
         timing.woke(0);
-        COUNT.with(|c| c.set(true));
-        servo.run(now, &timing);
-        COUNT.with(|c| c.set(false));
+        let ((), n) = allocations(|| servo.run(now, &timing));
         if k == 0 {
             // Every publisher connected in this first cycle.
-            connect_allocs = ALLOCS.swap(0, Ordering::Relaxed);
+            connect_allocs = n;
+        } else {
+            allocs += n;
         }
         worst = worst.max(now_ns() - now);
     }
-    let allocs = ALLOCS.load(Ordering::Relaxed);
     assert_eq!(allocs, 0, "{allocs} allocations inside servo cycles");
     // The cycles did real work: the link and the e-stop were exercised.
     assert!(servo.link.stats().frames_sent > 3900);
