@@ -42,7 +42,8 @@ pub fn eventually<T>(timeout: Duration, what: &str, mut condition: impl FnMut() 
     }
 }
 
-/// A child process that is SIGKILLed when dropped (a failing test leaves nothing behind).
+/// A child process that is SIGKILLed when dropped (a failing test leaves nothing behind; a lab
+/// that `hmctl up`/`demo` started dies with its hmctl).
 pub struct Proc {
     pub name: String,
     child: Child,

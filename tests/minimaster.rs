@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use hmctr_ipc::{Ipc, TopicSubscriber};
 use hmctr_kinematics::{Joints, Titan2};
-use hmctr_system_tests::{config_dir, MasterLab};
+use hmctr_system_tests::{config_dir, eventually, MasterLab};
 use nix::sys::signal::Signal;
 use shared_types::{
     monotonic_ns, ControlKind, ControllerMode, EstopAction, EstopRequest, ExecutiveControl,
@@ -371,14 +371,19 @@ fn every_key_on_every_screen_maps_to_the_documented_stimulus() {
     }
 
     // The executive goes away: the screen says so and Estop still works.
-    std::thread::sleep(Duration::from_millis(700));
-    assert!(lab.lcd().contains("EXECUTIVE NOT RUNNING"), "{}", lab.lcd());
+    eventually(
+        Duration::from_secs(5),
+        "the LCD says the executive is gone",
+        || lab.lcd().contains("EXECUTIVE NOT RUNNING").then_some(()),
+    );
     estops.drain(|_| ());
     lab.sim_control("key 11 0.05");
-    std::thread::sleep(Duration::from_millis(250));
     let mut got = 0;
-    estops.drain(|_| got += 1);
-    assert_eq!(got, 1, "Estop without an executive");
+    eventually(Duration::from_secs(2), "Estop without an executive", || {
+        estops.drain(|_| got += 1);
+        (got > 0).then_some(())
+    });
+    assert_eq!(got, 1, "one press, one e-stop request");
 }
 
 #[test]

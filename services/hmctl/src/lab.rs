@@ -128,6 +128,15 @@ impl Lab {
             .open(&log)
             .map_err(|e| format!("{}: {e}", log.display()))?;
         let mut cmd = Command::new(&bin);
+        // A lab lives as long as its hmctl: however hmctl ends (Ctrl-C, SIGKILL, a panic),
+        // the kernel sends each member SIGTERM, so no lab is left running on its own.
+        // SAFETY: prctl is async-signal-safe, and nothing else runs between fork and exec.
+        unsafe {
+            use std::os::unix::process::CommandExt;
+            cmd.pre_exec(|| {
+                nix::sys::prctl::set_pdeathsig(Signal::SIGTERM).map_err(std::io::Error::from)
+            });
+        }
         cmd.args(&m.args)
             .env(hmctr_ipc::INSTANCE_ENV, &self.paths.instance)
             .stdin(Stdio::null())

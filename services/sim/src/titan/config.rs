@@ -4,8 +4,7 @@
 //! degrees. The servo's software limits are configured elsewhere and are
 //! tighter; nothing here is meant to be shared with the servo.
 
-use std::fmt;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use hmctr_titan_link::JOINTS;
 use serde::Deserialize;
@@ -41,6 +40,11 @@ pub struct TitanConfig {
     /// Contact forces against the mock-up scene (none without this table).
     #[serde(default)]
     pub contact: Option<ContactConfig>,
+    /// The simulated controller stands for hardware with its own CPU: real-time priority
+    /// (below the servo's) keeps a CPU hog at normal priority from starving it, which the
+    /// servo would rightly see as a lost arm link.
+    #[serde(default)]
+    pub realtime: hmctr_runtime::rt::RealtimeConfig,
 }
 
 /// `[contact]`: the tool touching the scene, felt by the wrist F/T sensor.
@@ -59,12 +63,28 @@ pub struct ContactConfig {
     pub max_force_n: f64,
 }
 
+/// Why the `[contact]` model could not be built; both name the file.
+#[derive(Debug, thiserror::Error)]
+pub enum ContactError {
+    #[error(transparent)]
+    Scene(#[from] hmctr_scene::SceneError),
+    #[error("{}: {error}", path.display())]
+    Kinematics {
+        path: PathBuf,
+        error: hmctr_kinematics::KinematicsConfigError,
+    },
+}
+
 impl ContactConfig {
     /// The model, with scene and kinematics loaded. Errors name the file.
-    pub fn model(&self) -> Result<super::contact::ContactModel, String> {
-        let scene = hmctr_scene::Scene::load(&self.scene).map_err(|e| e.to_string())?;
-        let arm = hmctr_kinematics::Titan2::load(&self.kinematics)
-            .map_err(|e| format!("{}: {e}", self.kinematics.display()))?;
+    pub fn model(&self) -> Result<super::contact::ContactModel, ContactError> {
+        let scene = hmctr_scene::Scene::load(&self.scene)?;
+        let arm = hmctr_kinematics::Titan2::load(&self.kinematics).map_err(|error| {
+            ContactError::Kinematics {
+                path: self.kinematics.clone(),
+                error,
+            }
+        })?;
         Ok(super::contact::ContactModel::new(
             scene,
             arm,
@@ -108,25 +128,19 @@ fn default_gripper_speed() -> f64 {
 }
 
 /// Why a config could not be loaded. Messages name the offending field.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
+    /// The file (named) could not be read.
+    #[error("cannot read {0}: {1}")]
     Io(String, std::io::Error),
+    /// Not TOML, or not this schema; toml's message already names the field and shows the
+    /// line.
+    #[error("{0}: {1}")]
     Parse(String, toml::de::Error),
+    /// A value the checks refuse; the message names the field.
+    #[error("invalid sim-titan config: {0}")]
     Invalid(String),
 }
-
-impl fmt::Display for ConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            ConfigError::Io(path, e) => write!(f, "cannot read {path}: {e}"),
-            // toml's message already names the field and shows the line.
-            ConfigError::Parse(path, e) => write!(f, "{path}: {e}"),
-            ConfigError::Invalid(msg) => write!(f, "invalid sim-titan config: {msg}"),
-        }
-    }
-}
-
-impl std::error::Error for ConfigError {}
 
 impl TitanConfig {
     /// Read, parse and validate a config file.
@@ -155,6 +169,7 @@ impl TitanConfig {
 
     fn validate(&self) -> Result<(), ConfigError> {
         let bad = |msg: String| Err(ConfigError::Invalid(msg));
+        self.realtime.check().or_else(bad)?;
         if self.joints.len() != JOINTS {
             return bad(format!(
                 "joints: expected {JOINTS} [[joints]] tables, found {}",

@@ -27,7 +27,8 @@ use crate::control_socket::ControlSocket;
 use crate::endpoint::{Endpoint, Stall, TxQueue};
 use crate::pty::Pty;
 use crate::rng::Rng;
-use crate::signals;
+use crate::BoxError;
+use hmctr_runtime::signals;
 
 /// Poll timeout while idle: model advance and watchdog resolution.
 const IDLE_POLL: Duration = Duration::from_millis(2);
@@ -104,9 +105,13 @@ struct Server {
 
 /// Run the simulator until SIGTERM/SIGINT. Prints `TITAN_SIM_READY <slave>`
 /// on stdout once the pty, the symlink and the control socket exist.
-pub fn run(opts: &TitanOptions) -> Result<Counters, Box<dyn std::error::Error>> {
+pub fn run(opts: &TitanOptions) -> Result<Counters, BoxError> {
     let Endpoint { pty, link, control } =
         Endpoint::open(&opts.link, opts.control.as_deref(), "TITAN_SIM_READY")?;
+    // The plant's loop is this thread; where the OS refuses, the warning says so once.
+    for w in opts.config.realtime.apply() {
+        tracing::warn!("simulated controller: {w}");
+    }
 
     let contact = match &opts.config.contact {
         Some(c) => Some(c.model()?),
@@ -150,10 +155,7 @@ pub fn run(opts: &TitanOptions) -> Result<Counters, Box<dyn std::error::Error>> 
 }
 
 impl Server {
-    fn run_loop(
-        &mut self,
-        control: Option<&ControlSocket>,
-    ) -> Result<(), Box<dyn std::error::Error>> {
+    fn run_loop(&mut self, control: Option<&ControlSocket>) -> Result<(), BoxError> {
         let mut readbuf = [0u8; READ_CHUNK];
         while !signals::stop_requested() {
             let now = Instant::now();
