@@ -6,4 +6,4 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --workspace --bins
 HMCTR_KILLS="${1:-50}" HMCTR_KILL_SEED="${2:-1}" \
-  exec cargo test -p hmctr-system-tests --test executive sigkills -- --nocapture
+  exec cargo test -p hmctr-system-tests --test lab executive::sigkills -- --nocapture

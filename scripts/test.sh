@@ -1,9 +1,17 @@
 #!/usr/bin/env bash
 # Runs every test: unit, property, and cross-process (simulators and services as real
-# processes over real pseudo-terminals). The cross-process tests start the workspace's
-# binaries, so they are built first: `cargo test` alone builds a package's binaries only
-# when that package has integration tests of its own.
+# processes over real pseudo-terminals), then the doc tests.
+#
+# One build for the binaries and the tests, so both share one feature resolution (a separate
+# `cargo build --bins` resolves without dev-dependencies and compiles crates a second time);
+# the cross-process tests start those binaries. cargo-nextest runs each test in its own process:
+# the lab tests one at a time (.config/nextest.toml), the pure tests beside them. The benches
+# (package hmctr-benches) are not part of the test build. Arguments go to nextest
+# (e.g. `scripts/test.sh -E 'test(b14)'`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo build --workspace --bins
-exec cargo test --workspace "$@"
+cargo build --workspace --exclude hmctr-benches --bins --tests
+cargo nextest run --workspace --exclude hmctr-benches --no-fail-fast "$@"
+if [ $# -eq 0 ]; then
+  cargo test --workspace --exclude hmctr-benches --doc
+fi

@@ -1,0 +1,13 @@
+//! The cross-process tests, one binary: each module starts real processes (simulators behind
+//! ptys, services, whole labs), sends real signals and checks what survives. scripts/test.sh
+//! runs them one at a time (.config/nextest.toml); `cargo nextest run -p hmctr-system-tests
+//! -E 'test(/^executive::/)'` runs one module.
+
+mod assist;
+mod contract;
+mod executive;
+mod hmctl;
+mod minimaster;
+mod sensor_head;
+mod servo;
+mod units;
