@@ -15,6 +15,14 @@
 //!   world; within 1e-3 of unit, normalised on reading), and for pipes only `length` (mm).
 //! * Millimetres are written as the exact decimal shift of the metre value, so a save →
 //!   load round trip gives the same bits.
+//!
+//! Why not TOML, like the config files: a model file is data the system writes (the master
+//! part list, saved on every change, hundreds of parts on a real site), not settings a person
+//! writes once. One line per part keeps a site's model diffable and greppable part by part
+//! (`grep tee site.model`), an error names the part's line and field, and a line shows the
+//! whole part. TOML's `[[part]]` tables would spread each part over seven lines for no gain
+//! in checking: the parser here is as strict (every field once, units fixed, unknown keys
+//! refused).
 
 use std::path::Path;
 
