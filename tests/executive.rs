@@ -4,12 +4,13 @@
 use std::time::{Duration, Instant};
 
 use hmctr_executive::journal::Journal;
-use hmctr_ipc::{Ipc, ServiceClient};
-use hmctr_system_tests::ArmLab;
+use hmctr_ipc::{Ipc, ServiceClient, TopicSubscriber};
+use hmctr_system_tests::{eventually, ArmLab};
 use nix::sys::signal::Signal;
 use shared_types::{
     request_flag, ControlKind, ExecutiveControl, ExecutiveMode, ExecutiveReply, ExecutiveRequest,
-    FsmState, RequestSource, Stimulus, Text,
+    FsmState, RequestSource, StepState, StepStatus, Stimulus, SubchainState, Text, TextAssembly,
+    TextPart, TEXT_PART_MAX,
 };
 
 fn fixture(name: &str) -> String {
@@ -18,6 +19,20 @@ fn fixture(name: &str) -> String {
         env!("CARGO_MANIFEST_DIR")
     ))
     .unwrap()
+}
+
+/// Figure B-14's moves over and over, numbered 1…`steps`: every pose reachable, every move
+/// one the seed's plan makes (the last one leads back to its first).
+pub(crate) fn long_plan(steps: usize) -> String {
+    let b14 = fixture("fig_b14.plan");
+    let moves: Vec<&str> = b14
+        .lines()
+        .filter_map(|l| l.split_once(' ').map(|(_, rest)| rest))
+        .filter(|rest| rest.starts_with("move "))
+        .collect();
+    (0..steps)
+        .map(|i| format!("{} {}\n", i + 1, moves[i % moves.len()]))
+        .collect()
 }
 
 struct Operator {
@@ -55,10 +70,11 @@ impl Operator {
         })
     }
 
-    fn load(&mut self, name: &str, text: &str, legacy: bool) -> ExecutiveReply {
+    /// One part of a plan to load.
+    fn load_part(&mut self, name: &str, part: TextPart, legacy: bool) -> ExecutiveReply {
         self.ask(ExecutiveRequest {
             kind: ControlKind::LoadPlan as u8,
-            text: Text::new(text),
+            text: part,
             name: Text::new(name),
             flags: if legacy {
                 request_flag::LEGACY_TYPOS
@@ -67,6 +83,47 @@ impl Operator {
             },
             ..Default::default()
         })
+    }
+
+    /// Loads a plan of any length, in as many parts as it needs: the answer to the last part
+    /// (or the refusal of an earlier one).
+    fn load(&mut self, name: &str, text: &str, legacy: bool) -> ExecutiveReply {
+        let parts = TextPart::split(text, shared_types::monotonic_ns() | 1);
+        let n = parts.len();
+        for (k, p) in parts.into_iter().enumerate() {
+            let a = self.load_part(name, p, legacy);
+            if k + 1 == n || a.accepted != 1 {
+                return a;
+            }
+        }
+        unreachable!()
+    }
+
+    /// The whole body and steps of a reply, fetching its parts after the first.
+    fn whole(&mut self, first: &ExecutiveReply) -> (String, Vec<StepStatus>) {
+        let mut body = TextAssembly::start(&first.body).unwrap();
+        let mut steps = first.step_page().to_vec();
+        for k in 1..first.body.count() {
+            let r = self.ask(ExecutiveRequest {
+                kind: ControlKind::ReplyPart as u8,
+                reply_id: first.body.transfer_id,
+                reply_part: k,
+                ..Default::default()
+            });
+            assert_eq!(r.accepted, 1, "part {k}: {}", r.message.as_str());
+            body.push(&r.body).unwrap();
+            steps.extend_from_slice(r.step_page());
+        }
+        (body.into_text(), steps)
+    }
+
+    fn status(&mut self) -> (ExecutiveReply, Vec<StepStatus>) {
+        let s = self.ask(ExecutiveRequest {
+            kind: ControlKind::Status as u8,
+            ..Default::default()
+        });
+        let (_, steps) = self.whole(&s);
+        (s, steps)
     }
 
     /// Sends `s` until it is accepted (the servo may still be coming up).
@@ -87,38 +144,56 @@ impl Operator {
     }
 }
 
-/// Waits for the plan to finish. A paused plan (the executive pauses when the servo loses
-/// its arm link, as this shared VM makes happen now and then) is continued, as an operator
-/// would; returns how often.
-fn wait_idle(ipc: &Ipc, op: &mut Operator, lab: &ArmLab, timeout: Duration) -> u32 {
+/// The executive's FSM state as it publishes it now.
+fn fsm(mode: &mut TopicSubscriber<ExecutiveMode>) -> Option<(u8, u8)> {
+    mode.latest(shared_types::monotonic_ns())
+        .filter(|l| l.fresh)
+        .map(|l| (l.sample.fsm_state, l.sample.subchain_state))
+}
+
+/// Waits for the executive to leave IDLE after Execute.
+fn wait_running(ipc: &Ipc) {
     let mut mode = ipc.subscriber::<ExecutiveMode>().unwrap();
-    let end = Instant::now() + timeout;
-    let mut continued = 0;
-    let mut paused_since: Option<Instant> = None;
-    while Instant::now() < end {
-        if let Some(l) = mode.latest(shared_types::monotonic_ns()) {
-            if l.fresh && l.sample.fsm_state == FsmState::Idle as u8 {
-                return continued;
-            }
-            let paused = l.sample.subchain_state == shared_types::SubchainState::Pause as u8;
-            match (paused, paused_since) {
-                (true, None) => paused_since = Some(Instant::now()),
-                (true, Some(t)) if t.elapsed() > Duration::from_millis(300) => {
-                    if op.stimulus(Stimulus::Continue).accepted == 1 {
-                        continued += 1;
-                    }
-                    paused_since = None;
-                }
-                (false, _) => paused_since = None,
-                _ => {}
-            }
+    eventually(Duration::from_secs(10), "the plan starts", || {
+        fsm(&mut mode).filter(|(f, _)| *f != FsmState::Idle as u8)
+    });
+}
+
+/// At most this many pauses the lab itself causes are continued in one run; more fail.
+const PAUSES_ALLOWED: u32 = 2;
+
+/// Waits for the plan to finish. A plan that pauses on its own (the executive pauses when the
+/// servo stops following, e.g. a lost arm link: a heavily loaded host can still delay the
+/// pty now and then) is continued as an operator would, and counted with the executive's
+/// reason printed; more than [`PAUSES_ALLOWED`] fail the test, so a lab losing its link every
+/// few seconds cannot pass.
+fn wait_idle(ipc: &Ipc, op: &mut Operator, lab: &ArmLab, timeout: Duration) {
+    let mut mode = ipc.subscriber::<ExecutiveMode>().unwrap();
+    let mut pauses = 0;
+    eventually(timeout, "the plan finishes", || {
+        let (f, sub) = fsm(&mut mode)?;
+        if sub == SubchainState::Pause as u8 && f == FsmState::Autoexec as u8 {
+            pauses += 1;
+            let log = lab.executive_log();
+            let why = log
+                .lines()
+                .rev()
+                .find(|l| l.contains("paused"))
+                .unwrap_or("");
+            println!("pause {pauses} by the lab itself: {why}");
+            assert!(
+                pauses <= PAUSES_ALLOWED,
+                "the plan paused by itself {pauses} times:\n{log}\nservo:\n{}",
+                lab.servo_log()
+            );
+            op.insist(Stimulus::Continue);
+            eventually(Duration::from_secs(5), "the plan goes on", || {
+                fsm(&mut mode).filter(|(_, s)| *s != SubchainState::Pause as u8)
+            });
+            return None;
         }
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    panic!(
-        "the plan did not finish in {timeout:?}\n{}",
-        lab.executive_log()
-    );
+        (f == FsmState::Idle as u8).then_some(())
+    });
 }
 
 #[test]
@@ -128,11 +203,10 @@ fn figure_3_runs_end_to_end_in_the_lab() {
     let ipc = lab.ipc("operator");
     let mut op = Operator::new(&ipc);
     let a = op.load("fig3.plan", &fixture("fig3.plan"), false);
-    assert_eq!(a.accepted, 1, "{}\n{}", a.message.as_str(), a.body.as_str());
+    assert_eq!(a.accepted, 1, "{}\n{}", a.message.as_str(), op.whole(&a).0);
     op.insist(Stimulus::Autoexec);
     op.insist(Stimulus::Execute);
-    // Give the mode a moment to leave IDLE before waiting for it to come back.
-    std::thread::sleep(Duration::from_millis(300));
+    wait_running(&ipc);
     wait_idle(&ipc, &mut op, &lab, Duration::from_secs(60));
     let j = Journal::load(&lab.dir.join("state"))
         .unwrap()
@@ -146,36 +220,8 @@ fn figure_3_runs_end_to_end_in_the_lab() {
     );
 }
 
-#[test]
-fn figure_b14_runs_end_to_end_with_the_scripted_operator_ending_both_teleop_steps() {
-    let mut lab = ArmLab::start("exb14");
-    // Key 6 is Next on the teleop episode screen (README, "Mini-master keys").
-    lab.start_master(
-        "0.0 joints 0 45 -90 45 0 0\n\
-         0.5 wait-screen \"TELEOP EPISODE\" 600\n\
-         1.0 key 6\n\
-         1.5 wait-screen \"CURRENT STATE: AUTO\" 60\n\
-         2.0 wait-screen \"TELEOP EPISODE\" 600\n\
-         2.5 key 6\n\
-         3.0 end\n",
-    );
-    // 0.05 × the plan's durations, floored at what the joints allow.
-    lab.start_executive(0.05);
-    let ipc = lab.ipc("operator");
-    let mut op = Operator::new(&ipc);
-    let a = op.load("fig_b14.plan", &fixture("fig_b14.plan"), true);
-    assert_eq!(a.accepted, 1, "{}\n{}", a.message.as_str(), a.body.as_str());
-    op.insist(Stimulus::Autoexec);
-    op.insist(Stimulus::Execute);
-    std::thread::sleep(Duration::from_millis(300));
-    wait_idle(&ipc, &mut op, &lab, Duration::from_secs(240));
-    let j = Journal::load(&lab.dir.join("state"))
-        .unwrap()
-        .expect("journal");
-    let steps: Vec<u32> = (1..=24).filter(|n| *n != 8).collect();
-    assert_eq!(j.issued, steps, "{}", lab.executive_log());
-    assert_eq!(j.completed, steps);
-}
+// Figure B-14 runs end to end once, in `hmctl::the_demo_runs_figure_b14…`, which checks the
+// journal as well: every step issued and completed exactly once.
 
 /// A small seeded generator: the kill moments are random but repeatable.
 fn lcg(seed: &mut u64) -> f64 {
@@ -216,22 +262,32 @@ fn sigkills_at_random_moments_neither_skip_nor_repeat_an_action() {
             .unwrap()
             .wait_exit(Duration::from_secs(5));
         lab.start_executive(0.03);
-        // It comes back in PAUSE (the arm holds); the operator continues.
-        std::thread::sleep(Duration::from_millis(300));
-        let s = op.ask(ExecutiveRequest {
-            kind: ControlKind::Status as u8,
-            ..Default::default()
-        });
-        let state = s.message.as_str().to_string();
-        if state == "IDLE" {
+        // It comes back in PAUSE (the arm holds; it restores its journal before it answers);
+        // the operator continues.
+        let (s, steps) = op.status();
+        let state = (
+            FsmState::from_u8(s.fsm_state),
+            SubchainState::from_u8(s.subchain_state),
+        );
+        if state.0 == Some(FsmState::Idle) {
             break; // the plan finished before this kill
         }
         assert_eq!(
             state,
-            "AUTOEXEC/PAUSE",
-            "kill {k}: came back in {state}\n{}",
+            (Some(FsmState::Autoexec), Some(SubchainState::Pause)),
+            "kill {k}: came back in {}\n{}",
+            s.message.as_str(),
             lab.executive_log()
         );
+        // At the action that did not finish, with the plan it was running.
+        assert_eq!(s.plan_name.as_str(), "fig3.plan");
+        assert_ne!(s.step_in_progress, 0, "kill {k}: no action in progress");
+        let running: Vec<u32> = steps
+            .iter()
+            .filter(|p| p.state == StepState::Running as u8)
+            .map(|p| p.number)
+            .collect();
+        assert_eq!(running, [s.step_in_progress], "kill {k}");
         op.insist(Stimulus::Continue);
     }
     wait_idle(&ipc, &mut op, &lab, Duration::from_secs(90));
@@ -278,7 +334,7 @@ fn a_bad_plan_is_refused_with_its_line_and_the_loaded_plan_stays_loaded() {
     for (text, hint) in cases {
         let a = op.load("bad.plan", text, false);
         assert_eq!(a.accepted, 0, "{text}");
-        let all = format!("{} {}", a.message.as_str(), a.body.as_str());
+        let all = format!("{} {}", a.message.as_str(), op.whole(&a).0);
         assert!(all.contains(hint), "expected {hint:?} in: {all}");
     }
     let show = op.ask(ExecutiveRequest {
@@ -290,4 +346,49 @@ fn a_bad_plan_is_refused_with_its_line_and_the_loaded_plan_stays_loaded() {
         "{}",
         show.message.as_str()
     );
+}
+
+/// Issue #11: a plan far over one request (400 steps, about 35 KB) loads in parts through the
+/// real executive; its check report (over 8 KB) and its steps come back whole, page by page;
+/// a part that skips one is refused by name, and the loaded plan stays.
+#[test]
+fn a_400_step_plan_loads_in_parts_and_a_gap_is_refused() {
+    let mut lab = ArmLab::start("exlong");
+    lab.start_executive(1.0);
+    let ipc = lab.ipc("operator");
+    let mut op = Operator::new(&ipc);
+    let text = long_plan(400);
+    assert!(text.len() > 4 * TEXT_PART_MAX, "{} bytes", text.len());
+    let a = op.load("long.plan", &text, false);
+    let (report, _) = op.whole(&a);
+    assert_eq!(a.accepted, 1, "{}\n{report}", a.message.as_str());
+    assert_eq!(a.message.as_str(), "long.plan loaded");
+    assert!(
+        a.body.count() > 1 && report.len() > 8192,
+        "{} bytes",
+        report.len()
+    );
+    assert_eq!(report.lines().count(), 402, "header, 400 rows, summary");
+    assert!(report.ends_with("plan OK: 400 steps, 0 with errors, 0 with warnings"));
+
+    let (s, steps) = op.status();
+    assert_eq!(s.plan_name.as_str(), "long.plan");
+    assert_eq!(s.plan_steps, 400);
+    assert_eq!(steps.len(), 400);
+    assert_eq!(steps[399].number, 400);
+
+    // Part 3 right after part 1: refused, and nothing half-loaded.
+    let parts = TextPart::split(&long_plan(300), 99);
+    let n = parts.len();
+    assert_eq!(op.load_part("gap.plan", parts[0], false).accepted, 1);
+    let r = op.load_part("gap.plan", parts[2], false);
+    assert_eq!(r.accepted, 0);
+    let (why, _) = op.whole(&r);
+    let all = format!("{} {why}", r.message.as_str());
+    assert!(
+        all.contains(&format!("part 3 of {n} arrived where part 2 was expected")),
+        "{all}"
+    );
+    let (s, _) = op.status();
+    assert_eq!((s.plan_name.as_str(), s.plan_steps), ("long.plan", 400));
 }

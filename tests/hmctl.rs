@@ -19,6 +19,11 @@ fn hmctl(lab: &ArmLab, args: &[&str]) -> (i32, String, String) {
     )
 }
 
+/// `hmctl … --json` output, parsed (it must parse).
+fn json(out: &str) -> serde_json::Value {
+    serde_json::from_str(out).unwrap_or_else(|e| panic!("not JSON ({e}): {out}"))
+}
+
 #[test]
 fn topics_echo_hz_and_status_describe_a_running_lab() {
     let mut lab = ArmLab::start("hmctl");
@@ -65,11 +70,16 @@ fn topics_echo_hz_and_status_describe_a_running_lab() {
 
     let (code, out, _) = hmctl(&lab, &["status", "--json"]);
     assert_eq!(code, 0, "healthy lab: {out}");
-    assert!(out.contains("\"link_healthy\":true"), "{out}");
+    let v = json(&out);
+    assert_eq!(v["healthy"], true, "{out}");
+    assert_eq!(v["servo"]["link_healthy"], true, "{out}");
+    assert_eq!(v["servo"]["tool_position_m"].as_array().unwrap().len(), 3);
     // No mini-master in this lab: reported absent, which only an essential service makes
     // degraded.
-    assert!(out.contains("\"minimaster\":{\"alive\":false"), "{out}");
-    assert!(out.contains("\"executive\":{\"alive\":true"), "{out}");
+    assert_eq!(v["services"]["minimaster"]["alive"], false, "{out}");
+    assert_eq!(v["services"]["executive"]["alive"], true, "{out}");
+    // The executive's own state, as data.
+    assert_eq!(v["services"]["executive"]["state"]["status"]["fsm"], "Idle");
 }
 
 #[test]
@@ -115,7 +125,10 @@ fn plan_commands_print_the_report_and_refuse_bad_plans_with_their_line() {
     assert!(out.contains("refused"), "{out}");
     // status names the loaded plan.
     let (_, out, _) = hmctl(&lab, &["status", "--json"]);
-    assert!(out.contains("\"plan\":\"fig3.plan\""), "{out}");
+    let status = &json(&out)["services"]["executive"]["state"]["status"];
+    assert_eq!(status["plan"], "fig3.plan", "{out}");
+    assert_eq!(status["plan_steps"], 10, "{out}");
+    assert_eq!(status["steps"][0]["action"], "move", "{out}");
     let (_, out, _) = hmctl(&lab, &["status"]);
     assert!(out.contains("plan fig3.plan step -"), "{out}");
 }
@@ -131,6 +144,64 @@ fn until_ok(lab: &ArmLab, args: &[&str]) -> (i32, String, String) {
         std::thread::sleep(Duration::from_millis(100));
     }
     r
+}
+
+/// Issue #11: a 400-step plan (about 35 KB, over four requests' worth) passes `plan check` and
+/// `plan load` with its whole report; `plan show`, `status --json` and `plan edit` see all of
+/// it.
+#[test]
+fn a_400_step_plan_checks_loads_and_shows_whole() {
+    let mut lab = ArmLab::start("hmctllong");
+    lab.start_executive(1.0);
+    let file = lab.dir.join("long.plan");
+    let text = crate::executive::long_plan(400);
+    assert!(text.len() > 32 * 1024, "{} bytes", text.len());
+    std::fs::write(&file, &text).unwrap();
+    let rows = |out: &str| {
+        out.lines()
+            .filter(|l| l.split_whitespace().nth(2) == Some("move"))
+            .count()
+    };
+    for (cmd, last) in [
+        ("check", "long.plan: check passed"),
+        ("load", "long.plan loaded"),
+    ] {
+        let (code, out, err) = until_ok(&lab, &["plan", cmd, file.to_str().unwrap()]);
+        assert_eq!(code, 0, "{cmd}: {out} {err}");
+        assert_eq!(rows(&out), 400, "{cmd}: every row of the report: {out}");
+        assert!(
+            out.contains("plan OK: 400 steps, 0 with errors, 0 with warnings"),
+            "{out}"
+        );
+        assert_eq!(out.lines().last(), Some(last), "{out}");
+    }
+    let (code, out, _) = hmctl(&lab, &["plan", "show"]);
+    assert_eq!(code, 0, "{out}");
+    assert!(out.starts_with("long.plan (400 steps)"), "{out}");
+    assert_eq!(out.lines().count(), 401, "{out}");
+    assert!(
+        out.lines()
+            .last()
+            .unwrap()
+            .trim_start()
+            .starts_with("400  move"),
+        "{out}"
+    );
+    let (_, out, _) = hmctl(&lab, &["status", "--json"]);
+    let status = &json(&out)["services"]["executive"]["state"]["status"];
+    assert_eq!(status["plan_steps"], 400, "{out}");
+    assert_eq!(status["steps"].as_array().unwrap().len(), 400, "{out}");
+    assert_eq!(status["steps"][399]["number"], 400, "{out}");
+    // The plan text comes back whole: an editor that changes nothing changes nothing.
+    let out = Command::new(bin_path("hmctl"))
+        .args(["plan", "edit"])
+        .env(hmctr_ipc::INSTANCE_ENV, &lab.instance)
+        .env("EDITOR", "true")
+        .env_remove("VISUAL")
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&out.stdout);
+    assert!(out.contains("no change"), "{out}");
 }
 
 /// B.3.1 "inspect, edit, exit, and re-enter the task plan": `plan edit` loads what the editor
@@ -289,8 +360,8 @@ fn up_restarts_a_killed_service_and_status_shows_the_gap_and_the_recovery() {
             .unwrap_or("");
         assert!(line.contains(" ok "), "{name}: {}", healthy.1);
     }
-    let (_, json) = status(&["status", "--json"]);
-    assert!(json.contains("\"executive\":{\"alive\":true"), "{json}");
+    let (_, out) = status(&["status", "--json"]);
+    assert_eq!(json(&out)["services"]["executive"]["alive"], true, "{out}");
 
     // Kill the executive: status reports it missing and the lab degraded…
     let pid = pid_of(&instance, "hmctr-executive").expect("executive pid");
@@ -471,7 +542,8 @@ fn estop_reset_stimuli_watch_replay_and_no_lab() {
 }
 
 /// README's first command: `hmctl demo` on a fresh lab runs B-14 to the end, one teleop
-/// episode with planar assist, and prints the summary with the assist deviation.
+/// episode with planar assist, and prints the summary with the assist deviation. The one run
+/// of B-14 in the suite: its journal shows every step issued and completed exactly once.
 #[test]
 fn the_demo_runs_figure_b14_with_planar_assist_and_reports_the_deviation() {
     let instance = hmctr_system_tests::unique_instance("demo");
@@ -499,4 +571,48 @@ fn the_demo_runs_figure_b14_with_planar_assist_and_reports_the_deviation() {
     assert_eq!(demo.wait_exit(Duration::from_secs(30)), Some(0));
     let lines = demo.lines_so_far().join("\n");
     assert!(lines.contains("step 18  teleop with assist"), "{lines}");
+    // The demo's own lab keeps its run directory (logs, journal) under /tmp/hmctr-<instance>.
+    let run = std::env::temp_dir().join(format!("hmctr-{instance}"));
+    let journal = hmctr_executive::journal::Journal::load(&run.join("state"))
+        .unwrap()
+        .expect("the demo's journal");
+    let _ = std::fs::remove_dir_all(&run);
+    // Step 8 of the seed's plan is commented out.
+    let steps: Vec<u32> = (1..=24).filter(|n| *n != 8).collect();
+    assert_eq!(journal.issued, steps, "{lines}");
+    assert_eq!(journal.completed, steps, "{lines}");
+}
+
+/// A lab lives as long as the hmctl that started it: SIGKILL hmctl (no chance to clean up)
+/// and every member of its lab ends too, none left loading the machine.
+#[test]
+fn a_killed_hmctl_up_takes_its_whole_lab_with_it() {
+    let instance = hmctr_system_tests::unique_instance("upkill");
+    let mut up = Command::new(bin_path("hmctl"));
+    up.arg("up")
+        .env(hmctr_ipc::INSTANCE_ENV, &instance)
+        .env("HMCTR_CONFIG_DIR", hmctr_system_tests::config_dir());
+    let mut up = hmctr_system_tests::Proc::spawn("hmctl-up", up);
+    up.wait_line("[lab] up", Duration::from_secs(90));
+    let members = hmctr_system_tests::lab_file().members;
+    for m in &members {
+        assert!(
+            pid_of(&instance, &m.binary).is_some(),
+            "{} is not running",
+            m.name
+        );
+    }
+    up.signal(nix::sys::signal::Signal::SIGKILL);
+    up.wait_exit(Duration::from_secs(5));
+    hmctr_system_tests::eventually(
+        Duration::from_secs(10),
+        "the lab ends with its hmctl",
+        || {
+            members
+                .iter()
+                .all(|m| pid_of(&instance, &m.binary).is_none())
+                .then_some(())
+        },
+    );
+    let _ = std::fs::remove_dir_all(std::env::temp_dir().join(format!("hmctr-{instance}")));
 }

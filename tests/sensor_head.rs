@@ -18,7 +18,7 @@ use hmctr_system_tests::{bin_path, config_dir, unique_instance, LabMember, Proc}
 use nalgebra::Point3;
 use shared_types::{
     monotonic_ns, HeadControlKind, ModelPartKind, SensorHeadControl, SensorHeadReply,
-    SensorHeadRequest, SensorHeadState, StereoFrame, Text,
+    SensorHeadRequest, SensorHeadState, StereoFrame, Text, TextAssembly,
 };
 
 static SERIAL: Mutex<()> = Mutex::new(());
@@ -180,13 +180,35 @@ impl HeadLab {
         Point3::new(v[0], v[1], v[2])
     }
 
-    fn ask(&mut self, r: SensorHeadRequest, timeout: Duration) -> SensorHeadReply {
-        self.client
-            .request(r, timeout)
-            .unwrap_or_else(|e| panic!("{e}\nservice log:\n{}", self.service_log()))
+    /// The reply with its whole body (the parts after the first fetched as a client must).
+    fn ask(&mut self, r: SensorHeadRequest, timeout: Duration) -> Reply {
+        let mut send = |r: SensorHeadRequest, timeout: Duration| {
+            self.client
+                .request(r, timeout)
+                .unwrap_or_else(|e| panic!("{e}\nservice log:\n{}", self.service_log()))
+        };
+        let reply = send(r, timeout);
+        let mut body = TextAssembly::start(&reply.body).unwrap();
+        for k in 1..reply.body.count() {
+            let part = send(
+                SensorHeadRequest {
+                    kind: HeadControlKind::ReplyPart as u8,
+                    reply_id: reply.body.transfer_id,
+                    reply_part: k,
+                    ..Default::default()
+                },
+                REQUEST,
+            );
+            assert_eq!(part.accepted, 1, "part {k}: {}", part.message.as_str());
+            body.push(&part.body).unwrap();
+        }
+        Reply {
+            reply,
+            body: body.into_text(),
+        }
     }
 
-    fn ask_kind(&mut self, kind: HeadControlKind) -> SensorHeadReply {
+    fn ask_kind(&mut self, kind: HeadControlKind) -> Reply {
         self.ask(
             SensorHeadRequest {
                 kind: kind as u8,
@@ -196,7 +218,7 @@ impl HeadLab {
         )
     }
 
-    fn point(&mut self, pan_deg: f64, tilt_deg: f64) -> SensorHeadReply {
+    fn point(&mut self, pan_deg: f64, tilt_deg: f64) -> Reply {
         self.ask(
             SensorHeadRequest {
                 kind: HeadControlKind::Point as u8,
@@ -246,7 +268,20 @@ fn spot(s: &SensorHeadState) -> Point3<f64> {
     Point3::from(s.spot)
 }
 
-fn text(r: &SensorHeadReply) -> String {
+/// A reply with its whole body (`body` is that text, not the first part's).
+struct Reply {
+    reply: SensorHeadReply,
+    body: String,
+}
+
+impl std::ops::Deref for Reply {
+    type Target = SensorHeadReply;
+    fn deref(&self) -> &SensorHeadReply {
+        &self.reply
+    }
+}
+
+fn text(r: &Reply) -> String {
     format!("{} {}", r.message.as_str(), r.body.as_str())
 }
 
@@ -777,4 +812,42 @@ fn pipes_at_one_to_three_metres_are_modelled_within_the_goal() {
     }
     drop(lab);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Issue #11: a master part list far over one reply (150 parts, about 16 KB) reaches a client
+/// and `hmctl head parts` whole, part by part, and reads back as the same list.
+#[test]
+fn a_part_list_over_one_reply_reaches_hmctl_whole() {
+    let mut lab = HeadLab::start("headlong", None);
+    let mut text = String::from("hmctr-model 1\n");
+    for i in 0..150 {
+        text += &format!(
+            "pipe size 3 schedule 40 position {} -400 800 orientation 0 0.7071067811865476 0 \
+             0.7071067811865476 length 500\n",
+            900 + 3 * i
+        );
+    }
+    let file = model_file(&lab.dir, "long.model", &text);
+    let want = hmctr_parts::PartList::read(&file).unwrap();
+    let hmctl = |args: &[&str]| {
+        let out = Command::new(bin_path("hmctl"))
+            .args(args)
+            .env(hmctr_ipc::INSTANCE_ENV, &lab.instance)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{args:?}: {out:?}");
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let out = hmctl(&["head", "load", file.to_str().unwrap()]);
+    assert!(out.contains("150 parts loaded"), "{out}");
+    let out = hmctl(&["head", "parts"]);
+    let (list, last) = out.trim_end().rsplit_once('\n').unwrap();
+    assert_eq!(last, "150 parts in the master part list");
+    assert!(list.len() > 8192, "{} bytes", list.len());
+    assert_eq!(hmctr_parts::PartList::parse(list, "hmctl").unwrap(), want);
+    // The raw reply says how many parts it has, and the client put them together.
+    let r = lab.ask_kind(HeadControlKind::Parts);
+    assert!(r.reply.body.count() > 1);
+    assert_eq!(r.parts, 150);
+    assert_eq!(hmctr_parts::PartList::parse(&r.body, "r").unwrap(), want);
 }

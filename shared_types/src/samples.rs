@@ -101,13 +101,14 @@ wire_enum!(
     ControlKind {
         /// Send `stimulus` to the FSM.
         Stimulus = 1,
-        /// Check and load the plan in `text`.
+        /// Check and load the plan in `text` (in parts when long); the report in the body.
         LoadPlan = 2,
         /// Check the plan in `text` only.
         CheckPlan = 3,
-        /// The loaded plan with progress, in the reply's body.
+        /// The loaded plan's steps with their progress (the reply's `steps`).
         ShowPlan = 4,
-        /// FSM and plan state, in the reply's body.
+        /// FSM, plan and step state as the reply's fields and steps; recent messages in the
+        /// body, one a line.
         Status = 5,
         /// Choose the assist functions (`assist_functions`) for operator teleoperation.
         SelectAssist = 6,
@@ -119,6 +120,8 @@ wire_enum!(
         /// The loaded plan as plan-file text in the reply's body, its name in the message
         /// (`hmctl plan edit`).
         PlanText = 9,
+        /// Part `reply_part` of the long reply `reply_id`.
+        ReplyPart = 10,
     }
 );
 
@@ -470,20 +473,325 @@ pub struct PartList {
     pub _pad: [u8; 4],
 }
 
-/// Longest plan text a request carries, bytes.
-pub const PLAN_TEXT_MAX: usize = 16 * 1024;
+/// Bytes of text one request or reply carries. A longer text (a plan, a check report, a part
+/// list) travels in several parts, each a [`TextPart`]; nothing is cut.
+pub const TEXT_PART_MAX: usize = 8 * 1024;
+
+/// Most bytes a text sent in parts may have in all (a receiver refuses more).
+pub const TEXT_TOTAL_MAX: usize = 4 * 1024 * 1024;
+
+/// One part of a text that may be longer than a sample: part `part` (0-based) of `parts`,
+/// all with the same `transfer_id`.
+///
+/// The protocol, both ways: a text of up to [`TEXT_PART_MAX`] bytes goes in one part
+/// (`parts` 1, or 0 in a request built with `Default`). A longer one is cut at character
+/// boundaries ([`TextPart::split`]) and sent as parts 0, 1, … n-1 in order under one
+/// non-zero `transfer_id`. `len` is the byte length of this part's text, so a part that
+/// was cut (or is not UTF-8, or holds a NUL) is refused rather than read short. A receiver
+/// ([`TextAssembly`]) refuses a part that arrives out of order, twice, or without the parts
+/// before it, and drops the transfer: the sender starts again from part 0.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
+#[repr(C)]
+pub struct TextPart {
+    /// Which text the part belongs to (the sender's choice for a request; the reply id for a
+    /// reply); 0 for a text in one part.
+    pub transfer_id: u64,
+    /// This part's text, UTF-8.
+    pub text: Text<TEXT_PART_MAX>,
+    /// Bytes of `text`.
+    pub len: u32,
+    /// Index of this part, from 0.
+    pub part: u32,
+    /// How many parts the whole text has (0 counts as 1).
+    pub parts: u32,
+    pub _pad: [u8; 4],
+}
+
+impl TextPart {
+    /// `s` as parts of at most [`TEXT_PART_MAX`] bytes, cut at character boundaries (one
+    /// part for an empty or short text). A text in several parts gets `transfer_id`, which
+    /// must then be non-zero.
+    pub fn split(s: &str, transfer_id: u64) -> Vec<TextPart> {
+        let mut pieces = Vec::new();
+        let mut rest = s;
+        loop {
+            let mut end = rest.len().min(TEXT_PART_MAX);
+            while !rest.is_char_boundary(end) {
+                end -= 1;
+            }
+            pieces.push(&rest[..end]);
+            rest = &rest[end..];
+            if rest.is_empty() {
+                break;
+            }
+        }
+        let n = pieces.len() as u32;
+        pieces
+            .into_iter()
+            .enumerate()
+            .map(|(k, p)| TextPart {
+                transfer_id: if n > 1 { transfer_id } else { 0 },
+                text: Text::new(p),
+                len: p.len() as u32,
+                part: k as u32,
+                parts: n,
+                _pad: [0; 4],
+            })
+            .collect()
+    }
+
+    /// A text that fits in one part, or `None`.
+    pub fn whole(s: &str) -> Option<TextPart> {
+        (s.len() <= TEXT_PART_MAX).then(|| TextPart::split(s, 0).remove(0))
+    }
+
+    /// How many parts the whole text has.
+    pub fn count(&self) -> u32 {
+        self.parts.max(1)
+    }
+
+    /// Whether more parts follow this one.
+    pub fn more(&self) -> bool {
+        self.part + 1 < self.count()
+    }
+
+    /// The part's text, refused when it is not `len` bytes (cut, not UTF-8, or a NUL in it).
+    pub fn checked(&self) -> Result<&str, PartError> {
+        let s = self.text.as_str();
+        if s.len() == self.len as usize {
+            Ok(s)
+        } else {
+            Err(PartError::Cut {
+                part: self.part,
+                parts: self.count(),
+                said: self.len,
+                got: s.len() as u32,
+            })
+        }
+    }
+}
+
+/// Why a part of a text was refused.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum PartError {
+    /// The part's text is not as long as it says.
+    Cut {
+        part: u32,
+        parts: u32,
+        said: u32,
+        got: u32,
+    },
+    /// The header makes no sense: part ≥ parts, or several parts without a transfer id.
+    BadHeader {
+        part: u32,
+        parts: u32,
+        transfer_id: u64,
+    },
+    /// A part came that is not the next one of the transfer in progress.
+    OutOfOrder {
+        transfer_id: u64,
+        part: u32,
+        expected: u32,
+        parts: u32,
+    },
+    /// A part after the first came, but its transfer is not in progress (its first part
+    /// never arrived, or the receiver restarted or dropped it).
+    Unknown {
+        transfer_id: u64,
+        part: u32,
+        parts: u32,
+    },
+    /// The parts disagree on how many there are.
+    CountChanged {
+        transfer_id: u64,
+        was: u32,
+        now: u32,
+    },
+    /// The whole text would be longer than [`TEXT_TOTAL_MAX`].
+    TooLong { bytes: usize },
+}
+
+impl core::fmt::Display for PartError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        const AGAIN: &str = "send the text again from its first part";
+        match *self {
+            PartError::Cut { part, parts, said, got } => write!(
+                f,
+                "part {} of {parts} says {said} bytes but carries {got} (cut, not UTF-8, or a NUL in it)",
+                part + 1
+            ),
+            PartError::BadHeader { part, parts, transfer_id } => write!(
+                f,
+                "part {} of {parts} (transfer {transfer_id}) is not a valid part header",
+                part + 1
+            ),
+            PartError::OutOfOrder { transfer_id, part, expected, parts } => write!(
+                f,
+                "transfer {transfer_id}: part {} of {parts} arrived where part {} was expected \
+                 (a part is missing, repeated or out of order); the transfer is dropped: {AGAIN}",
+                part + 1,
+                expected + 1
+            ),
+            PartError::Unknown { transfer_id, part, parts } => write!(
+                f,
+                "transfer {transfer_id}: part {} of {parts} arrived, but no such transfer is in \
+                 progress (its first part never arrived, or the receiver restarted): {AGAIN}",
+                part + 1
+            ),
+            PartError::CountChanged { transfer_id, was, now } => write!(
+                f,
+                "transfer {transfer_id}: a part says {now} parts, the first said {was}; the \
+                 transfer is dropped: {AGAIN}"
+            ),
+            PartError::TooLong { bytes } => write!(
+                f,
+                "the text is longer than {TEXT_TOTAL_MAX} bytes ({bytes} so far); refused"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for PartError {}
+
+/// Puts a text sent in [`TextPart`]s back together, in order, refusing gaps, repeats and
+/// parts of another transfer.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct TextAssembly {
+    transfer_id: u64,
+    parts: u32,
+    next: u32,
+    text: String,
+}
+
+impl TextAssembly {
+    /// Starts a transfer with its first part.
+    pub fn start(p: &TextPart) -> Result<TextAssembly, PartError> {
+        if p.part != 0 {
+            return Err(PartError::Unknown {
+                transfer_id: p.transfer_id,
+                part: p.part,
+                parts: p.count(),
+            });
+        }
+        let mut a = TextAssembly {
+            transfer_id: p.transfer_id,
+            parts: p.count(),
+            next: 0,
+            text: String::new(),
+        };
+        a.push(p)?;
+        Ok(a)
+    }
+
+    /// Adds the next part; `Ok(true)` once the text is whole.
+    pub fn push(&mut self, p: &TextPart) -> Result<bool, PartError> {
+        if p.part >= p.count() || (p.count() > 1 && p.transfer_id == 0) {
+            return Err(PartError::BadHeader {
+                part: p.part,
+                parts: p.count(),
+                transfer_id: p.transfer_id,
+            });
+        }
+        if p.transfer_id != self.transfer_id {
+            return Err(PartError::Unknown {
+                transfer_id: p.transfer_id,
+                part: p.part,
+                parts: p.count(),
+            });
+        }
+        if p.count() != self.parts {
+            return Err(PartError::CountChanged {
+                transfer_id: p.transfer_id,
+                was: self.parts,
+                now: p.count(),
+            });
+        }
+        if p.part != self.next {
+            return Err(PartError::OutOfOrder {
+                transfer_id: p.transfer_id,
+                part: p.part,
+                expected: self.next,
+                parts: self.parts,
+            });
+        }
+        let s = p.checked()?;
+        if self.text.len() + s.len() > TEXT_TOTAL_MAX {
+            return Err(PartError::TooLong {
+                bytes: self.text.len() + s.len(),
+            });
+        }
+        self.text.push_str(s);
+        self.next += 1;
+        Ok(self.is_whole())
+    }
+
+    /// The transfer this assembles.
+    pub fn transfer_id(&self) -> u64 {
+        self.transfer_id
+    }
+
+    /// The part expected next (0-based).
+    pub fn next_part(&self) -> u32 {
+        self.next
+    }
+
+    /// How many parts the text has.
+    pub fn parts(&self) -> u32 {
+        self.parts
+    }
+
+    /// Every part has arrived.
+    pub fn is_whole(&self) -> bool {
+        self.next == self.parts
+    }
+
+    /// The text (whole once [`TextAssembly::is_whole`]).
+    pub fn text(&self) -> &str {
+        &self.text
+    }
+
+    pub fn into_text(self) -> String {
+        self.text
+    }
+}
+
+/// A one-line `message` that fits in `Text<N>`, and the body to send with it: a message too
+/// long for its field is cut there with "…" and carried whole at the top of the body, so an
+/// operator still reads all of it.
+pub fn fit_message<const N: usize>(message: &str, body: &str) -> (Text<N>, String) {
+    if message.len() <= N {
+        return (Text::new(message), body.to_string());
+    }
+    const MORE: &str = " …";
+    let mut end = N.saturating_sub(MORE.len());
+    while !message.is_char_boundary(end) {
+        end -= 1;
+    }
+    let full = if body.is_empty() {
+        message.to_string()
+    } else {
+        format!("{message}\n{body}")
+    };
+    (Text::new(&format!("{}{MORE}", &message[..end])), full)
+}
 
 /// A request on `hmctr/executive/control`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
-#[type_name("hmctr.ExecutiveRequest.v2")]
+#[type_name("hmctr.ExecutiveRequest.v3")]
 #[repr(C)]
 pub struct ExecutiveRequest {
     pub seq: u64,
     pub stamp_ns: u64,
-    /// Plan text (LoadPlan, CheckPlan), UTF-8.
-    pub text: Text<PLAN_TEXT_MAX>,
-    /// The plan's file name, for messages (LoadPlan, CheckPlan).
+    /// ReplyPart: the reply whose part is wanted (its `body.transfer_id`).
+    pub reply_id: u64,
+    /// LoadPlan, CheckPlan: the plan text; DefineAssist: the definition. A text longer than
+    /// [`TEXT_PART_MAX`] is sent as several requests of the same kind, one part each
+    /// ([`TextPart`]); the executive answers the last one.
+    pub text: TextPart,
+    /// The plan's file name, for messages (LoadPlan, CheckPlan; read from the first part).
     pub name: Text<64>,
+    /// ReplyPart: which part of reply `reply_id` (0-based).
+    pub reply_part: u32,
     /// [`ControlKind`] as u8.
     pub kind: u8,
     /// [`Stimulus`] as u8 (kind Stimulus).
@@ -494,7 +802,7 @@ pub struct ExecutiveRequest {
     pub assist_functions: u8,
     /// [`request_flag`] bits.
     pub flags: u8,
-    pub _pad: [u8; 3],
+    pub _pad: [u8; 7],
 }
 
 /// Bits of [`ExecutiveRequest::flags`].
@@ -503,24 +811,129 @@ pub mod request_flag {
     pub const LEGACY_TYPOS: u8 = 1 << 0;
 }
 
-/// The executive's answer to one [`ExecutiveRequest`].
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
-#[type_name("hmctr.ExecutiveReply.v1")]
+wire_enum!(
+    /// What a plan step does ([`StepStatus::action`]).
+    StepAction { Move = 1, TeleopManual = 2, TeleopAssist = 3 }
+);
+
+wire_enum!(
+    /// Where a plan step is ([`StepStatus::state`]).
+    StepState {
+        /// Not reached yet in this run.
+        Pending = 0,
+        /// The action in progress (running, or interrupted and waiting for Continue).
+        Running = 1,
+        /// Finished in this run.
+        Done = 2,
+    }
+);
+
+/// One plan step's progress, as the executive reports it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, PlacementDefault)]
+#[repr(C)]
+pub struct StepStatus {
+    /// The plan's step number.
+    pub number: u32,
+    /// [`StepAction`] as u8.
+    pub action: u8,
+    /// [`StepState`] as u8.
+    pub state: u8,
+    pub _pad: [u8; 2],
+}
+
+/// Plan steps one reply carries; a longer plan's steps come page by page, with the body's
+/// parts (reply part k holds steps `k·STEP_PAGE …`).
+pub const STEP_PAGE: usize = 256;
+
+/// The executive's answer to one [`ExecutiveRequest`]. Every answer carries the executive's
+/// state after the request as fields; Status and ShowPlan add the plan's steps.
+///
+/// Long output (a check report, the plan text, messages) is in `body`. When it does not fit
+/// (`body.parts` > 1), or the steps do not ([`STEP_PAGE`]), the reply is part 0 of
+/// `body.parts`; ask for the others with ControlKind::ReplyPart, `reply_id` =
+/// `body.transfer_id`, `reply_part` = 1, 2, …. The executive keeps the last few long
+/// replies for that.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, PlacementDefault)]
+#[type_name("hmctr.ExecutiveReply.v2")]
 #[repr(C)]
 pub struct ExecutiveReply {
     pub seq: u64,
     pub stamp_ns: u64,
-    /// One line for the operator: what happened or why not.
-    pub message: Text<128>,
-    /// Longer output (plan report, plan listing, status).
-    pub body: Text<8192>,
+    /// The segment of the move in progress (0 = none).
+    pub segment_id: u64,
+    /// Longer output (check report, plan text, status messages), one part of it.
+    pub body: TextPart,
+    /// One line for the operator: what happened or why not. A longer one ends in "…" and is
+    /// whole at the top of the body.
+    pub message: Text<160>,
+    /// The loaded plan's file name (empty: none loaded).
+    pub plan_name: Text<64>,
+    /// Steps `steps_first …` of the loaded plan (Status, ShowPlan): `steps_len` are filled.
+    pub steps: [StepStatus; STEP_PAGE],
+    /// Steps in the loaded plan (0 = none loaded).
+    pub plan_steps: u32,
+    /// Index in the plan of `steps[0]`.
+    pub steps_first: u32,
+    /// Entries of `steps` filled.
+    pub steps_len: u32,
+    /// Index of the next action FetchandParse issues.
+    pub cursor: u32,
+    /// Step number of the action in progress (0 = none).
+    pub step_in_progress: u32,
+    /// Actions issued and completed in this run of the plan (the journal's).
+    pub issued: u32,
+    pub completed: u32,
     /// 1 accepted, 0 refused.
     pub accepted: u8,
     /// [`FsmState`] after the request.
     pub fsm_state: u8,
     /// [`SubchainState`] after the request.
     pub subchain_state: u8,
+    /// [`ControllerMode`] the executive asks the servo for.
+    pub controller_mode: u8,
+    /// [`assist_fn`] bits the assist service was last given.
+    pub assist_in_force: u8,
+    /// [`assist_fn`] bits the operator chose for teleoperation.
+    pub operator_assist: u8,
+    /// [`assist_fn`] bits of the operator's definition (0 = none defined).
+    pub operator_defined: u8,
     pub _pad: [u8; 5],
+}
+
+impl Default for ExecutiveReply {
+    fn default() -> Self {
+        Self {
+            seq: 0,
+            stamp_ns: 0,
+            segment_id: 0,
+            body: TextPart::default(),
+            message: Text::default(),
+            plan_name: Text::default(),
+            steps: [StepStatus::default(); STEP_PAGE],
+            plan_steps: 0,
+            steps_first: 0,
+            steps_len: 0,
+            cursor: 0,
+            step_in_progress: 0,
+            issued: 0,
+            completed: 0,
+            accepted: 0,
+            fsm_state: 0,
+            subchain_state: 0,
+            controller_mode: 0,
+            assist_in_force: 0,
+            operator_assist: 0,
+            operator_defined: 0,
+            _pad: [0; 5],
+        }
+    }
+}
+
+impl ExecutiveReply {
+    /// The filled entries of `steps`.
+    pub fn step_page(&self) -> &[StepStatus] {
+        &self.steps[..(self.steps_len as usize).min(STEP_PAGE)]
+    }
 }
 
 wire_enum!(
@@ -551,6 +964,8 @@ wire_enum!(
         /// Run the calibration procedure (seed 4.3) against the grid panel and the room;
         /// the result is stored and used from then on.
         Calibrate = 11,
+        /// Part `reply_part` of the long reply `reply_id`.
+        ReplyPart = 12,
     }
 );
 
@@ -564,7 +979,7 @@ pub const HEAD_PATH_MAX: usize = 256;
 
 /// A request on `hmctr/sensor_head/control`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
-#[type_name("hmctr.SensorHeadRequest.v1")]
+#[type_name("hmctr.SensorHeadRequest.v2")]
 #[repr(C)]
 pub struct SensorHeadRequest {
     pub seq: u64,
@@ -573,8 +988,12 @@ pub struct SensorHeadRequest {
     pub values: [f64; 3],
     /// Model: nominal pipe size, inches (1, 2, 2.5, 3, 4).
     pub nominal_size_in: f64,
+    /// ReplyPart: the reply whose part is wanted (its `body.transfer_id`).
+    pub reply_id: u64,
     /// Save, Load: the model file (as the sensor-head service sees the file system).
     pub path: Text<HEAD_PATH_MAX>,
+    /// ReplyPart: which part of reply `reply_id` (0-based).
+    pub reply_part: u32,
     /// [`HeadControlKind`] as u8.
     pub kind: u8,
     /// Model: [`ModelPartKind`] as u8.
@@ -583,12 +1002,13 @@ pub struct SensorHeadRequest {
     pub schedule: u8,
     /// [`RequestSource`] as u8.
     pub source: u8,
-    pub _pad: [u8; 4],
 }
 
-/// The sensor head's answer to one [`SensorHeadRequest`].
+/// The sensor head's answer to one [`SensorHeadRequest`]. A body longer than one part (the
+/// part list, a calibration report) comes as part 0 of `body.parts`: ask for the others with
+/// HeadControlKind::ReplyPart, as for [`ExecutiveReply`].
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
-#[type_name("hmctr.SensorHeadReply.v1")]
+#[type_name("hmctr.SensorHeadReply.v2")]
 #[repr(C)]
 pub struct SensorHeadReply {
     pub seq: u64,
@@ -600,15 +1020,134 @@ pub struct SensorHeadReply {
     pub range: f64,
     /// The LRF spot in the world frame, m (meaningful when `range_valid`).
     pub spot: [f64; 3],
-    /// One line for the operator: what happened or why not.
+    /// Longer output (status, the part list), one part of it.
+    pub body: TextPart,
+    /// One line for the operator: what happened or why not. A longer one ends in "…" and is
+    /// whole at the top of the body.
     pub message: Text<160>,
-    /// Longer output (status, the part list).
-    pub body: Text<8192>,
+    /// Parts in the master part list after the request.
+    pub parts: u32,
     /// 1 accepted, 0 refused.
     pub accepted: u8,
     /// 1 when `range` and `spot` hold a reading.
     pub range_valid: u8,
     /// Spots recorded for the modeler after the request.
     pub marks: u8,
-    pub _pad: [u8; 5],
+    /// 1 while the pan/tilt unit answers.
+    pub ptu_healthy: u8,
+    /// 1 while the range finder answers.
+    pub lrf_healthy: u8,
+    /// 1 when a calibration is in use (0: the nominal geometry).
+    pub calibrated: u8,
+    pub _pad: [u8; 6],
+}
+
+#[cfg(test)]
+mod part_tests {
+    use super::*;
+
+    #[test]
+    fn a_long_text_splits_at_char_boundaries_and_reassembles() {
+        // Multi-byte characters straddle every part boundary.
+        let text: String = (0..3 * TEXT_PART_MAX / 2)
+            .map(|i| if i % 7 == 0 { 'é' } else { 'a' })
+            .collect();
+        let parts = TextPart::split(&text, 42);
+        assert!(parts.len() > 1);
+        assert!(parts
+            .iter()
+            .all(|p| p.transfer_id == 42 && p.count() == parts.len() as u32));
+        let mut a = TextAssembly::start(&parts[0]).unwrap();
+        for p in &parts[1..] {
+            assert!(!a.is_whole());
+            a.push(p).unwrap();
+        }
+        assert!(a.is_whole());
+        assert_eq!(a.into_text(), text);
+        // Short and empty texts are one part without a transfer id.
+        for s in ["", "hello"] {
+            let p = TextPart::split(s, 9);
+            assert_eq!(
+                (p.len(), p[0].transfer_id, p[0].checked().unwrap()),
+                (1, 0, s)
+            );
+            assert!(TextAssembly::start(&p[0]).unwrap().is_whole());
+        }
+        // A request built with Default is an empty text in one part.
+        assert!(TextAssembly::start(&TextPart::default())
+            .unwrap()
+            .is_whole());
+    }
+
+    #[test]
+    fn gaps_repeats_strangers_and_cut_parts_are_refused() {
+        let text = "x".repeat(3 * TEXT_PART_MAX + 5);
+        let parts = TextPart::split(&text, 7);
+        assert_eq!(parts.len(), 4);
+        // A gap: part 3 after part 1.
+        let mut a = TextAssembly::start(&parts[0]).unwrap();
+        let e = a.push(&parts[2]).unwrap_err();
+        assert_eq!(
+            e,
+            PartError::OutOfOrder {
+                transfer_id: 7,
+                part: 2,
+                expected: 1,
+                parts: 4
+            }
+        );
+        assert!(
+            e.to_string()
+                .contains("part 3 of 4 arrived where part 2 was expected"),
+            "{e}"
+        );
+        // A repeat.
+        let mut a = TextAssembly::start(&parts[0]).unwrap();
+        a.push(&parts[1]).unwrap();
+        assert!(matches!(
+            a.push(&parts[1]),
+            Err(PartError::OutOfOrder { .. })
+        ));
+        // A later part without its first.
+        let e = TextAssembly::start(&parts[1]).unwrap_err();
+        assert!(
+            e.to_string().contains("no such transfer is in progress"),
+            "{e}"
+        );
+        // Another transfer's part.
+        let other = TextPart {
+            transfer_id: 8,
+            ..parts[1]
+        };
+        assert!(matches!(a.push(&other), Err(PartError::Unknown { .. })));
+        // A part whose text is shorter than it says (a sender that cut it).
+        let mut cut = parts[2];
+        cut.len += 1;
+        let e = a.push(&cut).unwrap_err();
+        assert!(matches!(e, PartError::Cut { .. }), "{e}");
+        // Several parts without a transfer id; a part index past the count.
+        let bad = TextPart {
+            transfer_id: 0,
+            ..parts[0]
+        };
+        assert!(matches!(
+            TextAssembly::start(&bad),
+            Err(PartError::BadHeader { .. })
+        ));
+        let bad = TextPart {
+            part: 4,
+            ..parts[3]
+        };
+        assert!(matches!(a.push(&bad), Err(PartError::BadHeader { .. })));
+    }
+
+    #[test]
+    fn a_long_message_is_cut_with_a_mark_and_kept_whole_in_the_body() {
+        let long = "é".repeat(100);
+        let (m, body) = fit_message::<160>(&long, "report");
+        assert!(m.as_str().ends_with(" …") && m.as_str().len() <= 160);
+        assert_eq!(body, format!("{long}\nreport"));
+        let (m, body) = fit_message::<160>("short", "report");
+        assert_eq!((m.as_str(), body.as_str()), ("short", "report"));
+    }
 }

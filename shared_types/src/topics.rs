@@ -264,8 +264,8 @@ contract! {
     requests {
         /// `hmctr/executive/control`: stimuli, plans, status.
         ExecutiveControl => "hmctr/executive/control" {
-            request: ExecutiveRequest pinned("hmctr.ExecutiveRequest.v2", 16_472, 8),
-            response: ExecutiveReply pinned("hmctr.ExecutiveReply.v1", 8_344, 8),
+            request: ExecutiveRequest pinned("hmctr.ExecutiveRequest.v3", 8_320, 8),
+            response: ExecutiveReply pinned("hmctr.ExecutiveReply.v2", 10_552, 8),
             qos: {
                 max_clients: 16, max_servers: 2, max_nodes: 24,
                 max_active_requests_per_client: 4, max_response_buffer_size: 4,
@@ -273,8 +273,8 @@ contract! {
         },
         /// `hmctr/sensor_head/control`: point, range, model parts, the part list, calibrate.
         SensorHeadControl => "hmctr/sensor_head/control" {
-            request: SensorHeadRequest pinned("hmctr.SensorHeadRequest.v1", 312, 8),
-            response: SensorHeadReply pinned("hmctr.SensorHeadReply.v1", 8_424, 8),
+            request: SensorHeadRequest pinned("hmctr.SensorHeadRequest.v2", 320, 8),
+            response: SensorHeadReply pinned("hmctr.SensorHeadReply.v2", 8_456, 8),
             qos: {
                 max_clients: 16, max_servers: 2, max_nodes: 24,
                 max_active_requests_per_client: 4, max_response_buffer_size: 4,

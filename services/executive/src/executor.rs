@@ -7,8 +7,8 @@ use std::path::PathBuf;
 use hmctr_kinematics::{Joints, Titan2};
 use hmctr_plan::{Action, CheckOptions, ParseOptions, Plan};
 use shared_types::{
-    assist_fn, servo_fault, AssistConfig, ControllerMode, FsmState, Segment, ServoState, Stimulus,
-    SubchainState,
+    assist_fn, servo_fault, AssistConfig, ControllerMode, ExecutiveReply, FsmState, Segment,
+    ServoState, StepAction, StepState, StepStatus, Stimulus, SubchainState, Text,
 };
 
 use crate::fsm::{
@@ -32,14 +32,14 @@ pub struct Answer {
 }
 
 impl Answer {
-    fn ok(m: impl Into<String>) -> Self {
+    pub fn ok(m: impl Into<String>) -> Self {
         Self {
             accepted: true,
             message: m.into(),
             body: String::new(),
         }
     }
-    fn no(m: impl Into<String>) -> Self {
+    pub fn no(m: impl Into<String>) -> Self {
         Self {
             accepted: false,
             message: m.into(),
@@ -595,7 +595,6 @@ impl Executor {
         }
     }
 
-    /// The loaded plan with progress.
     /// The loaded plan as file text (for editing), its name in the message.
     pub fn plan_text(&self) -> Answer {
         let Some((plan, _)) = &self.plan else {
@@ -608,50 +607,92 @@ impl Executor {
         }
     }
 
+    /// The loaded plan's name and length; its steps with their progress are
+    /// [`Executor::step_statuses`].
     pub fn show_plan(&self) -> Answer {
         let Some((plan, _)) = &self.plan else {
             return Answer::no("no plan loaded");
         };
-        let mut body = String::new();
-        for (i, s) in plan.steps.iter().enumerate() {
-            let mark = if self.journal.in_progress.is_some_and(|p| p.index == i) {
-                "running"
-            } else if i < self.journal.cursor {
-                "done"
-            } else {
-                ""
-            };
-            body.push_str(&format!(
-                "{:>4}  {:<14} {}\n",
-                s.number,
-                action_name(&s.action),
-                mark
-            ));
-        }
-        Answer {
-            accepted: true,
-            message: format!("{} ({} steps)", self.journal.plan_name, plan.steps.len()),
-            body,
-        }
+        Answer::ok(format!(
+            "{} ({} steps)",
+            self.journal.plan_name,
+            plan.steps.len()
+        ))
     }
 
+    /// The state's name as the message and the operator messages, one a line, as the body;
+    /// the state itself is [`Executor::fill_state`] and [`Executor::step_statuses`].
     pub fn status(&self) -> Answer {
-        let body = format!(
-            "state {}\ncontroller mode {}\nplan {}\ncursor {} in progress {:?}\nissued {:?}\ncompleted {:?}\nmessages:\n{}",
-            state_name(self.state),
-            self.controller_mode.name(),
-            if self.plan.is_some() { self.journal.plan_name.as_str() } else { "none" },
-            self.journal.cursor,
-            self.journal.in_progress,
-            self.journal.issued,
-            self.journal.completed,
-            self.messages.join("\n")
-        );
         Answer {
             accepted: true,
             message: state_name(self.state),
-            body,
+            body: self.messages.join("\n"),
         }
+    }
+
+    /// Every step of the loaded plan with its progress in this run (empty without a plan).
+    pub fn step_statuses(&self) -> Vec<StepStatus> {
+        let Some((plan, _)) = &self.plan else {
+            return Vec::new();
+        };
+        plan.steps
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                let state = if self.journal.in_progress.is_some_and(|p| p.index == i) {
+                    StepState::Running
+                } else if i < self.journal.cursor {
+                    StepState::Done
+                } else {
+                    StepState::Pending
+                };
+                StepStatus {
+                    number: s.number,
+                    action: match s.action {
+                        Action::Move(_) => StepAction::Move,
+                        Action::TeleopManual => StepAction::TeleopManual,
+                        Action::TeleopAssist(_) => StepAction::TeleopAssist,
+                    } as u8,
+                    state: state as u8,
+                    ..Default::default()
+                }
+            })
+            .collect()
+    }
+
+    /// Writes the executive's state into a reply's fields: FSM, subchain, the mode it asks
+    /// for, the plan and where it is, the assist.
+    pub fn fill_state(&self, r: &mut ExecutiveReply) {
+        let p = self.journal.in_progress;
+        r.fsm_state = self.state.fsm as u8;
+        r.subchain_state = self.state.sub as u8;
+        r.controller_mode = self.controller_mode as u8;
+        r.segment_id = p.map_or(0, |p| p.segment_id);
+        r.step_in_progress = p.map_or(0, |p| self.step_number(p.index));
+        let loaded = self.plan.is_some();
+        r.plan_name = Text::new(if loaded { &self.journal.plan_name } else { "" });
+        r.plan_steps = self.plan_len() as u32;
+        r.cursor = if loaded {
+            self.journal.cursor as u32
+        } else {
+            0
+        };
+        r.issued = if loaded {
+            self.journal.issued.len() as u32
+        } else {
+            0
+        };
+        r.completed = if loaded {
+            self.journal.completed.len() as u32
+        } else {
+            0
+        };
+        r.assist_in_force = self.published_assist.functions;
+        r.operator_assist = self.operator_assist;
+        r.operator_defined = self
+            .operator_definition
+            .as_ref()
+            .map_or(0, |(c, _)| c.functions);
     }
 
     /// What `hmctr/executive/mode` says now.
@@ -750,14 +791,6 @@ fn assist_config(d: &hmctr_plan::AssistDef) -> AssistConfig {
 /// The simulator's home pose, used as the start of a plan check before the servo is heard.
 fn home() -> Joints {
     Joints::from([0.0, 45.0, -90.0, 45.0, 0.0, 0.0].map(f64::to_radians))
-}
-
-fn action_name(a: &Action) -> &'static str {
-    match a {
-        Action::Move(_) => "move",
-        Action::TeleopManual => "teleop_manual",
-        Action::TeleopAssist(_) => "teleop_assist",
-    }
 }
 
 pub fn state_name(s: State) -> String {

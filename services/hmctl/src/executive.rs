@@ -1,27 +1,143 @@
-//! Talking to the executive over `hmctr/executive/control`.
+//! Talking to the executive over `hmctr/executive/control`. Texts longer than one request
+//! (a plan) go in parts, and long replies (a check report, the plan text, the steps of a long
+//! plan) are fetched part by part (`shared_types::TextPart`): nothing is cut.
 
 use std::path::Path;
 use std::time::Duration;
 
-use hmctr_ipc::Ipc;
+use hmctr_ipc::{Ipc, ServiceClient};
+use serde::Serialize;
 use shared_types::{
-    request_flag, ControlKind, ExecutiveControl, ExecutiveReply, ExecutiveRequest, RequestSource,
-    Stimulus, Text, PLAN_TEXT_MAX,
+    assist_fn, monotonic_ns, request_flag, ControlKind, ControllerMode, ExecutiveControl,
+    ExecutiveReply, ExecutiveRequest, FsmState, RequestSource, StepAction, StepState, StepStatus,
+    Stimulus, SubchainState, Text, TextAssembly, TextPart, TEXT_TOTAL_MAX,
 };
 
-fn ask(ipc: &Ipc, mut r: ExecutiveRequest) -> Result<ExecutiveReply, String> {
-    r.source = RequestSource::Hmctl as u8;
-    let mut client = ipc
-        .client::<ExecutiveControl>()
-        .map_err(|e| e.to_string())?;
-    client
-        .request(r, Duration::from_secs(2))
-        .map_err(|e| match e {
+/// How long one request may take.
+const TIMEOUT: Duration = Duration::from_secs(2);
+
+/// A whole answer: the first part's fields, all of the body, every step.
+pub struct Full {
+    pub reply: ExecutiveReply,
+    pub body: String,
+    pub steps: Vec<StepStatus>,
+}
+
+impl Full {
+    pub fn accepted(&self) -> bool {
+        self.reply.accepted == 1
+    }
+    pub fn message(&self) -> &str {
+        self.reply.message.as_str()
+    }
+}
+
+struct Talk {
+    client: ServiceClient<ExecutiveControl>,
+}
+
+impl Talk {
+    fn open(ipc: &Ipc) -> Result<Talk, String> {
+        Ok(Talk {
+            client: ipc
+                .client::<ExecutiveControl>()
+                .map_err(|e| e.to_string())?,
+        })
+    }
+
+    fn send(&mut self, mut r: ExecutiveRequest) -> Result<ExecutiveReply, String> {
+        r.source = RequestSource::Hmctl as u8;
+        self.client.request(r, TIMEOUT).map_err(|e| match e {
             hmctr_ipc::RequestError::NoServer(_) | hmctr_ipc::RequestError::Timeout(..) => {
                 format!("{e}. Is hmctr-executive running? (`hmctl up` starts the simulated lab)")
             }
             e => e.to_string(),
         })
+    }
+
+    /// `first` and the parts after it.
+    fn rest(&mut self, first: ExecutiveReply) -> Result<Full, String> {
+        let broken = |e: &dyn std::fmt::Display| format!("the executive's reply came apart: {e}");
+        let mut body = TextAssembly::start(&first.body).map_err(|e| broken(&e))?;
+        let mut steps = first.step_page().to_vec();
+        for k in 1..first.body.count() {
+            let r = self.send(ExecutiveRequest {
+                kind: ControlKind::ReplyPart as u8,
+                reply_id: first.body.transfer_id,
+                reply_part: k,
+                ..Default::default()
+            })?;
+            if r.accepted != 1 {
+                return Err(broken(&r.message.as_str()));
+            }
+            body.push(&r.body).map_err(|e| broken(&e))?;
+            if r.steps_first as usize != steps.len() {
+                return Err(broken(&format!(
+                    "part {} holds steps from {}, expected {}",
+                    k + 1,
+                    r.steps_first + 1,
+                    steps.len() + 1
+                )));
+            }
+            steps.extend_from_slice(r.step_page());
+        }
+        Ok(Full {
+            reply: first,
+            body: body.into_text(),
+            steps,
+        })
+    }
+
+    /// A request without text, answered whole.
+    fn ask(&mut self, r: ExecutiveRequest) -> Result<Full, String> {
+        let first = self.send(r)?;
+        self.rest(first)
+    }
+
+    /// A request carrying `text`, in as many parts as it needs; the answer to the last part,
+    /// whole (or the refusal of an earlier part).
+    fn ask_with_text(&mut self, r: ExecutiveRequest, text: &str) -> Result<Full, String> {
+        if text.len() > TEXT_TOTAL_MAX {
+            return Err(format!(
+                "{} bytes: the executive takes at most {TEXT_TOTAL_MAX}",
+                text.len()
+            ));
+        }
+        let transfer = (monotonic_ns() ^ (u64::from(std::process::id()) << 40)) | 1;
+        let parts = TextPart::split(text, transfer);
+        let n = parts.len();
+        for (k, p) in parts.into_iter().enumerate() {
+            let reply = self.send(ExecutiveRequest { text: p, ..r })?;
+            if k + 1 == n || reply.accepted != 1 {
+                return self.rest(reply);
+            }
+        }
+        unreachable!("split gives at least one part")
+    }
+}
+
+fn ask(ipc: &Ipc, r: ExecutiveRequest) -> Result<Full, String> {
+    Talk::open(ipc)?.ask(r)
+}
+
+fn kind(k: ControlKind) -> ExecutiveRequest {
+    ExecutiveRequest {
+        kind: k as u8,
+        ..Default::default()
+    }
+}
+
+/// A file name that fits the request's name field, visibly shortened when it does not.
+fn short_name(name: &str) -> String {
+    const MAX: usize = 64;
+    if name.len() <= MAX {
+        return name.to_string();
+    }
+    let mut end = MAX - "…".len();
+    while !name.is_char_boundary(end) {
+        end -= 1;
+    }
+    format!("{}…", &name[..end])
 }
 
 /// Sends a stimulus and prints the answer; Ok(false) when refused.
@@ -29,106 +145,253 @@ pub fn stimulus(ipc: &Ipc, s: Stimulus) -> Result<bool, String> {
     let a = ask(
         ipc,
         ExecutiveRequest {
-            kind: ControlKind::Stimulus as u8,
             stimulus: s as u8,
-            ..Default::default()
+            ..kind(ControlKind::Stimulus)
         },
     )?;
-    let verdict = if a.accepted == 1 {
-        "accepted"
-    } else {
-        "refused"
-    };
-    println!(
-        "{}: {verdict}: {}",
-        s.name().to_uppercase(),
-        a.message.as_str()
-    );
-    Ok(a.accepted == 1)
+    let verdict = if a.accepted() { "accepted" } else { "refused" };
+    println!("{}: {verdict}: {}", s.name().to_uppercase(), a.message());
+    if !a.body.is_empty() {
+        println!("{}", a.body);
+    }
+    Ok(a.accepted())
 }
 
-/// Checks (and with `load`, loads) a plan file; prints the per-step report.
+/// Checks (and with `load`, loads) a plan file of any length; prints the per-step report.
 pub fn plan(ipc: &Ipc, file: &Path, legacy: bool, load: bool) -> Result<bool, String> {
     let text = std::fs::read_to_string(file).map_err(|e| format!("{}: {e}", file.display()))?;
-    if text.len() > PLAN_TEXT_MAX {
-        return Err(format!(
-            "{}: {} bytes, the most a request carries is {PLAN_TEXT_MAX}",
-            file.display(),
-            text.len()
-        ));
-    }
     let name = file
         .file_name()
         .map(|n| n.to_string_lossy().to_string())
         .unwrap_or_default();
-    let a = ask(
-        ipc,
-        ExecutiveRequest {
-            kind: if load {
-                ControlKind::LoadPlan
-            } else {
-                ControlKind::CheckPlan
-            } as u8,
-            text: Text::new(&text),
-            name: Text::new(&name),
-            flags: if legacy {
-                request_flag::LEGACY_TYPOS
-            } else {
-                0
-            },
-            ..Default::default()
+    let r = ExecutiveRequest {
+        name: Text::new(&short_name(&name)),
+        flags: if legacy {
+            request_flag::LEGACY_TYPOS
+        } else {
+            0
         },
-    )?;
-    if !a.body.as_str().is_empty() {
-        println!("{}", a.body.as_str());
+        ..kind(if load {
+            ControlKind::LoadPlan
+        } else {
+            ControlKind::CheckPlan
+        })
+    };
+    let a = Talk::open(ipc)?
+        .ask_with_text(r, &text)
+        .map_err(|e| format!("{}: {e}", file.display()))?;
+    if !a.body.is_empty() {
+        println!("{}", a.body);
     }
-    println!("{}", a.message.as_str());
-    Ok(a.accepted == 1)
+    println!("{}", a.message());
+    Ok(a.accepted())
+}
+
+/// The executive's state, as data (`hmctl status --json`) and for the text views.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ExecutiveStatus {
+    pub fsm: &'static str,
+    pub subchain: &'static str,
+    /// The controller mode it asks the servo for.
+    pub controller_mode: &'static str,
+    /// The loaded plan's file name (null: none loaded).
+    pub plan: Option<String>,
+    pub plan_steps: u32,
+    /// Index of the next action to fetch.
+    pub cursor: u32,
+    /// Step number of the action in progress (null: none).
+    pub step_in_progress: Option<u32>,
+    /// Its segment (null: none, or a teleop step).
+    pub segment_id: Option<u64>,
+    /// Actions issued and completed in this run.
+    pub issued: u32,
+    pub completed: u32,
+    pub assist_in_force: Vec<&'static str>,
+    pub operator_assist: Vec<&'static str>,
+    pub operator_defined: Vec<&'static str>,
+    pub steps: Vec<StepReport>,
+    /// Recent operator messages, oldest first.
+    pub messages: Vec<String>,
+}
+
+/// One plan step's progress.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StepReport {
+    pub number: u32,
+    pub action: &'static str,
+    pub state: &'static str,
+}
+
+/// `move`, `teleop_manual`, `teleop_assist` (the plan's words).
+fn action_word(a: u8) -> &'static str {
+    match StepAction::from_u8(a) {
+        Some(StepAction::Move) => "move",
+        Some(StepAction::TeleopManual) => "teleop_manual",
+        Some(StepAction::TeleopAssist) => "teleop_assist",
+        None => "?",
+    }
+}
+
+fn state_word(s: u8) -> &'static str {
+    match StepState::from_u8(s) {
+        Some(StepState::Pending) => "pending",
+        Some(StepState::Running) => "running",
+        Some(StepState::Done) => "done",
+        None => "?",
+    }
+}
+
+/// `["planar", "velocity"]` from assist bits.
+pub fn function_names(f: u8) -> Vec<&'static str> {
+    [
+        (assist_fn::FORCE, "force"),
+        (assist_fn::PLANAR, "planar"),
+        (assist_fn::LINEAR, "linear"),
+        (assist_fn::VELOCITY, "velocity"),
+    ]
+    .into_iter()
+    .filter(|(bit, _)| f & bit != 0)
+    .map(|(_, n)| n)
+    .collect()
+}
+
+fn name_of<E: Copy>(
+    v: u8,
+    f: impl Fn(u8) -> Option<E>,
+    n: impl Fn(E) -> &'static str,
+) -> &'static str {
+    f(v).map(n).unwrap_or("?")
+}
+
+impl ExecutiveStatus {
+    /// From a whole Status answer.
+    pub fn from_reply(a: &Full) -> ExecutiveStatus {
+        let r = &a.reply;
+        let plan = Some(r.plan_name.as_str().to_string()).filter(|p| !p.is_empty());
+        ExecutiveStatus {
+            fsm: name_of(r.fsm_state, FsmState::from_u8, |s| s.name()),
+            subchain: name_of(r.subchain_state, SubchainState::from_u8, |s| s.name()),
+            controller_mode: name_of(r.controller_mode, ControllerMode::from_u8, |s| s.name()),
+            plan,
+            plan_steps: r.plan_steps,
+            cursor: r.cursor,
+            step_in_progress: Some(r.step_in_progress).filter(|n| *n != 0),
+            segment_id: Some(r.segment_id).filter(|n| *n != 0),
+            issued: r.issued,
+            completed: r.completed,
+            assist_in_force: function_names(r.assist_in_force),
+            operator_assist: function_names(r.operator_assist),
+            operator_defined: function_names(r.operator_defined),
+            steps: a
+                .steps
+                .iter()
+                .map(|s| StepReport {
+                    number: s.number,
+                    action: action_word(s.action),
+                    state: state_word(s.state),
+                })
+                .collect(),
+            messages: a.body.lines().map(str::to_string).collect(),
+        }
+    }
+
+    /// `3 of 10` for the action in progress, `-` without one.
+    pub fn step_text(&self) -> String {
+        match self.step_in_progress {
+            None => "-".into(),
+            Some(n) => match self.steps.iter().position(|s| s.number == n) {
+                Some(i) => format!("{n} ({} of {})", i + 1, self.plan_steps),
+                None => n.to_string(),
+            },
+        }
+    }
+
+    /// The operator's view: state, plan and progress, then the messages.
+    pub fn text(&self) -> String {
+        let names = |v: &[&str]| {
+            if v.is_empty() {
+                "none".to_string()
+            } else {
+                v.join("+")
+            }
+        };
+        let done = self.steps.iter().filter(|s| s.state == "done").count();
+        let mut out = format!(
+            "executive: {} / {}, wants {}\n  plan {}, step {}, {done} of {} steps done \
+             ({} issued, {} completed in this run)\n  assist in force {}, operator choice {}, \
+             defined {}\n",
+            self.fsm,
+            self.subchain,
+            self.controller_mode,
+            self.plan.as_deref().unwrap_or("none"),
+            self.step_text(),
+            self.plan_steps,
+            self.issued,
+            self.completed,
+            names(&self.assist_in_force),
+            names(&self.operator_assist),
+            names(&self.operator_defined),
+        );
+        if !self.messages.is_empty() {
+            out += "messages:\n";
+            for m in &self.messages {
+                out += &format!("  {m}\n");
+            }
+        }
+        out
+    }
+}
+
+/// The executive's whole status.
+pub fn status(ipc: &Ipc) -> Result<ExecutiveStatus, String> {
+    Ok(ExecutiveStatus::from_reply(&ask(
+        ipc,
+        kind(ControlKind::Status),
+    )?))
 }
 
 /// Prints the executive's answer to a show/status request.
-pub fn show(ipc: &Ipc, kind: ControlKind) -> Result<bool, String> {
-    let a = ask(
-        ipc,
-        ExecutiveRequest {
-            kind: kind as u8,
-            ..Default::default()
-        },
-    )?;
-    println!("{}", a.message.as_str());
-    if !a.body.as_str().is_empty() {
-        println!("{}", a.body.as_str());
+pub fn show(ipc: &Ipc, k: ControlKind) -> Result<bool, String> {
+    let a = ask(ipc, kind(k))?;
+    match k {
+        ControlKind::Status => print!("{}", ExecutiveStatus::from_reply(&a).text()),
+        ControlKind::ShowPlan => {
+            println!("{}", a.message());
+            for s in &a.steps {
+                let state = match StepState::from_u8(s.state) {
+                    Some(StepState::Pending) => "",
+                    _ => state_word(s.state),
+                };
+                println!("{:>4}  {:<14} {state}", s.number, action_word(s.action));
+            }
+        }
+        _ => {
+            println!("{}", a.message());
+            if !a.body.is_empty() {
+                println!("{}", a.body);
+            }
+        }
     }
-    Ok(a.accepted == 1)
+    Ok(a.accepted())
 }
 
 /// Defines (or with empty text clears) the operator's assist geometry; prints the answer.
 pub fn define_assist(ipc: &Ipc, text: &str) -> Result<bool, String> {
-    let a = ask(
-        ipc,
-        ExecutiveRequest {
-            kind: ControlKind::DefineAssist as u8,
-            text: Text::new(text),
-            ..Default::default()
-        },
-    )?;
-    println!("{}", a.message.as_str());
-    Ok(a.accepted == 1)
+    let a = Talk::open(ipc)?.ask_with_text(kind(ControlKind::DefineAssist), text)?;
+    println!("{}", a.message());
+    if !a.body.is_empty() {
+        println!("{}", a.body);
+    }
+    Ok(a.accepted())
 }
 
 /// The loaded plan's name and file text.
 pub fn plan_text(ipc: &Ipc) -> Result<(String, String), String> {
-    let a = ask(
-        ipc,
-        ExecutiveRequest {
-            kind: ControlKind::PlanText as u8,
-            ..Default::default()
-        },
-    )?;
-    if a.accepted != 1 {
-        return Err(a.message.as_str().to_string());
+    let a = ask(ipc, kind(ControlKind::PlanText))?;
+    if !a.accepted() {
+        return Err(a.message().to_string());
     }
-    Ok((a.message.as_str().to_string(), a.body.as_str().to_string()))
+    Ok((a.message().to_string(), a.body))
 }
 
 /// `hmctl plan edit`: the loaded plan in `$EDITOR`; loaded only if it passes the check.
@@ -176,4 +439,65 @@ pub fn edit_plan(ipc: &Ipc, legacy: bool) -> Result<bool, String> {
         );
     }
     Ok(ok)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_long_file_name_is_shortened_visibly() {
+        assert_eq!(short_name("fig3.plan"), "fig3.plan");
+        let long = format!("{}.plan", "é".repeat(40));
+        let s = short_name(&long);
+        assert!(s.len() <= 64 && s.ends_with('…'), "{s}");
+    }
+
+    #[test]
+    fn status_fields_become_data_and_text() {
+        let mut r = ExecutiveReply {
+            fsm_state: FsmState::Autoexec as u8,
+            subchain_state: SubchainState::Exec as u8,
+            controller_mode: ControllerMode::Traj as u8,
+            plan_name: Text::new("fig3.plan"),
+            plan_steps: 3,
+            cursor: 2,
+            step_in_progress: 2,
+            segment_id: 77,
+            assist_in_force: assist_fn::PLANAR | assist_fn::VELOCITY,
+            ..Default::default()
+        };
+        r.steps_len = 0;
+        let steps = [
+            (1, StepState::Done),
+            (2, StepState::Running),
+            (3, StepState::Pending),
+        ]
+        .map(|(n, s)| StepStatus {
+            number: n,
+            action: StepAction::Move as u8,
+            state: s as u8,
+            ..Default::default()
+        })
+        .to_vec();
+        let s = ExecutiveStatus::from_reply(&Full {
+            reply: r,
+            body: "plan fig3.plan loaded (3 steps)\nstep 1 issued".into(),
+            steps,
+        });
+        assert_eq!(
+            (s.fsm, s.subchain, s.controller_mode),
+            ("Autoexec", "Exec", "Traj")
+        );
+        assert_eq!(s.plan.as_deref(), Some("fig3.plan"));
+        assert_eq!(s.step_text(), "2 (2 of 3)");
+        assert_eq!(s.assist_in_force, ["planar", "velocity"]);
+        assert_eq!(s.steps[1].state, "running");
+        assert_eq!(s.messages.len(), 2);
+        let t = s.text();
+        assert!(
+            t.contains("plan fig3.plan, step 2 (2 of 3), 1 of 3 steps done"),
+            "{t}"
+        );
+    }
 }

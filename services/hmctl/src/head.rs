@@ -7,7 +7,7 @@ use clap::Subcommand;
 use hmctr_ipc::Ipc;
 use shared_types::{
     monotonic_ns, HeadControlKind, ModelPartKind, RequestSource, SensorHeadControl,
-    SensorHeadReply, SensorHeadRequest, SensorHeadState, Text, HEAD_PATH_MAX,
+    SensorHeadReply, SensorHeadRequest, SensorHeadState, Text, TextAssembly, HEAD_PATH_MAX,
 };
 
 #[derive(Subcommand)]
@@ -58,17 +58,44 @@ pub enum HeadCmd {
     Calibrate,
 }
 
-fn ask(ipc: &Ipc, mut r: SensorHeadRequest, timeout: Duration) -> Result<SensorHeadReply, String> {
+/// Sends `r` and returns the reply with its whole body (a long one, such as a big part list,
+/// is fetched part by part).
+fn ask(
+    ipc: &Ipc,
+    mut r: SensorHeadRequest,
+    timeout: Duration,
+) -> Result<(SensorHeadReply, String), String> {
     r.source = RequestSource::Hmctl as u8;
     let mut client = ipc
         .client::<SensorHeadControl>()
         .map_err(|e| e.to_string())?;
-    client.request(r, timeout).map_err(|e| match e {
-        hmctr_ipc::RequestError::NoServer(_) | hmctr_ipc::RequestError::Timeout(..) => {
-            format!("{e}. Is hmctr-sensor-head running?")
+    let mut send = |r: SensorHeadRequest, timeout: Duration| {
+        client.request(r, timeout).map_err(|e| match e {
+            hmctr_ipc::RequestError::NoServer(_) | hmctr_ipc::RequestError::Timeout(..) => {
+                format!("{e}. Is hmctr-sensor-head running?")
+            }
+            e => e.to_string(),
+        })
+    };
+    let first = send(r, timeout)?;
+    let broken = |e: &dyn std::fmt::Display| format!("the sensor head's reply came apart: {e}");
+    let mut body = TextAssembly::start(&first.body).map_err(|e| broken(&e))?;
+    for k in 1..first.body.count() {
+        let part = send(
+            SensorHeadRequest {
+                reply_id: first.body.transfer_id,
+                reply_part: k,
+                source: RequestSource::Hmctl as u8,
+                ..request(HeadControlKind::ReplyPart)
+            },
+            Duration::from_secs(5),
+        )?;
+        if part.accepted != 1 {
+            return Err(broken(&part.message.as_str()));
         }
-        e => e.to_string(),
-    })
+        body.push(&part.body).map_err(|e| broken(&e))?;
+    }
+    Ok((first, body.into_text()))
 }
 
 fn request(kind: HeadControlKind) -> SensorHeadRequest {
@@ -209,18 +236,18 @@ pub fn run(ipc: &Ipc, cmd: HeadCmd) -> Result<bool, String> {
         ),
     };
     let kind = HeadControlKind::from_u8(r.kind);
-    let a = ask(ipc, r, timeout)?;
+    let (a, body) = ask(ipc, r, timeout)?;
     let list = matches!(kind, Some(HeadControlKind::Parts | HeadControlKind::Status));
-    if list && !a.body.as_str().is_empty() {
-        print!("{}", a.body.as_str());
+    if list && !body.is_empty() {
+        print!("{body}");
     }
     println!(
         "{}{}",
         if a.accepted == 1 { "" } else { "refused: " },
         a.message.as_str()
     );
-    if !list && !a.body.as_str().is_empty() {
-        println!("{}", a.body.as_str());
+    if !list && !body.is_empty() {
+        println!("{body}");
     }
     Ok(a.accepted == 1)
 }

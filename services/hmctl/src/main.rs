@@ -42,7 +42,7 @@ enum Cmd {
     /// Every service: alive, age of its last sample, what it reports; exit 1 without a servo,
     /// 2 when degraded (a service missing or in trouble).
     Status {
-        /// One JSON object instead of text.
+        /// One JSON object instead of text (keys name their units; NaN is null).
         #[arg(long)]
         json: bool,
     },
@@ -275,7 +275,7 @@ fn run(cmd: Cmd) -> Result<ExitCode, String> {
             let ipc = open()?;
             let report = status::gather(&ipc, Duration::from_millis(300))?;
             if json {
-                println!("{}", report.json());
+                println!("{}", report.json()?);
             } else {
                 print!("{}", report.text());
                 if report.servo.is_none() {

@@ -92,35 +92,6 @@ pub fn describe(s: &ServoState) -> String {
     )
 }
 
-/// The same, as one JSON object for scripts.
-pub fn to_json(s: &ServoState) -> String {
-    let arr = |v: &[f64]| {
-        v.iter()
-            .map(|x| format!("{x}"))
-            .collect::<Vec<_>>()
-            .join(",")
-    };
-    format!(
-        "{{\"mode\":\"{}\",\"motion\":\"{}\",\"link_healthy\":{},\"estop_latched\":{},\"faults\":\"{}\",\"q\":[{}],\"q_cmd\":[{}],\"tool_position\":[{}],\"segment_id\":{},\"segment_progress\":{},\"segment_done\":{},\"cycles\":{},\"overruns\":{},\"worst_period_error_ns\":{},\"rejected_inputs\":{},\"bad_frames\":{}}}",
-        mode_name(s.mode),
-        motion_name(s.motion),
-        s.link_healthy == 1,
-        s.estop_latched == 1,
-        fault_names(s.faults),
-        arr(&s.q),
-        arr(&s.q_cmd),
-        arr(&s.tool_position),
-        s.segment_id,
-        s.segment_progress,
-        s.segment_done == 1,
-        s.timing.cycles,
-        s.timing.overruns,
-        s.timing.worst_period_error_ns,
-        s.rejected_inputs,
-        s.bad_frames
-    )
-}
-
 /// Sends an e-stop request (or a reset) straight to the servo.
 pub fn estop(ipc: &Ipc, action: EstopAction, reason: &str) -> Result<(), String> {
     let mut p = ipc.publisher::<EstopRequest>().map_err(|e| e.to_string())?;

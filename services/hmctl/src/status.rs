@@ -2,15 +2,23 @@
 //! age of its last sample, and what it says: servo mode, loop timing, faults and the arm
 //! link; the executive's FSM, subchain, plan and step; the mini-master link; the assist
 //! phase; the sensor head's devices.
+//!
+//! `--json` is these report structs through serde_json: a non-finite number becomes `null`,
+//! every string is escaped, and every key with a unit names it (`age_ms`, `q_rad`,
+//! `tool_position_m`).
 
 use std::time::{Duration, Instant};
 
 use hmctr_ipc::{Ipc, NodeLiveness, TopicSubscriber};
+use serde::{Serialize, Serializer};
 use shared_types::*;
 
+use crate::executive::{function_names, ExecutiveStatus};
+
 /// One service's line.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize)]
 pub struct Service {
+    #[serde(skip)]
     pub name: &'static str,
     /// Its node is registered and its process alive.
     pub alive: bool,
@@ -18,17 +26,186 @@ pub struct Service {
     pub age_ms: Option<f64>,
     /// Whether this service is needed for the arm (servo, executive); others only degrade.
     pub essential: bool,
-    /// One-line summary of what it reports, and a JSON object of the same.
+    /// One-line summary of what it reports.
+    #[serde(skip)]
     pub text: String,
-    pub json: String,
     /// Something is wrong although it runs (a link down, a fault).
     pub trouble: Option<String>,
+    /// What it reports, as data (None: nothing received).
+    pub state: Option<ServiceState>,
+}
+
+/// What one service reports.
+#[derive(Debug, Clone, Serialize)]
+#[serde(untagged)]
+pub enum ServiceState {
+    Servo(ServoSummary),
+    Executive(Box<ExecutiveState>),
+    Master(MasterSummary),
+    Assist(AssistSummary),
+    Head(HeadSummary),
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ServoSummary {
+    pub mode: &'static str,
+    pub motion: &'static str,
+    pub link_healthy: bool,
+    pub estop_latched: bool,
+    pub faults: Vec<&'static str>,
+    pub overruns: u64,
+}
+
+/// The executive: what it publishes on `hmctr/executive/mode`, and its answer to a status
+/// request (None when it did not answer).
+#[derive(Debug, Clone, Serialize)]
+pub struct ExecutiveState {
+    pub fsm: &'static str,
+    pub subchain: &'static str,
+    pub controller_mode: &'static str,
+    pub plan_step: Option<u32>,
+    pub segment_id: Option<u64>,
+    pub status: Option<ExecutiveStatus>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct MasterSummary {
+    pub link_healthy: bool,
+    pub bad_frames: u64,
+    pub freeze: bool,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct AssistSummary {
+    pub phase: &'static str,
+    pub active: Vec<&'static str>,
+    /// Per-axis scales in the constraint frame `[x, y, z, rx, ry, rz]`.
+    pub scales: [f64; 6],
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct HeadSummary {
+    pub pan_rad: f64,
+    pub tilt_rad: f64,
+    pub ptu_healthy: bool,
+    pub lrf_healthy: bool,
+    /// None: no return.
+    pub range_m: Option<f64>,
+    pub spot_m: Option<[f64; 3]>,
+}
+
+/// Loop timing of the servo's cycle.
+#[derive(Debug, Clone, Serialize)]
+pub struct TimingReport {
+    pub cycles: u64,
+    pub overruns: u64,
+    pub period_error_ns: i64,
+    pub worst_period_error_ns: i64,
+    pub cycle_ns: u64,
+    pub worst_cycle_ns: u64,
+}
+
+/// The servo's detail, as data.
+#[derive(Debug, Clone, Serialize)]
+pub struct ServoReport {
+    pub mode: &'static str,
+    pub motion: &'static str,
+    pub link_healthy: bool,
+    pub estop_latched: bool,
+    pub faults: Vec<&'static str>,
+    pub q_rad: [f64; 6],
+    pub qd_rad_s: [f64; 6],
+    pub q_cmd_rad: [f64; 6],
+    pub tool_position_m: [f64; 3],
+    /// Quaternion `[x, y, z, w]`.
+    pub tool_orientation_xyzw: [f64; 4],
+    /// At the F/T sensor, `[fx, fy, fz]` N and `[mx, my, mz]` N·m.
+    pub wrench_n_nm: [f64; 6],
+    /// Gripper opening, 0 closed … 1 open.
+    pub gripper_fraction: f64,
+    pub segment_id: u64,
+    /// Progress of that segment, 0 … 1.
+    pub segment_progress_fraction: f64,
+    pub segment_done: bool,
+    /// Resolved-rate singularity scale, 0 … 1 (1 = far from singular).
+    pub singularity_scale: f64,
+    pub timing: TimingReport,
+    pub rejected_inputs: u64,
+    pub bad_frames: u64,
+}
+
+impl ServoReport {
+    pub fn from_state(s: &ServoState) -> ServoReport {
+        let t = &s.timing;
+        ServoReport {
+            mode: name_of(s.mode, ControllerMode::from_u8, |m| m.name()),
+            motion: name_of(s.motion, MotionState::from_u8, |m| m.name()),
+            link_healthy: s.link_healthy == 1,
+            estop_latched: s.estop_latched == 1,
+            faults: fault_names(s.faults),
+            q_rad: s.q,
+            qd_rad_s: s.qd,
+            q_cmd_rad: s.q_cmd,
+            tool_position_m: s.tool_position,
+            tool_orientation_xyzw: s.tool_orientation,
+            wrench_n_nm: s.wrench,
+            gripper_fraction: s.gripper,
+            segment_id: s.segment_id,
+            segment_progress_fraction: s.segment_progress,
+            segment_done: s.segment_done == 1,
+            singularity_scale: s.singularity_scale,
+            timing: TimingReport {
+                cycles: t.cycles,
+                overruns: t.overruns,
+                period_error_ns: t.period_error_ns,
+                worst_period_error_ns: t.worst_period_error_ns,
+                cycle_ns: t.cycle_ns,
+                worst_cycle_ns: t.worst_cycle_ns,
+            },
+            rejected_inputs: s.rejected_inputs,
+            bad_frames: s.bad_frames,
+        }
+    }
+}
+
+/// The names of [`servo_fault`] bits.
+fn fault_names(f: u32) -> Vec<&'static str> {
+    [
+        (servo_fault::LINK_STALE, "link-stale"),
+        (servo_fault::SOURCE_STALE, "source-stale"),
+        (servo_fault::ESTOP, "estop"),
+        (servo_fault::INPUT_REJECTED, "input-rejected"),
+        (servo_fault::JOINT_LIMIT, "joint-limit"),
+        (servo_fault::CONTROLLER, "controller"),
+        (servo_fault::SEGMENT_REJECTED, "segment-rejected"),
+        (servo_fault::NEAR_SINGULAR, "near-singular"),
+        (servo_fault::NOT_ARMED, "not-armed"),
+    ]
+    .into_iter()
+    .filter(|(b, _)| f & b != 0)
+    .map(|(_, n)| n)
+    .collect()
 }
 
 /// The whole lab.
 pub struct Report {
     pub services: Vec<Service>,
     pub servo: Option<ServoState>,
+}
+
+/// `hmctl status --json`: the report as one object.
+#[derive(Serialize)]
+struct JsonReport<'a> {
+    healthy: bool,
+    exit_code: u8,
+    /// Keyed by service name, in the order of the text view.
+    #[serde(serialize_with = "by_name")]
+    services: &'a [Service],
+    servo: Option<ServoReport>,
+}
+
+fn by_name<S: Serializer>(services: &&[Service], s: S) -> Result<S::Ok, S::Error> {
+    s.collect_map(services.iter().map(|v| (v.name, v)))
 }
 
 impl Report {
@@ -71,31 +248,15 @@ impl Report {
         out
     }
 
-    pub fn json(&self) -> String {
-        let items: Vec<String> = self
-            .services
-            .iter()
-            .map(|s| {
-                format!(
-                    "\"{}\":{{\"alive\":{},\"age_ms\":{},\"trouble\":{},\"state\":{}}}",
-                    s.name,
-                    s.alive,
-                    s.age_ms.map_or("null".into(), |a| format!("{a:.1}")),
-                    s.trouble
-                        .as_ref()
-                        .map_or("null".into(), |t| format!("{:?}", t)),
-                    s.json
-                )
-            })
-            .collect();
-        format!(
-            "{{\"healthy\":{},\"services\":{{{}}},\"servo\":{}}}",
-            self.exit_code() == 0,
-            items.join(","),
-            self.servo
-                .as_ref()
-                .map_or("null".into(), crate::servo::to_json)
-        )
+    /// One JSON object (serde_json: NaN and infinities become `null`, strings are escaped).
+    pub fn json(&self) -> Result<String, String> {
+        serde_json::to_string(&JsonReport {
+            healthy: self.exit_code() == 0,
+            exit_code: self.exit_code(),
+            services: &self.services,
+            servo: self.servo.as_ref().map(ServoReport::from_state),
+        })
+        .map_err(|e| format!("cannot write the report as JSON: {e}"))
     }
 }
 
@@ -124,6 +285,87 @@ fn name_of<E: Copy>(
     f(v).map(n).unwrap_or("?")
 }
 
+/// The servo's line.
+fn servo_service(alive: bool, servo: Option<(ServoState, f64)>) -> Service {
+    Service {
+        name: "servo",
+        alive,
+        age_ms: servo.map(|(_, a)| a),
+        essential: true,
+        text: servo.map_or("no state".into(), |(s, _)| {
+            format!(
+                "{} {}, arm link {}, {} overruns",
+                ControllerMode::from_u8(s.mode).map_or("?", |m| m.name()),
+                MotionState::from_u8(s.motion).map_or("?", |m| m.name()),
+                if s.link_healthy == 1 { "up" } else { "DOWN" },
+                s.timing.overruns
+            )
+        }),
+        state: servo.map(|(s, _)| {
+            ServiceState::Servo(ServoSummary {
+                mode: name_of(s.mode, ControllerMode::from_u8, |m| m.name()),
+                motion: name_of(s.motion, MotionState::from_u8, |m| m.name()),
+                link_healthy: s.link_healthy == 1,
+                estop_latched: s.estop_latched == 1,
+                faults: fault_names(s.faults),
+                overruns: s.timing.overruns,
+            })
+        }),
+        trouble: servo.and_then(|(s, _)| {
+            if s.link_healthy == 0 {
+                Some("the Titan II controller link is down".into())
+            } else if s.estop_latched == 1 {
+                Some("e-stop latched (`hmctl reset` clears it)".into())
+            } else {
+                None
+            }
+        }),
+    }
+}
+
+/// The executive's line: its mode sample, and its answer to a status request.
+fn executive_service(
+    alive: bool,
+    mode: Option<(ExecutiveMode, f64)>,
+    status: Option<ExecutiveStatus>,
+) -> Service {
+    let plan = status
+        .as_ref()
+        .and_then(|s| s.plan.clone())
+        .unwrap_or_else(|| "none".into());
+    let step = match &status {
+        Some(s) => s.step_text(),
+        None => mode
+            .filter(|(m, _)| m.plan_step != 0)
+            .map_or("-".into(), |(m, _)| m.plan_step.to_string()),
+    };
+    Service {
+        name: "executive",
+        alive,
+        age_ms: mode.map(|(_, a)| a),
+        essential: true,
+        text: mode.map_or("no mode".into(), |(m, _)| {
+            format!(
+                "{} / {}, wants {}, plan {plan} step {step}",
+                name_of(m.fsm_state, FsmState::from_u8, |s| s.name()),
+                name_of(m.subchain_state, SubchainState::from_u8, |s| s.name()),
+                name_of(m.controller_mode, ControllerMode::from_u8, |s| s.name()),
+            )
+        }),
+        state: mode.map(|(m, _)| {
+            ServiceState::Executive(Box::new(ExecutiveState {
+                fsm: name_of(m.fsm_state, FsmState::from_u8, |s| s.name()),
+                subchain: name_of(m.subchain_state, SubchainState::from_u8, |s| s.name()),
+                controller_mode: name_of(m.controller_mode, ControllerMode::from_u8, |s| s.name()),
+                plan_step: Some(m.plan_step).filter(|n| *n != 0),
+                segment_id: Some(m.segment_id).filter(|n| *n != 0),
+                status,
+            }))
+        }),
+        trouble: None,
+    }
+}
+
 /// Looks at the lab for about `window`.
 pub fn gather(ipc: &Ipc, window: Duration) -> Result<Report, String> {
     let nodes = hmctr_ipc::nodes(ipc.instance()).map_err(|e| e.to_string())?;
@@ -145,79 +387,15 @@ pub fn gather(ipc: &Ipc, window: Duration) -> Result<Report, String> {
     let mut services = Vec::new();
 
     let servo = newest::<ServoState>(ipc, window);
-    services.push(Service {
-        name: "servo",
-        alive: alive("hmctr_servo"),
-        age_ms: servo.map(|(_, a)| a),
-        essential: true,
-        text: servo.map_or("no state".into(), |(s, _)| {
-            format!(
-                "{} {}, arm link {}, {} overruns",
-                ControllerMode::from_u8(s.mode).map_or("?", |m| m.name()),
-                MotionState::from_u8(s.motion).map_or("?", |m| m.name()),
-                if s.link_healthy == 1 { "up" } else { "DOWN" },
-                s.timing.overruns
-            )
-        }),
-        json: servo.map_or("null".into(), |(s, _)| {
-            format!(
-                "{{\"mode\":\"{}\",\"link_healthy\":{},\"estop\":{},\"faults\":{}}}",
-                ControllerMode::from_u8(s.mode).map_or("?", |m| m.name()),
-                s.link_healthy == 1,
-                s.estop_latched == 1,
-                s.faults
-            )
-        }),
-        trouble: servo.and_then(|(s, _)| {
-            if s.link_healthy == 0 {
-                Some("the Titan II controller link is down".into())
-            } else if s.estop_latched == 1 {
-                Some("e-stop latched (`hmctl reset` clears it)".into())
-            } else {
-                None
-            }
-        }),
-    });
+    services.push(servo_service(alive("hmctr_servo"), servo));
 
     let exec = newest::<ExecutiveMode>(ipc, window);
-    // The loaded plan's name (the mode sample carries only the step).
-    let plan = if alive("hmctr_executive") {
-        crate::executive::plan_text(ipc).map(|(name, _)| name).ok()
+    let status = if alive("hmctr_executive") {
+        crate::executive::status(ipc).ok()
     } else {
         None
     };
-    let plan_name = plan.unwrap_or_else(|| "none".into());
-    services.push(Service {
-        name: "executive",
-        alive: alive("hmctr_executive"),
-        age_ms: exec.map(|(_, a)| a),
-        essential: true,
-        text: exec.map_or("no mode".into(), |(m, _)| {
-            format!(
-                "{} / {}, wants {}, plan {plan_name} step {}",
-                name_of(m.fsm_state, FsmState::from_u8, |s| s.name()),
-                name_of(m.subchain_state, SubchainState::from_u8, |s| s.name()),
-                name_of(m.controller_mode, ControllerMode::from_u8, |s| s.name()),
-                if m.plan_step == 0 {
-                    "-".into()
-                } else {
-                    m.plan_step.to_string()
-                }
-            )
-        }),
-        json: exec.map_or("null".into(), |(m, _)| {
-            format!(
-                "{{\"fsm\":\"{}\",\"subchain\":\"{}\",\"controller_mode\":\"{}\",\"plan\":{:?},\"plan_step\":{},\"segment_id\":{}}}",
-                name_of(m.fsm_state, FsmState::from_u8, |s| s.name()),
-                name_of(m.subchain_state, SubchainState::from_u8, |s| s.name()),
-                name_of(m.controller_mode, ControllerMode::from_u8, |s| s.name()),
-                plan_name,
-                m.plan_step,
-                m.segment_id
-            )
-        }),
-        trouble: None,
-    });
+    services.push(executive_service(alive("hmctr_executive"), exec, status));
 
     let master = newest::<MasterState>(ipc, window);
     services.push(Service {
@@ -233,12 +411,12 @@ pub fn gather(ipc: &Ipc, window: Duration) -> Result<Report, String> {
                 if m.freeze == 1 { ", frozen" } else { "" }
             )
         }),
-        json: master.map_or("null".into(), |(m, _)| {
-            format!(
-                "{{\"link_healthy\":{},\"bad_frames\":{}}}",
-                m.link_healthy == 1,
-                m.bad_frames
-            )
+        state: master.map(|(m, _)| {
+            ServiceState::Master(MasterSummary {
+                link_healthy: m.link_healthy == 1,
+                bad_frames: m.bad_frames,
+                freeze: m.freeze == 1,
+            })
         }),
         trouble: master.and_then(|(m, _)| {
             (m.link_healthy == 0).then(|| "the mini-master does not answer".to_string())
@@ -263,12 +441,12 @@ pub fn gather(ipc: &Ipc, window: Duration) -> Result<Report, String> {
                 config.map_or(0, |(c, _)| c.functions)
             ),
         },
-        json: twist.map_or("null".into(), |(t, _)| {
-            format!(
-                "{{\"phase\":\"{}\",\"functions\":{}}}",
-                name_of(t.phase, AssistPhase::from_u8, |p| p.name()),
-                t.active
-            )
+        state: twist.map(|(t, _)| {
+            ServiceState::Assist(AssistSummary {
+                phase: name_of(t.phase, AssistPhase::from_u8, |p| p.name()),
+                active: function_names(t.active),
+                scales: t.scales,
+            })
         }),
         trouble: None,
     });
@@ -296,14 +474,15 @@ pub fn gather(ipc: &Ipc, window: Duration) -> Result<Report, String> {
                 }
             )
         }),
-        json: head.map_or("null".into(), |(h, _)| {
-            format!(
-                "{{\"pan\":{},\"tilt\":{},\"ptu_healthy\":{},\"lrf_healthy\":{}}}",
-                h.pan,
-                h.tilt,
-                h.ptu_healthy == 1,
-                h.lrf_healthy == 1
-            )
+        state: head.map(|(h, _)| {
+            ServiceState::Head(HeadSummary {
+                pan_rad: h.pan,
+                tilt_rad: h.tilt,
+                ptu_healthy: h.ptu_healthy == 1,
+                lrf_healthy: h.lrf_healthy == 1,
+                range_m: (h.range_valid == 1).then_some(h.range),
+                spot_m: (h.range_valid == 1).then_some(h.spot),
+            })
         }),
         trouble: head.and_then(|(h, _)| match (h.ptu_healthy, h.lrf_healthy) {
             (1, 1) => None,
@@ -317,4 +496,80 @@ pub fn gather(ipc: &Ipc, window: Duration) -> Result<Report, String> {
         services,
         servo: servo.map(|(s, _)| s),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::Value;
+
+    /// A lab whose servo reports a NaN tool position and whose trouble text holds control
+    /// characters and quotes: the JSON still parses, the NaN is null, the text round-trips.
+    #[test]
+    fn json_parses_with_a_nan_and_control_characters_and_keys_name_their_units() {
+        let mut s = ServoState {
+            link_healthy: 1,
+            ..Default::default()
+        };
+        s.tool_position = [f64::NAN, 0.5, f64::INFINITY];
+        s.q[2] = -1.25;
+        let nasty = "arm \"link\"\n\tdown \u{1b}[31m\u{7}\\ end";
+        let mut servo = servo_service(true, Some((s, 1.5)));
+        servo.trouble = Some(nasty.into());
+        let mode = ExecutiveMode {
+            fsm_state: FsmState::Autoexec as u8,
+            subchain_state: SubchainState::Pause as u8,
+            plan_step: 3,
+            ..Default::default()
+        };
+        let status = ExecutiveStatus {
+            fsm: "Autoexec",
+            subchain: "Pause",
+            controller_mode: "Pause",
+            plan: Some("odd\u{0}name\r.plan".into()),
+            plan_steps: 10,
+            cursor: 3,
+            step_in_progress: Some(3),
+            segment_id: Some(9),
+            issued: 3,
+            completed: 2,
+            assist_in_force: vec![],
+            operator_assist: vec!["planar"],
+            operator_defined: vec!["planar"],
+            steps: vec![],
+            messages: vec!["step 3 issued\u{1}".into()],
+        };
+        let exec = executive_service(true, Some((mode, f64::NAN)), Some(status));
+        let report = Report {
+            services: vec![servo, exec],
+            servo: Some(s),
+        };
+        let text = report.json().unwrap();
+        let v: Value = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{e}: {text}"));
+        let servo = &v["servo"];
+        assert!(servo["tool_position_m"][0].is_null(), "{text}");
+        assert_eq!(servo["tool_position_m"][1], 0.5);
+        assert!(servo["tool_position_m"][2].is_null(), "{text}");
+        assert_eq!(servo["q_rad"][2], -1.25);
+        for key in [
+            "qd_rad_s",
+            "q_cmd_rad",
+            "wrench_n_nm",
+            "gripper_fraction",
+            "segment_progress_fraction",
+        ] {
+            assert!(servo.get(key).is_some(), "{key} missing: {text}");
+        }
+        assert_eq!(v["services"]["servo"]["trouble"], nasty);
+        assert_eq!(v["services"]["servo"]["age_ms"], 1.5);
+        let e = &v["services"]["executive"];
+        assert!(e["age_ms"].is_null(), "NaN age: {text}");
+        assert_eq!(e["state"]["fsm"], "Autoexec");
+        assert_eq!(e["state"]["plan_step"], 3);
+        assert_eq!(e["state"]["status"]["plan"], "odd\u{0}name\r.plan");
+        assert_eq!(e["state"]["status"]["messages"][0], "step 3 issued\u{1}");
+        assert_eq!(v["exit_code"], 2, "a servo in trouble is degraded");
+        // Nothing raw: every control character is escaped.
+        assert!(!text.chars().any(|c| c.is_control()), "{text}");
+    }
 }

@@ -9,6 +9,7 @@
 //! and the marks are cleared; one that does not is refused with the modeler's reason and the
 //! marks stay (mark again, or clear them).
 
+use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 
 use hmctr_head_frames::{Calibration, HeadGeometry};
@@ -17,15 +18,26 @@ use hmctr_parts::{
     Spot,
 };
 use nalgebra::Point3;
-use shared_types::{HeadControlKind, ModelPartKind, SensorHeadReply, SensorHeadRequest, Text};
+use shared_types::{
+    fit_message, monotonic_ns, HeadControlKind, ModelPartKind, SensorHeadReply, SensorHeadRequest,
+    TextPart,
+};
 
 use crate::calibration::{self, Targets};
 use crate::head::{Head, Reading};
 
 /// Most marks kept: the oldest go first.
 const MAX_MARKS: usize = 8;
-/// Reply body capacity (shared_types::SensorHeadReply::body).
-const BODY_MAX: usize = 8192;
+/// Long replies kept for their remaining parts (the oldest is dropped).
+const MAX_KEPT_REPLIES: usize = 8;
+
+/// A reply whose body does not fit in one part, kept until its parts are fetched.
+struct Kept {
+    id: u64,
+    head: SensorHeadReply,
+    body: String,
+    parts: u32,
+}
 
 /// What happened to a request: accepted with a message (and maybe a body and a reading),
 /// or refused with the reason.
@@ -69,6 +81,8 @@ pub struct Service {
     state_dir: PathBuf,
     modeler: ModelerConfig,
     geometry_sink: Option<GeometrySink>,
+    kept: VecDeque<Kept>,
+    next_reply_id: u64,
 }
 
 impl Service {
@@ -94,6 +108,9 @@ impl Service {
             state_dir,
             modeler: ModelerConfig::default(),
             geometry_sink: None,
+            kept: VecDeque::new(),
+            // From the clock, so a restarted service never hands out an old reply's id.
+            next_reply_id: monotonic_ns() | 1,
         }
     }
 
@@ -106,32 +123,90 @@ impl Service {
     }
 
     /// Answers one request. Never panics on a peer's bytes: unknown kinds and bad values
-    /// are refused with a reason.
+    /// are refused with a reason. A body longer than one part is kept, and the reply is its
+    /// first part (the rest: [`HeadControlKind::ReplyPart`]).
     pub fn handle(&mut self, r: &SensorHeadRequest) -> SensorHeadReply {
         let answer = match HeadControlKind::from_u8(r.kind) {
             None => Answer::refused(format!("unknown request kind {}", r.kind)),
+            Some(HeadControlKind::ReplyPart) => return self.reply_part(r.reply_id, r.reply_part),
             Some(kind) => self.answer(kind, r),
         };
         let state = self.head.state();
+        let (message, body) = fit_message(&answer.message, &answer.body);
         let mut reply = SensorHeadReply {
             pan: state.pan,
             tilt: state.tilt,
-            message: Text::new(&answer.message),
-            body: Text::new(&fit_body(&answer.body)),
+            message,
             accepted: u8::from(answer.accepted),
             marks: self.marks.len() as u8,
+            parts: self.parts.len() as u32,
+            ptu_healthy: u8::from(state.ptu_healthy),
+            lrf_healthy: u8::from(state.lrf_healthy),
+            calibrated: u8::from(self.calibration.is_some()),
             ..Default::default()
         };
-        if let Some(reading) = answer.reading {
-            reply.pan = reading.pan;
-            reply.tilt = reading.tilt;
-            if let (Some(range), Some(spot)) = (reading.range, reading.spot) {
+        // Status reports the newest range as a reading too.
+        let reading = answer
+            .reading
+            .map(|r| (r.pan, r.tilt, r.range, r.spot))
+            .or_else(|| {
+                (r.kind == HeadControlKind::Status as u8).then_some((
+                    state.pan,
+                    state.tilt,
+                    state.range,
+                    state.spot,
+                ))
+            });
+        if let Some((pan, tilt, range, spot)) = reading {
+            reply.pan = pan;
+            reply.tilt = tilt;
+            if let (Some(range), Some(spot)) = (range, spot) {
                 reply.range = range;
                 reply.spot = [spot.x, spot.y, spot.z];
                 reply.range_valid = 1;
             }
         }
-        reply
+        let parts = TextPart::split(&body, 0).len() as u32;
+        let id = if parts > 1 {
+            self.next_reply_id += 1;
+            self.next_reply_id
+        } else {
+            0
+        };
+        let kept = Kept {
+            id,
+            head: reply,
+            body,
+            parts,
+        };
+        let first = page(&kept, 0);
+        if parts > 1 {
+            if self.kept.len() == MAX_KEPT_REPLIES {
+                self.kept.pop_front();
+            }
+            self.kept.push_back(kept);
+        }
+        first
+    }
+
+    /// Part `k` of the kept reply `id`.
+    fn reply_part(&self, id: u64, k: u32) -> SensorHeadReply {
+        let refused = |m: String| SensorHeadReply {
+            message: fit_message(&m, "").0,
+            ..Default::default()
+        };
+        match self.kept.iter().find(|kept| id != 0 && kept.id == id) {
+            None => refused(format!(
+                "reply {id} is not kept (only the last {MAX_KEPT_REPLIES} long replies are, and \
+                 not across a restart): ask again"
+            )),
+            Some(kept) if k >= kept.parts => refused(format!(
+                "reply {id} has {} parts, there is no part {}",
+                kept.parts,
+                k + 1
+            )),
+            Some(kept) => page(kept, k),
+        }
     }
 
     fn answer(&mut self, kind: HeadControlKind, r: &SensorHeadRequest) -> Answer {
@@ -228,6 +303,7 @@ impl Service {
                 Err(e) => Answer::refused(e),
             },
             HeadControlKind::Calibrate => self.calibrate(),
+            HeadControlKind::ReplyPart => Answer::refused("a reply part is answered by handle"),
         }
     }
 
@@ -422,16 +498,14 @@ fn describe(r: &Reading) -> String {
     }
 }
 
-/// `text` cut to the reply body, with a note when cut.
-fn fit_body(text: &str) -> String {
-    if text.len() <= BODY_MAX {
-        return text.to_string();
-    }
-    let note = "\n… (cut: the rest does not fit in a reply)\n";
-    let mut end = BODY_MAX - note.len();
-    while !text.is_char_boundary(end) {
-        end -= 1;
-    }
-    let end = text[..end].rfind('\n').map_or(end, |i| i + 1);
-    format!("{}{note}", &text[..end])
+/// Part `k` of a kept reply.
+fn page(kept: &Kept, k: u32) -> SensorHeadReply {
+    let mut body = TextPart::split(&kept.body, 0)
+        .get(k as usize)
+        .copied()
+        .unwrap_or_default();
+    body.transfer_id = kept.id;
+    body.part = k;
+    body.parts = kept.parts;
+    SensorHeadReply { body, ..kept.head }
 }
