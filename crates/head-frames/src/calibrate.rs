@@ -3,7 +3,6 @@
 //! calibration file.
 
 use std::fmt;
-use std::io::Write;
 use std::path::Path;
 
 use hmctr_least_squares::{solve, Options, Problem, Stop};
@@ -758,16 +757,8 @@ impl Calibration {
     /// old calibration or the new one, never half of either.
     pub fn save(&self, path: impl AsRef<Path>) -> Result<(), ConfigError> {
         let path = path.as_ref();
-        let name = path.display().to_string();
-        let mut tmp = path.as_os_str().to_owned();
-        tmp.push(".tmp");
-        let tmp = std::path::PathBuf::from(tmp);
-        let write = || -> std::io::Result<()> {
-            let mut f = std::fs::File::create(&tmp)?;
-            f.write_all(self.to_toml().as_bytes())?;
-            f.sync_all()?;
-            std::fs::rename(&tmp, path)
-        };
-        write().map_err(|e| Source(&name).io(e))
+        // Durable as well as whole: fsync of the file and of its directory.
+        hmctr_runtime::write_atomic(path, self.to_toml().as_bytes())
+            .map_err(|e| Source(&path.display().to_string()).io(e))
     }
 }
