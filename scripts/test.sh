@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Runs every test: unit, property, and cross-process (simulators and services as real
-# processes over real pseudo-terminals), then the doc tests.
+# Runs every test: the doc tests, then unit, property, and cross-process (simulators and
+# services as real processes over real pseudo-terminals).
 #
 # One build for the binaries and the tests, so both share one feature resolution (a separate
 # `cargo build --bins` resolves without dev-dependencies and compiles crates a second time);
@@ -11,7 +11,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --workspace --exclude hmctr-benches --bins --tests
-cargo nextest run --workspace --exclude hmctr-benches --no-fail-fast "$@"
+# nextest does not run doc tests; they go first so nextest's summary closes the run.
 if [ $# -eq 0 ]; then
   cargo test --workspace --exclude hmctr-benches --doc
 fi
+exec cargo nextest run --workspace --exclude hmctr-benches --no-fail-fast "$@"
