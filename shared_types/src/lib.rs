@@ -22,7 +22,8 @@ pub use iceoryx2::prelude::{PlacementDefault, ZeroCopySend};
 
 mod samples;
 mod topics;
-pub mod units;
+/// Conversions at the file and wire boundaries (defined in `hmctr-domain`).
+pub use hmctr_domain::units;
 
 pub use samples::*;
 pub use topics::*;

@@ -2,12 +2,19 @@
 //!
 //! Field order puts 8-byte fields first and pads explicitly, so the layout is the same for
 //! every compiler and visible in the source.
+//!
+//! Every sample also derives zerocopy's `FromBytes`, `IntoBytes` and `Immutable`: the
+//! compiler checks that a layout has no implicit padding (an `_pad` forgotten fails the
+//! build) and that any bytes are a valid value, so byte views of samples (recordings) need
+//! no `unsafe`.
 
 use iceoryx2::prelude::{PlacementDefault, ZeroCopySend};
+use zerocopy::{FromBytes, Immutable, IntoBytes};
 
 /// Fixed-capacity, NUL-padded UTF-8 text (a reason, a message) that fits in a sample.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, PlacementDefault)]
 #[repr(C)]
+#[derive(FromBytes, IntoBytes, Immutable)]
 pub struct Text<const N: usize> {
     bytes: [u8; N],
 }
@@ -39,28 +46,10 @@ impl<const N: usize> Text<N> {
     }
 }
 
-macro_rules! wire_enum {
-    ($(#[$m:meta])* $name:ident { $($(#[$vm:meta])* $v:ident = $n:literal),+ $(,)? }) => {
-        $(#[$m])*
-        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-        #[repr(u8)]
-        pub enum $name { $($(#[$vm])* $v = $n),+ }
-        impl $name {
-            /// Every value, in wire order.
-            pub const ALL: &'static [$name] = &[$($name::$v),+];
-            /// Decodes a wire byte; `None` for a value this build does not know.
-            pub const fn from_u8(v: u8) -> Option<Self> {
-                match v { $($n => Some($name::$v),)+ _ => None }
-            }
-            /// The wire byte.
-            pub const fn as_u8(self) -> u8 { self as u8 }
-            /// The name operators see.
-            pub const fn name(self) -> &'static str {
-                match self { $($name::$v => stringify!($v)),+ }
-            }
-        }
-    };
-}
+// The plain definitions (`hmctr-domain`, no iceoryx2) that the samples use, re-exported here
+// so that `shared_types::assist_fn` and the others name the one definition.
+use hmctr_domain::wire_enum;
+pub use hmctr_domain::{assist_fn, AssistDefinition, AssistPhase};
 
 wire_enum!(
     /// The controller modes of seed B.2.2 (ActivateMode).
@@ -146,11 +135,6 @@ wire_enum!(
 );
 
 wire_enum!(
-    /// The phase of a position assist (seed 2.4.1).
-    AssistPhase { Off = 0, Approach = 1, Align = 2, Task = 3 }
-);
-
-wire_enum!(
     /// What the servo's joint command is doing this cycle.
     MotionState {
         /// At rest, holding a position.
@@ -162,48 +146,102 @@ wire_enum!(
     }
 );
 
-/// Bits of [`AssistedTwist::active`] and [`AssistConfig::functions`].
-pub mod assist_fn {
-    pub const FORCE: u8 = 1 << 0;
-    pub const PLANAR: u8 = 1 << 1;
-    pub const LINEAR: u8 = 1 << 2;
-    pub const VELOCITY: u8 = 1 << 3;
+bitflags::bitflags! {
+    /// [`ServoState::faults`] as a set: why the servo is not simply following its source.
+    ///
+    /// The wire field stays a `u32` (the sample layout is pinned); code reads it with
+    /// `ServoFaults::from_bits_retain(s.faults)` (bits a newer servo sets are kept, unnamed)
+    /// and writes it with [`ServoFaults::bits`]. Operators read [`ServoFaults::names`].
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+    pub struct ServoFaults: u32 {
+        /// No valid feedback frame from the arm controller within `link_timeout`.
+        const LINK_STALE = 1 << 0;
+        /// The input the mode selects (twist, master, segment, mode itself) is older than its
+        /// timeout.
+        const SOURCE_STALE = 1 << 1;
+        /// The e-stop is latched.
+        const ESTOP = 1 << 2;
+        /// An input was rejected this cycle (non-finite or out of range).
+        const INPUT_REJECTED = 1 << 3;
+        /// A joint command was clamped at its position limit (with margin).
+        const JOINT_LIMIT = 1 << 4;
+        /// The controller reported a fault, a hard stop or a setpoint timeout.
+        const CONTROLLER = 1 << 5;
+        /// The segment's goal was refused (non-finite, outside limits, too fast for its
+        /// duration).
+        const SEGMENT_REJECTED = 1 << 6;
+        /// Resolved rate is scaling down near a singularity.
+        const NEAR_SINGULAR = 1 << 7;
+        /// Holding after an e-stop reset or a link loss: motion resumes only when the
+        /// executive asks for PAUSE, or for another mode or segment than the one interrupted.
+        const NOT_ARMED = 1 << 8;
+    }
 }
 
-/// Bits of [`ServoState::faults`]: why the servo is not simply following its source.
-pub mod servo_fault {
-    /// No valid feedback frame from the arm controller within `link_timeout`.
-    pub const LINK_STALE: u32 = 1 << 0;
-    /// The input the mode selects (twist, master, segment, mode itself) is older than its timeout.
-    pub const SOURCE_STALE: u32 = 1 << 1;
-    /// The e-stop is latched.
-    pub const ESTOP: u32 = 1 << 2;
-    /// An input was rejected this cycle (non-finite or out of range).
-    pub const INPUT_REJECTED: u32 = 1 << 3;
-    /// A joint command was clamped at its position limit (with margin).
-    pub const JOINT_LIMIT: u32 = 1 << 4;
-    /// The controller reported a fault, a hard stop or a setpoint timeout.
-    pub const CONTROLLER: u32 = 1 << 5;
-    /// The segment's goal was refused (non-finite, outside limits, too fast for its duration).
-    pub const SEGMENT_REJECTED: u32 = 1 << 6;
-    /// Resolved rate is scaling down near a singularity.
-    pub const NEAR_SINGULAR: u32 = 1 << 7;
-    /// Holding after an e-stop reset or a link loss: motion resumes only when the executive
-    /// asks for PAUSE, or for another mode or segment than the one interrupted.
-    pub const NOT_ARMED: u32 = 1 << 8;
+impl ServoFaults {
+    /// Every fault with the name an operator reads (`hmctl status`, `hmctl servo`), in bit
+    /// order.
+    pub const NAMES: [(ServoFaults, &'static str); 9] = [
+        (Self::LINK_STALE, "link-stale"),
+        (Self::SOURCE_STALE, "source-stale"),
+        (Self::ESTOP, "estop"),
+        (Self::INPUT_REJECTED, "input-rejected"),
+        (Self::JOINT_LIMIT, "joint-limit"),
+        (Self::CONTROLLER, "controller"),
+        (Self::SEGMENT_REJECTED, "segment-rejected"),
+        (Self::NEAR_SINGULAR, "near-singular"),
+        (Self::NOT_ARMED, "not-armed"),
+    ];
+
+    /// The operator names of the faults set, in bit order (a bit this build does not know
+    /// has no name).
+    pub fn names(self) -> impl Iterator<Item = &'static str> {
+        Self::NAMES
+            .into_iter()
+            .filter(move |(bit, _)| self.contains(*bit))
+            .map(|(_, name)| name)
+    }
+
+    /// The fault an operator name stands for.
+    pub fn from_operator_name(name: &str) -> Option<ServoFaults> {
+        Self::NAMES
+            .into_iter()
+            .find(|(_, n)| *n == name)
+            .map(|(bit, _)| bit)
+    }
 }
 
-/// Bits of [`MasterState::buttons`]: the mini-master's 12 function keys, key `k` at bit `k`.
-pub mod master_button {
+bitflags::bitflags! {
+    /// [`MasterState::buttons`] as a set: the mini-master's 12 function keys, key `k` at bit
+    /// `k` ([`MasterButtons::key`]). The wire field stays a `u16`.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+    pub struct MasterButtons: u16 {
+        /// The Estop key (right column, bottom row, on every screen of seed B.3.3).
+        const ESTOP = 1 << 11;
+        /// Every key is a defined bit, named or not.
+        const _ = (1 << 12) - 1;
+    }
+}
+
+impl MasterButtons {
+    /// How many function keys the mini-master has.
     pub const COUNT: u32 = 12;
-    /// The Estop key (right column, bottom row, on every screen of seed B.3.3).
-    pub const ESTOP: u16 = 1 << 11;
+
+    /// Function key `k` (0-based, below [`MasterButtons::COUNT`]); no key for a larger `k`.
+    pub const fn key(k: u32) -> MasterButtons {
+        if k < Self::COUNT {
+            MasterButtons::from_bits_retain(1 << k)
+        } else {
+            MasterButtons::empty()
+        }
+    }
 }
 
 /// `hmctr/master/state`: the mini-master as the host reads it.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
 #[type_name("hmctr.MasterState.v1")]
 #[repr(C)]
+#[derive(FromBytes, IntoBytes, Immutable)]
 pub struct MasterState {
     pub seq: u64,
     pub stamp_ns: u64,
@@ -215,7 +253,7 @@ pub struct MasterState {
     pub gripper: f64,
     /// Master frames that failed their checksum or framing, since start.
     pub bad_frames: u64,
-    /// Function keys held, bit per key (see [`master_button`]).
+    /// Function keys held, bit per key ([`MasterButtons`] bits).
     pub buttons: u16,
     /// 1 while the handle's freeze button is held.
     pub freeze: u8,
@@ -228,6 +266,7 @@ pub struct MasterState {
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
 #[type_name("hmctr.AssistedTwist.v1")]
 #[repr(C)]
+#[derive(FromBytes, IntoBytes, Immutable)]
 pub struct AssistedTwist {
     pub seq: u64,
     pub stamp_ns: u64,
@@ -248,6 +287,7 @@ pub struct AssistedTwist {
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
 #[type_name("hmctr.AssistConfig.v1")]
 #[repr(C)]
+#[derive(FromBytes, IntoBytes, Immutable)]
 pub struct AssistConfig {
     pub seq: u64,
     pub stamp_ns: u64,
@@ -274,10 +314,29 @@ pub struct AssistConfig {
     pub _pad: [u8; 7],
 }
 
+/// The sample's definition as the assist math reads it (`hmctr_assist::AssistChain`).
+impl From<&AssistConfig> for AssistDefinition {
+    fn from(c: &AssistConfig) -> Self {
+        AssistDefinition {
+            functions: c.functions,
+            goal: c.goal,
+            p1: c.p1,
+            p2: c.p2,
+            reference_wrench: c.reference_wrench,
+            safe_distance: c.safe_distance,
+            linear_scale: c.linear_scale,
+            angular_scale: c.angular_scale,
+            position_accuracy: c.position_accuracy,
+            rotation_accuracy: c.rotation_accuracy,
+        }
+    }
+}
+
 /// `hmctr/executive/mode`: what the executive wants, on change and as a heartbeat.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
 #[type_name("hmctr.ExecutiveMode.v1")]
 #[repr(C)]
+#[derive(FromBytes, IntoBytes, Immutable)]
 pub struct ExecutiveMode {
     pub seq: u64,
     pub stamp_ns: u64,
@@ -298,6 +357,7 @@ pub struct ExecutiveMode {
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
 #[type_name("hmctr.Segment.v1")]
 #[repr(C)]
+#[derive(FromBytes, IntoBytes, Immutable)]
 pub struct Segment {
     pub seq: u64,
     pub stamp_ns: u64,
@@ -317,6 +377,7 @@ pub struct Segment {
 /// Timing of a fixed-rate loop, as the loop measured it.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
 #[repr(C)]
+#[derive(FromBytes, IntoBytes, Immutable)]
 pub struct LoopTiming {
     /// Cycles run since start.
     pub cycles: u64,
@@ -336,6 +397,7 @@ pub struct LoopTiming {
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
 #[type_name("hmctr.ServoState.v1")]
 #[repr(C)]
+#[derive(FromBytes, IntoBytes, Immutable)]
 pub struct ServoState {
     pub seq: u64,
     pub stamp_ns: u64,
@@ -365,7 +427,7 @@ pub struct ServoState {
     pub rejected_inputs: u64,
     /// Link frames that failed CRC or framing, since start.
     pub bad_frames: u64,
-    /// [`servo_fault`] bits.
+    /// [`ServoFaults`] bits.
     pub faults: u32,
     /// [`ControllerMode`] actually in force (PAUSE while stopping or e-stopped).
     pub mode: u8,
@@ -384,6 +446,7 @@ pub struct ServoState {
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
 #[type_name("hmctr.EstopRequest.v1")]
 #[repr(C)]
+#[derive(FromBytes, IntoBytes, Immutable)]
 pub struct EstopRequest {
     pub seq: u64,
     pub stamp_ns: u64,
@@ -400,6 +463,7 @@ pub struct EstopRequest {
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
 #[type_name("hmctr.SensorHeadState.v1")]
 #[repr(C)]
+#[derive(FromBytes, IntoBytes, Immutable)]
 pub struct SensorHeadState {
     pub seq: u64,
     pub stamp_ns: u64,
@@ -429,6 +493,7 @@ pub const STEREO_HEIGHT: usize = 480;
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, PlacementDefault)]
 #[type_name("hmctr.StereoFrame.v1")]
 #[repr(C)]
+#[derive(FromBytes, IntoBytes, Immutable)]
 pub struct StereoFrame {
     pub seq: u64,
     pub stamp_ns: u64,
@@ -446,6 +511,7 @@ pub const MAX_PARTS: usize = 32;
 /// One recognised part.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
 #[repr(C)]
+#[derive(FromBytes, IntoBytes, Immutable)]
 pub struct Part {
     /// Size (part-kind specific: diameter, length, …), m.
     pub size: [f64; 3],
@@ -464,6 +530,7 @@ pub struct Part {
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
 #[type_name("hmctr.PartList.v1")]
 #[repr(C)]
+#[derive(FromBytes, IntoBytes, Immutable)]
 pub struct PartList {
     pub seq: u64,
     pub stamp_ns: u64,
@@ -492,6 +559,7 @@ pub const TEXT_TOTAL_MAX: usize = 4 * 1024 * 1024;
 /// before it, and drops the transfer: the sender starts again from part 0.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
 #[repr(C)]
+#[derive(FromBytes, IntoBytes, Immutable)]
 pub struct TextPart {
     /// Which text the part belongs to (the sender's choice for a request; the reply id for a
     /// reply); 0 for a text in one part.
@@ -779,6 +847,7 @@ pub fn fit_message<const N: usize>(message: &str, body: &str) -> (Text<N>, Strin
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
 #[type_name("hmctr.ExecutiveRequest.v3")]
 #[repr(C)]
+#[derive(FromBytes, IntoBytes, Immutable)]
 pub struct ExecutiveRequest {
     pub seq: u64,
     pub stamp_ns: u64,
@@ -800,15 +869,18 @@ pub struct ExecutiveRequest {
     pub source: u8,
     /// [`assist_fn`] bits (kind SelectAssist).
     pub assist_functions: u8,
-    /// [`request_flag`] bits.
+    /// [`RequestFlags`] bits.
     pub flags: u8,
     pub _pad: [u8; 7],
 }
 
-/// Bits of [`ExecutiveRequest::flags`].
-pub mod request_flag {
-    /// Accept the seed's known typos (`teleoop_assist`) when parsing a plan.
-    pub const LEGACY_TYPOS: u8 = 1 << 0;
+bitflags::bitflags! {
+    /// [`ExecutiveRequest::flags`] as a set. The wire field stays a `u8`.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+    pub struct RequestFlags: u8 {
+        /// Accept the seed's known typos (`teleoop_assist`) when parsing a plan.
+        const LEGACY_TYPOS = 1 << 0;
+    }
 }
 
 wire_enum!(
@@ -831,6 +903,7 @@ wire_enum!(
 /// One plan step's progress, as the executive reports it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, PlacementDefault)]
 #[repr(C)]
+#[derive(FromBytes, IntoBytes, Immutable)]
 pub struct StepStatus {
     /// The plan's step number.
     pub number: u32,
@@ -856,6 +929,7 @@ pub const STEP_PAGE: usize = 256;
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, PlacementDefault)]
 #[type_name("hmctr.ExecutiveReply.v2")]
 #[repr(C)]
+#[derive(FromBytes, IntoBytes, Immutable)]
 pub struct ExecutiveReply {
     pub seq: u64,
     pub stamp_ns: u64,
@@ -981,6 +1055,7 @@ pub const HEAD_PATH_MAX: usize = 256;
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
 #[type_name("hmctr.SensorHeadRequest.v2")]
 #[repr(C)]
+#[derive(FromBytes, IntoBytes, Immutable)]
 pub struct SensorHeadRequest {
     pub seq: u64,
     pub stamp_ns: u64,
@@ -1010,6 +1085,7 @@ pub struct SensorHeadRequest {
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
 #[type_name("hmctr.SensorHeadReply.v2")]
 #[repr(C)]
+#[derive(FromBytes, IntoBytes, Immutable)]
 pub struct SensorHeadReply {
     pub seq: u64,
     pub stamp_ns: u64,
@@ -1149,5 +1225,89 @@ mod part_tests {
         assert_eq!(body, format!("{long}\nreport"));
         let (m, body) = fit_message::<160>("short", "report");
         assert_eq!((m.as_str(), body.as_str()), ("short", "report"));
+    }
+}
+
+#[cfg(test)]
+mod flag_tests {
+    use super::{MasterButtons, RequestFlags, ServoFaults};
+    use bitflags::Flags;
+
+    /// Every named flag is one bit of its own, and its bitflags name leads back to it.
+    fn distinct_bits_and_names_round_trip<F: Flags>()
+    where
+        F::Bits: Into<u32>,
+    {
+        let mut all = 0u32;
+        for flag in F::FLAGS.iter().filter(|f| f.is_named()) {
+            let bits: u32 = flag.value().bits().into();
+            assert_eq!(bits.count_ones(), 1, "{}", flag.name());
+            assert_eq!(all & bits, 0, "{} shares a bit", flag.name());
+            all |= bits;
+            let name = flag.name();
+            let back: u32 = F::from_name(name).expect(name).bits().into();
+            assert_eq!(back, bits, "{name}");
+        }
+    }
+
+    #[test]
+    fn every_flag_type_has_distinct_bits_and_names_that_round_trip() {
+        distinct_bits_and_names_round_trip::<ServoFaults>();
+        distinct_bits_and_names_round_trip::<MasterButtons>();
+        distinct_bits_and_names_round_trip::<RequestFlags>();
+    }
+
+    #[test]
+    fn every_fault_has_one_operator_name_in_bit_order() {
+        assert_eq!(ServoFaults::NAMES.len(), ServoFaults::all().iter().count());
+        let mut all = ServoFaults::empty();
+        for (bit, name) in ServoFaults::NAMES {
+            assert_eq!(bit.bits().count_ones(), 1, "{name}");
+            assert!(!all.intersects(bit), "{name} shares a bit");
+            assert!(bit.bits() > all.bits(), "{name} out of bit order");
+            all |= bit;
+            // The operator name is the flag's own name, lower case with dashes.
+            let flag = bit.iter_names().next().unwrap().0;
+            assert_eq!(flag.to_lowercase().replace('_', "-"), name);
+            assert_eq!(ServoFaults::from_operator_name(name), Some(bit));
+            assert_eq!(bit.names().collect::<Vec<_>>(), [name]);
+        }
+        assert_eq!(all, ServoFaults::all());
+        assert_eq!(
+            all.bits(),
+            (1 << ServoFaults::NAMES.len()) - 1,
+            "a gap in the bits"
+        );
+        let set = ServoFaults::ESTOP | ServoFaults::NOT_ARMED | ServoFaults::LINK_STALE;
+        assert_eq!(
+            ServoFaults::from_bits_retain(set.bits())
+                .names()
+                .collect::<Vec<_>>(),
+            ["link-stale", "estop", "not-armed"]
+        );
+        assert_eq!(ServoFaults::empty().names().count(), 0);
+        // A bit from a newer servo is kept, and has no name here.
+        let newer = ServoFaults::from_bits_retain((1 << 31) | ServoFaults::ESTOP.bits());
+        assert_eq!(newer.bits(), (1 << 31) | (1 << 2));
+        assert_eq!(newer.names().collect::<Vec<_>>(), ["estop"]);
+        assert_eq!(ServoFaults::from_operator_name("no-such-fault"), None);
+    }
+
+    #[test]
+    fn every_master_key_is_its_own_bit() {
+        let mut all = MasterButtons::empty();
+        for k in 0..MasterButtons::COUNT {
+            let key = MasterButtons::key(k);
+            assert_eq!(key.bits(), 1 << k);
+            assert!(!all.intersects(key));
+            all |= key;
+        }
+        assert_eq!(all, MasterButtons::all());
+        assert_eq!(MasterButtons::key(11), MasterButtons::ESTOP);
+        assert_eq!(
+            MasterButtons::key(MasterButtons::COUNT),
+            MasterButtons::empty()
+        );
+        assert!(MasterButtons::from_bits_retain(0x0801).contains(MasterButtons::ESTOP));
     }
 }

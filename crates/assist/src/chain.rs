@@ -1,6 +1,6 @@
+use hmctr_domain::{assist_fn, AssistDefinition, AssistPhase};
 use hmctr_kinematics::Rpy;
 use nalgebra::{UnitQuaternion, Vector3};
-use shared_types::{assist_fn, AssistConfig};
 
 use crate::{
     AssistError, ConstraintFrame, ForceAssist, LinearAssist, PlanarAssist, Scales, Twist,
@@ -30,11 +30,11 @@ pub enum Angle {
 
 impl Phase {
     /// The wire value for `AssistedTwist::phase`.
-    pub fn wire(self) -> shared_types::AssistPhase {
+    pub fn wire(self) -> AssistPhase {
         match self {
-            Phase::Approach => shared_types::AssistPhase::Approach,
-            Phase::Align(_) => shared_types::AssistPhase::Align,
-            Phase::Task => shared_types::AssistPhase::Task,
+            Phase::Approach => AssistPhase::Approach,
+            Phase::Align(_) => AssistPhase::Align,
+            Phase::Task => AssistPhase::Task,
         }
     }
 }
@@ -65,7 +65,7 @@ enum Constraint {
     Linear(LinearAssist),
 }
 
-/// The assist functions an [`AssistConfig`] selects, applied in the seed's order: force first
+/// The assist functions an [`AssistDefinition`] selects, applied in the seed's order: force first
 /// ("the FAF should be calculated before the other assist functions", §2.4.3), then planar or
 /// linear, then velocity.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -86,7 +86,9 @@ pub struct AssistChain {
 const KNOWN: u8 = assist_fn::FORCE | assist_fn::PLANAR | assist_fn::LINEAR | assist_fn::VELOCITY;
 
 impl AssistChain {
-    /// Builds the chain for `cfg` with the tool initially at `mip` (m).
+    /// Builds the chain for the definition `def` with the tool initially at `mip` (m): an
+    /// [`AssistDefinition`], or what converts to one — a `&shared_types::AssistConfig` (the
+    /// `hmctr/assist/config` sample; the conversion lives on the IPC side, in `shared_types`).
     ///
     /// Field use: planar — GP = `goal`, PP1 = `p1`, PP2 = `p2`; linear — LP1 = `p1`,
     /// LP2 = `p2`; velocity — goal = `goal`, `safe_distance`; force — `reference_wrench` in
@@ -95,7 +97,11 @@ impl AssistChain {
     /// Refuses (naming the field): any non-finite field or MIP, unknown function bits, planar
     /// together with linear, degenerate plane/line points, scales outside [0, 1], a safe
     /// distance ≤ 0 when velocity assist is on, negative accuracies.
-    pub fn from_config(cfg: &AssistConfig, mip: [f64; 3]) -> Result<Self, AssistError> {
+    pub fn from_config(
+        def: impl Into<AssistDefinition>,
+        mip: [f64; 3],
+    ) -> Result<Self, AssistError> {
+        let cfg: &AssistDefinition = &def.into();
         check_all_finite(cfg, &mip)?;
         if cfg.functions & !KNOWN != 0 {
             return Err(AssistError::new("functions", "has unknown bits"));
@@ -463,7 +469,7 @@ fn euler_rate_axis(a: Angle, orientation: &UnitQuaternion<f64>) -> Vector3<f64> 
     }
 }
 
-fn check_all_finite(cfg: &AssistConfig, mip: &[f64; 3]) -> Result<(), AssistError> {
+fn check_all_finite(cfg: &AssistDefinition, mip: &[f64; 3]) -> Result<(), AssistError> {
     let fin = |s: &[f64]| s.iter().all(|c| c.is_finite());
     let checks: [(&'static str, bool); 10] = [
         ("goal", fin(&cfg.goal)),
@@ -485,7 +491,7 @@ fn check_all_finite(cfg: &AssistConfig, mip: &[f64; 3]) -> Result<(), AssistErro
     Ok(())
 }
 
-/// Maps the seed's point names to [`AssistConfig`]'s field names.
+/// Maps the seed's point names to [`AssistDefinition`]'s field names.
 fn rename_planar(e: AssistError) -> AssistError {
     let field = match e.field {
         "gp/pp1" => "goal/p1",

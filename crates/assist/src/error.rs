@@ -3,7 +3,7 @@ use std::fmt;
 /// A refused assist definition: which field, and why.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct AssistError {
-    /// The offending field, in [`shared_types::AssistConfig`]'s or the seed's names
+    /// The offending field, in [`hmctr_domain::AssistDefinition`]'s or the seed's names
     /// (`"goal"`, `"p1"`, `"lp1/lp2"`, `"mip"`, `"reference_wrench"`, …).
     pub field: &'static str,
     pub reason: &'static str,

@@ -11,7 +11,8 @@
 //! - [`ForceAssist`] (§2.4.3, eqs. 35, 42–43): scale each constraint-frame axis by how
 //!   close the sensed wrench is to the reference.
 //! - [`AssistChain`]: force, then planar or linear, then velocity, from an
-//!   [`shared_types::AssistConfig`].
+//!   [`AssistDefinition`] (plain, from `hmctr-domain`; the `hmctr/assist/config` sample
+//!   converts to it on the IPC side, so this crate builds without iceoryx2).
 //!
 //! Nothing here allocates after construction; every output is finite for finite input.
 
@@ -31,6 +32,7 @@ pub use force::{
     force_moment_transform, wrench_sensor_to_constraint, ForceAssist, FORCE_SCALE_FLOOR,
 };
 pub use frame::ConstraintFrame;
+pub use hmctr_domain::AssistDefinition;
 pub use linear::LinearAssist;
 pub use planar::PlanarAssist;
 pub use velocity::{VelocityAssist, VELOCITY_SCALE_CAP};

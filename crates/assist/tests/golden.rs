@@ -11,8 +11,8 @@
 //! Expected values are worked by hand in the comments.
 
 use hmctr_assist::*;
+use hmctr_domain::{assist_fn, AssistDefinition};
 use nalgebra::{Rotation3, Vector3};
-use shared_types::{assist_fn, AssistConfig};
 
 const LP1: [f64; 3] = [1.0, 0.0, 0.0];
 const LP2: [f64; 3] = [0.0, 0.0, 0.0];
@@ -393,8 +393,8 @@ fn wrench_transform_eq43() {
 
 // ---------------------------------------------------------------- chain
 
-fn seed_config(functions: u8) -> AssistConfig {
-    AssistConfig {
+fn seed_config(functions: u8) -> AssistDefinition {
+    AssistDefinition {
         goal: GP,
         p1: PP1,
         p2: PP2,
@@ -405,7 +405,6 @@ fn seed_config(functions: u8) -> AssistConfig {
         position_accuracy: 0.01,
         rotation_accuracy: 0.06,
         functions,
-        ..Default::default()
     }
 }
 
@@ -417,7 +416,7 @@ fn seed_config(functions: u8) -> AssistConfig {
 #[test]
 fn chain_force_planar_velocity_golden() {
     let f = assist_fn::FORCE | assist_fn::PLANAR | assist_fn::VELOCITY;
-    let c = AssistChain::from_config(&seed_config(f), MIP).unwrap();
+    let c = AssistChain::from_config(seed_config(f), MIP).unwrap();
     let out = c.scaling(twist(), CP, [0.0, 0.0, -10.0, 0.0, 0.0, 0.0]);
     let k = 2.0 - 3.0 / 42f64.sqrt();
     assert_close!(out.twist, [0.2 * k, 0.3 * k, 0.02 * k, 0.06, 0.01, 0.4]);
@@ -430,30 +429,30 @@ fn chain_linear_and_subsets() {
     let mut cfg = seed_config(assist_fn::LINEAR);
     cfg.p1 = LP1;
     cfg.p2 = LP2;
-    let c = AssistChain::from_config(&cfg, MIP).unwrap();
+    let c = AssistChain::from_config(cfg, MIP).unwrap();
     let out = c.scaling(twist(), CP, [0.0; 6]);
     assert_close!(out.twist, [0.2, 0.03, 0.04, 0.6, 0.01, 0.04]);
 
     // No function: pass-through.
-    let c = AssistChain::from_config(&seed_config(0), MIP).unwrap();
+    let c = AssistChain::from_config(seed_config(0), MIP).unwrap();
     let out = c.scaling(twist(), CP, [0.0; 6]);
     assert_close!(out.twist, twist());
     assert_close!(out.scales, [1.0; 6]);
 
     // Force alone: world frame, fz −10 of −20 halves vz.
-    let c = AssistChain::from_config(&seed_config(assist_fn::FORCE), MIP).unwrap();
+    let c = AssistChain::from_config(seed_config(assist_fn::FORCE), MIP).unwrap();
     let out = c.scaling(twist(), CP, [0.0, 0.0, -10.0, 0.0, 0.0, 0.0]);
     assert_close!(out.twist, [0.2, 0.3, 0.2, 0.6, 0.1, 0.4]);
 
     // Non-finite twist: hold.
-    let c = AssistChain::from_config(&seed_config(assist_fn::PLANAR), MIP).unwrap();
+    let c = AssistChain::from_config(seed_config(assist_fn::PLANAR), MIP).unwrap();
     let out = c.scaling([f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0], CP, [0.0; 6]);
     assert_close!(out.twist, [0.0; 6]);
 }
 
 #[test]
 fn chain_refuses_bad_definitions_naming_the_field() {
-    let err = |cfg: AssistConfig| AssistChain::from_config(&cfg, MIP).unwrap_err().field;
+    let err = |cfg: AssistDefinition| AssistChain::from_config(cfg, MIP).unwrap_err().field;
     let mut c = seed_config(assist_fn::PLANAR);
     c.p2 = [2.0, 0.0, 0.0];
     assert_eq!(err(c), "goal/p1/p2");
@@ -476,7 +475,7 @@ fn chain_refuses_bad_definitions_naming_the_field() {
     c.rotation_accuracy = f64::INFINITY;
     assert_eq!(err(c), "rotation_accuracy");
     assert_eq!(
-        AssistChain::from_config(&seed_config(0), [0.0, f64::NAN, 0.0])
+        AssistChain::from_config(seed_config(0), [0.0, f64::NAN, 0.0])
             .unwrap_err()
             .field,
         "mip"

@@ -4,15 +4,15 @@ use nalgebra::UnitQuaternion;
 use std::alloc::System;
 
 use hmctr_assist::AssistChain;
+use hmctr_domain::{assist_fn, AssistDefinition};
 use hmctr_runtime::alloc_count::{allocations, CountingAlloc};
-use shared_types::{assist_fn, AssistConfig};
 
 #[global_allocator]
 static GLOBAL: CountingAlloc<System> = CountingAlloc(System);
 
 #[test]
 fn apply_does_not_allocate() {
-    let cfg = AssistConfig {
+    let cfg = AssistDefinition {
         goal: [0.0; 3],
         p1: [1.0, 0.0, 1.0],
         p2: [0.0, 1.0, 0.0],
@@ -23,9 +23,8 @@ fn apply_does_not_allocate() {
         position_accuracy: 0.01,
         rotation_accuracy: 0.06,
         functions: assist_fn::FORCE | assist_fn::PLANAR | assist_fn::VELOCITY,
-        ..Default::default()
     };
-    let mut c = AssistChain::from_config(&cfg, [1.0, 2.0, 2.0]).unwrap();
+    let mut c = AssistChain::from_config(cfg, [1.0, 2.0, 2.0]).unwrap();
     let mut acc = 0.0;
     let ((), n) = allocations(|| {
         for i in 0..1000 {

@@ -4,15 +4,15 @@
 use std::f64::consts::PI;
 
 use hmctr_assist::{Angle, AssistChain, Phase, APPROACH_FAR_FACTOR, APPROACH_NEAR_FACTOR};
+use hmctr_domain::{assist_fn, AssistDefinition};
 use hmctr_kinematics::Rpy;
 use nalgebra::{UnitQuaternion, Vector3};
-use shared_types::{assist_fn, AssistConfig};
 
 const DT: f64 = 0.005;
 
 /// A plane tilted off every world axis, so frame axes and Euler axes differ.
-fn planar() -> AssistConfig {
-    AssistConfig {
+fn planar() -> AssistDefinition {
+    AssistDefinition {
         functions: assist_fn::PLANAR,
         goal: [1.3, 0.2, 1.2],
         p1: [1.0, 0.1, 1.25],
@@ -47,7 +47,7 @@ fn rpy_error(want: Rpy, q: &UnitQuaternion<f64>) -> [f64; 3] {
 fn approach_moves_along_the_normal_faster_and_damps_the_rest() {
     let cfg = planar();
     let mip = [1.0, 0.0, 1.6];
-    let mut chain = AssistChain::from_config(&cfg, mip).unwrap();
+    let mut chain = AssistChain::from_config(cfg, mip).unwrap();
     assert_eq!(chain.phase(), Phase::Approach);
     let pa = *chain.planar().unwrap();
     let n = v(&pa.normal());
@@ -81,7 +81,7 @@ fn approach_moves_along_the_normal_faster_and_damps_the_rest() {
 fn approach_helps_toward_the_plane_only() {
     let cfg = planar();
     let mip = [1.0, 0.0, 1.6];
-    let mut chain = AssistChain::from_config(&cfg, mip).unwrap();
+    let mut chain = AssistChain::from_config(cfg, mip).unwrap();
     let pa = *chain.planar().unwrap();
     let toward = -v(&pa.normal()) * pa.signed_distance(mip).signum();
     let q = UnitQuaternion::identity();
@@ -115,7 +115,7 @@ fn the_procedure_reaches_the_task_with_the_tool_on_the_plane_and_aligned() {
     let cfg = planar();
     let mut p = Vector3::new(1.0, 0.0, 1.6);
     let mut q = UnitQuaternion::from_euler_angles(0.4, -0.3, 0.9);
-    let mut chain = AssistChain::from_config(&cfg, p.into()).unwrap();
+    let mut chain = AssistChain::from_config(cfg, p.into()).unwrap();
     let want = chain.right_rotation();
     let pa = *chain.planar().unwrap();
     let mut seen = vec![chain.phase()];
@@ -180,7 +180,7 @@ fn the_procedure_reaches_the_task_with_the_tool_on_the_plane_and_aligned() {
 #[test]
 fn align_frees_the_axis_that_changes_the_angle() {
     let cfg = planar();
-    let mut chain = AssistChain::from_config(&cfg, [1.0, 0.0, 1.6]).unwrap();
+    let mut chain = AssistChain::from_config(cfg, [1.0, 0.0, 1.6]).unwrap();
     let pa = *chain.planar().unwrap();
     let on_plane = pa.projection();
     let want = chain.right_rotation();
@@ -222,7 +222,7 @@ fn align_frees_the_axis_that_changes_the_angle() {
 #[test]
 fn align_compares_wrapped_angles_with_fabs() {
     let cfg = planar();
-    let mut chain = AssistChain::from_config(&cfg, [1.0, 0.0, 1.6]).unwrap();
+    let mut chain = AssistChain::from_config(cfg, [1.0, 0.0, 1.6]).unwrap();
     let on_plane = chain.planar().unwrap().projection();
     let want = chain.right_rotation();
     let off = |d_roll: f64| Rpy::new(want.roll + d_roll, want.pitch, want.yaw).to_quaternion();
@@ -239,13 +239,13 @@ fn align_compares_wrapped_angles_with_fabs() {
 
 #[test]
 fn linear_approach_moves_across_the_line() {
-    let cfg = AssistConfig {
+    let cfg = AssistDefinition {
         functions: assist_fn::LINEAR,
         p1: [1.2, 0.0, 1.0],
         p2: [1.2, 0.0, 1.4],
         ..planar()
     };
-    let mut chain = AssistChain::from_config(&cfg, [1.0, 0.0, 1.2]).unwrap();
+    let mut chain = AssistChain::from_config(cfg, [1.0, 0.0, 1.2]).unwrap();
     let o = chain.apply(
         [0.1, 0.1, 0.1, 0.0, 0.0, 0.0],
         [1.0, 0.0, 1.2],
@@ -276,7 +276,7 @@ fn linear_approach_moves_across_the_line() {
 #[test]
 fn bad_pose_holds_and_does_not_advance() {
     let cfg = planar();
-    let mut chain = AssistChain::from_config(&cfg, [1.0, 0.0, 1.6]).unwrap();
+    let mut chain = AssistChain::from_config(cfg, [1.0, 0.0, 1.6]).unwrap();
     let t = [0.1, 0.1, 0.1, 0.1, 0.1, 0.1];
     let o = chain.apply(
         t,
@@ -297,13 +297,13 @@ fn bad_pose_holds_and_does_not_advance() {
 
 #[test]
 fn without_a_constraint_there_is_nothing_to_approach() {
-    let cfg = AssistConfig {
+    let cfg = AssistDefinition {
         functions: assist_fn::VELOCITY,
         goal: [1.0, 0.0, 1.0],
         safe_distance: 0.1,
         ..Default::default()
     };
-    let mut chain = AssistChain::from_config(&cfg, [0.0; 3]).unwrap();
+    let mut chain = AssistChain::from_config(cfg, [0.0; 3]).unwrap();
     assert_eq!(chain.phase(), Phase::Task);
     let o = chain.apply(
         [0.1, 0.0, 0.0, 0.0, 0.0, 0.0],
@@ -318,10 +318,10 @@ fn without_a_constraint_there_is_nothing_to_approach() {
 fn zero_accuracies_with_a_plane_are_refused() {
     let mut cfg = planar();
     cfg.position_accuracy = 0.0;
-    let e = AssistChain::from_config(&cfg, [1.0, 0.0, 1.6]).unwrap_err();
+    let e = AssistChain::from_config(cfg, [1.0, 0.0, 1.6]).unwrap_err();
     assert_eq!(e.field, "position_accuracy", "{e}");
     let mut cfg = planar();
     cfg.rotation_accuracy = 0.0;
-    let e = AssistChain::from_config(&cfg, [1.0, 0.0, 1.6]).unwrap_err();
+    let e = AssistChain::from_config(cfg, [1.0, 0.0, 1.6]).unwrap_err();
     assert_eq!(e.field, "rotation_accuracy", "{e}");
 }

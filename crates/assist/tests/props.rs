@@ -1,9 +1,9 @@
 //! Property tests: planar normal attenuation, rigid-rotation invariance, finiteness.
 
 use hmctr_assist::*;
+use hmctr_domain::{assist_fn, AssistDefinition};
 use nalgebra::{Rotation3, Vector3};
 use proptest::prelude::*;
-use shared_types::{assist_fn, AssistConfig};
 
 fn pt() -> impl Strategy<Value = [f64; 3]> {
     prop::array::uniform3(-10.0..10.0f64)
@@ -115,12 +115,12 @@ proptest! {
         };
         // Keep MIP off the line / GP off the projection so the frame's X is well defined
         // (the fallbacks pick a world axis, which is deliberately not rotation-invariant).
-        let cfg = AssistConfig {
+        let cfg = AssistDefinition {
             goal: g, p1: a, p2: b, reference_wrench: reference, safe_distance: safe,
             linear_scale: 0.1, angular_scale: 0.1, position_accuracy: 0.01,
-            rotation_accuracy: 0.06, functions, ..Default::default()
+            rotation_accuracy: 0.06, functions,
         };
-        let c0 = AssistChain::from_config(&cfg, m).unwrap();
+        let c0 = AssistChain::from_config(cfg, m).unwrap();
         let x_ok = if linear {
             c0.linear().unwrap().distance(m) > 0.1
         } else {
@@ -128,10 +128,10 @@ proptest! {
             (Vector3::from(p.goal()) - Vector3::from(p.projection())).norm() > 0.1
         };
         prop_assume!(x_ok);
-        let cfg_q = AssistConfig {
+        let cfg_q = AssistDefinition {
             goal: rot(&q, g), p1: rot(&q, a), p2: rot(&q, b), ..cfg
         };
-        let c1 = AssistChain::from_config(&cfg_q, rot(&q, m)).unwrap();
+        let c1 = AssistChain::from_config(cfg_q, rot(&q, m)).unwrap();
         let o0 = c0.scaling(t, tool, wrench);
         let o1 = c1.scaling(rot_twist(&q, t), rot(&q, tool), wrench);
         let expect = rot_twist(&q, o0.twist);
@@ -154,12 +154,12 @@ proptest! {
         let planar = functions & assist_fn::PLANAR != 0;
         let functions = if planar { functions & !assist_fn::LINEAR } else { functions };
         let (p1, p2) = if planar { ([1.0, 0.0, 1.0], [0.0, 1.0, 0.0]) } else { ([1.0, 2.0, 3.0], [-1.0, 0.5, 2.0]) };
-        let cfg = AssistConfig {
+        let cfg = AssistDefinition {
             goal: [0.3, -0.2, 0.1], p1, p2, reference_wrench: reference, safe_distance: safe,
             linear_scale, angular_scale, position_accuracy: 0.01, rotation_accuracy: 0.06,
-            functions, ..Default::default()
+            functions,
         };
-        let c = AssistChain::from_config(&cfg, [1.0, 2.0, 2.0]).unwrap();
+        let c = AssistChain::from_config(cfg, [1.0, 2.0, 2.0]).unwrap();
         let o = c.scaling(t, tool, wrench);
         prop_assert!(o.twist.iter().all(|c| c.is_finite()), "{:?}", o.twist);
         prop_assert!(o.scales.iter().all(|c| c.is_finite() && *c >= 0.0 && *c <= 2.0));

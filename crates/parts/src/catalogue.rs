@@ -39,7 +39,7 @@
 
 use std::fmt;
 
-use shared_types::units::inch_to_m;
+use hmctr_domain::units::inch_to_m;
 
 /// What a part is. The order is the catalogue order ([`Catalogue::index`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]

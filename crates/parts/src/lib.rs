@@ -5,8 +5,9 @@
 //!   2½, 3 and 4, schedules 40 and 80, SI; sources and the seed's disagreements in
 //!   [`catalogue`].
 //! * [`Part`], [`PartList`]: the model; [`PartList::save`] / [`PartList::load`] keep it in a
-//!   model file (format in [`file`]); [`Part::to_sample`] / [`Part::from_sample`] carry a
-//!   part over IPC.
+//!   model file (format in [`file`]); with the feature `ipc` (the sensor head enables it),
+//!   `Part::to_sample` / `Part::from_sample` carry a part over IPC as a `shared_types::Part`.
+//!   Without it this crate does not depend on `shared_types` (nor on iceoryx2).
 //! * [`model_pipe`], [`model_tee`], [`model_elbow`]: a part from laser spots on the mock-up
 //!   (see [`modeler`]).
 //!

@@ -3,6 +3,7 @@
 use std::fmt;
 
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, Unit, UnitQuaternion, Vector3};
+#[cfg(feature = "ipc")]
 use shared_types::Part as PartSample;
 
 use crate::catalogue::{
@@ -211,7 +212,11 @@ impl Part {
             })
             .collect()
     }
+}
 
+/// The IPC form of a part (feature `ipc`: the only use of `shared_types` here).
+#[cfg(feature = "ipc")]
+impl Part {
     /// The compact IPC form. `size` = [outer diameter, axial length, wall], m, where the
     /// axial length is a pipe's length, a tee's run (2·A), an elbow's centre-to-end or a
     /// flange's thickness; `kind` is the [`Catalogue::index`]. `score`: 1 for a part the
@@ -411,6 +416,7 @@ mod tests {
         assert!((corner - (p2 - d2.into_inner() * center_to_end)).norm() < 1e-12);
     }
 
+    #[cfg(feature = "ipc")]
     #[test]
     fn ipc_sample_round_trip() {
         let pipe = Part::pipe(

@@ -3,8 +3,8 @@
 
 use std::fmt;
 
+use hmctr_domain::assist_fn;
 use nalgebra::Vector3;
-use shared_types::assist_fn;
 
 /// Points closer than this (m) count as the same point; a plane or line through them
 /// is undefined. 1 mm is ten times the plan file's printed resolution.
@@ -55,7 +55,7 @@ impl AssistFunctions {
             .join("+")
     }
 
-    /// The `shared_types::assist_fn` bits.
+    /// The `hmctr_domain::assist_fn` bits.
     pub fn bits(&self) -> u8 {
         let mut b = 0;
         if self.force {
@@ -164,7 +164,7 @@ impl AssistDef {
         ))
     }
 
-    /// The `shared_types::assist_fn` bits of the enabled functions.
+    /// The `hmctr_domain::assist_fn` bits of the enabled functions.
     pub fn functions_bits(&self) -> u8 {
         self.functions.bits()
     }

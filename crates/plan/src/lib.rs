@@ -58,7 +58,7 @@
 //! let gp = def.goal_m.unwrap(); // SI: metres
 //! assert!((gp[0] - 1.2883).abs() < 1e-12 && (gp[2] - 1.0823).abs() < 1e-12);
 //! assert!((def.safe_distance_m.unwrap() - 0.05).abs() < 1e-12);
-//! use shared_types::assist_fn::{PLANAR, VELOCITY};
+//! use hmctr_domain::assist_fn::{PLANAR, VELOCITY};
 //! assert_eq!(def.functions_bits(), PLANAR | VELOCITY);
 //! // Teleop lines take the separator of the move before them, so this is byte-exact.
 //! assert_eq!(write(&plan), text);

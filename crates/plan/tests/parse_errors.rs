@@ -1,9 +1,9 @@
 //! What the parser refuses and accepts, and where its errors point.
 
+use hmctr_domain::assist_fn;
 use hmctr_plan::{
     parse, write, Action, AssistFunctions, ParseOptions, Plan, PlanError, WarningKind,
 };
-use shared_types::assist_fn;
 
 const MOVE: &str =
     "move x 1420.8 y 395.5 z 1577.1 roll 9.0 pitch 3.7 yaw -1.0 Gripper 70 TimeDuration 60";
