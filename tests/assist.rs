@@ -8,7 +8,7 @@ use hmctr_system_tests::ArmLab;
 use nix::sys::signal::Signal;
 use shared_types::{
     assist_fn, monotonic_ns, AssistConfig, AssistedTwist, ControllerMode, ExecutiveMode, FsmState,
-    MotionState, ServoState,
+    MotionState, ServoFaults, ServoState,
 };
 
 /// The operator keeps moving the master's shoulder back and forth.
@@ -72,9 +72,9 @@ fn the_chain_shapes_every_twist_and_killing_the_service_makes_the_servo_hold() {
                     mut f: Box<dyn FnMut() -> bool + '_>| {
         let end = Instant::now() + d;
         while Instant::now() < end {
-            let not_armed = rearm
-                .latest(monotonic_ns())
-                .is_some_and(|l| l.sample.faults & shared_types::servo_fault::NOT_ARMED != 0);
+            let not_armed = rearm.latest(monotonic_ns()).is_some_and(|l| {
+                ServoFaults::from_bits_retain(l.sample.faults).contains(ServoFaults::NOT_ARMED)
+            });
             if not_armed {
                 let pause = ExecutiveMode {
                     controller_mode: ControllerMode::Pause as u8,
@@ -209,9 +209,9 @@ fn planar_assist_keeps_the_tool_near_the_plane_and_the_run_plots() {
         let end = Instant::now() + Duration::from_millis(10_500);
         while Instant::now() < end {
             config.publish(cfg).unwrap();
-            let not_armed = watch
-                .latest(monotonic_ns())
-                .is_some_and(|l| l.sample.faults & shared_types::servo_fault::NOT_ARMED != 0);
+            let not_armed = watch.latest(monotonic_ns()).is_some_and(|l| {
+                ServoFaults::from_bits_retain(l.sample.faults).contains(ServoFaults::NOT_ARMED)
+            });
             if not_armed {
                 mode.publish(exec(ControllerMode::Pause)).unwrap();
                 std::thread::sleep(Duration::from_millis(10));

@@ -22,9 +22,7 @@ fn every_topic_crosses_processes_unchanged() {
     macro_rules! publish {
         ($i:expr, $t:ty) => {{
             let mut p = ipc.publisher::<$t>().unwrap();
-            // SAFETY: samples are plain old data; any byte pattern is a valid value.
-            p.publish_in_place(|v| unsafe { fill_pattern(v, $i) })
-                .unwrap();
+            p.publish_in_place(|v| fill_pattern(v, $i)).unwrap();
             keep.push(Box::new(p));
         }};
     }

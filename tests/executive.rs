@@ -8,9 +8,9 @@ use hmctr_ipc::{Ipc, ServiceClient, TopicSubscriber};
 use hmctr_system_tests::{eventually, ArmLab};
 use nix::sys::signal::Signal;
 use shared_types::{
-    request_flag, ControlKind, ExecutiveControl, ExecutiveMode, ExecutiveReply, ExecutiveRequest,
-    FsmState, RequestSource, StepState, StepStatus, Stimulus, SubchainState, Text, TextAssembly,
-    TextPart, TEXT_PART_MAX,
+    ControlKind, ExecutiveControl, ExecutiveMode, ExecutiveReply, ExecutiveRequest, FsmState,
+    RequestFlags, RequestSource, StepState, StepStatus, Stimulus, SubchainState, Text,
+    TextAssembly, TextPart, TEXT_PART_MAX,
 };
 
 fn fixture(name: &str) -> String {
@@ -77,10 +77,11 @@ impl Operator {
             text: part,
             name: Text::new(name),
             flags: if legacy {
-                request_flag::LEGACY_TYPOS
+                RequestFlags::LEGACY_TYPOS
             } else {
-                0
-            },
+                RequestFlags::empty()
+            }
+            .bits(),
             ..Default::default()
         })
     }

@@ -148,24 +148,17 @@ pub fn pattern_byte(topic: usize, i: usize) -> u8 {
 }
 
 /// Overwrites every byte of `v` after the 16-byte header (`seq`, `stamp_ns`) with the pattern.
-///
-/// # Safety
-/// Every sample type of `shared_types` is plain old data with explicit padding: any byte
-/// pattern is a valid value (enums travel as u8).
-pub unsafe fn fill_pattern<T>(v: &mut T, topic: usize) {
-    let bytes = core::slice::from_raw_parts_mut(v as *mut T as *mut u8, core::mem::size_of::<T>());
-    for (i, b) in bytes.iter_mut().enumerate().skip(16) {
+/// Every sample of `shared_types` is `FromBytes + IntoBytes` (zerocopy): any byte pattern is a
+/// valid value (enums travel as u8), and no byte is hidden padding.
+pub fn fill_pattern<T: zerocopy::FromBytes + zerocopy::IntoBytes>(v: &mut T, topic: usize) {
+    for (i, b) in v.as_mut_bytes().iter_mut().enumerate().skip(16) {
         *b = pattern_byte(topic, i);
     }
 }
 
 /// Whether `v` carries exactly the pattern of [`fill_pattern`].
-pub fn has_pattern<T>(v: &T, topic: usize) -> bool {
-    // SAFETY: reading the bytes of a plain-old-data value.
-    let bytes = unsafe {
-        core::slice::from_raw_parts(v as *const T as *const u8, core::mem::size_of::<T>())
-    };
-    bytes
+pub fn has_pattern<T: zerocopy::IntoBytes + zerocopy::Immutable>(v: &T, topic: usize) -> bool {
+    v.as_bytes()
         .iter()
         .enumerate()
         .skip(16)

@@ -10,8 +10,8 @@ use hmctr_ipc::{Ipc, TopicPublisher, TopicSubscriber};
 use hmctr_system_tests::{bin_path, ArmLab, Proc};
 use nix::sys::signal::Signal;
 use shared_types::{
-    monotonic_ns, servo_fault, ControllerMode, EstopAction, EstopRequest, EstopSource,
-    ExecutiveMode, MotionState, Segment, ServoState,
+    monotonic_ns, ControllerMode, EstopAction, EstopRequest, EstopSource, ExecutiveMode,
+    MotionState, Segment, ServoFaults, ServoState,
 };
 
 /// The test plays the executive: it publishes the mode heartbeat and segments.
@@ -82,7 +82,8 @@ impl Exec {
             }
             if let Some(l) = self.state.latest(monotonic_ns()).filter(|l| l.fresh) {
                 if self.rearm
-                    && l.sample.faults & servo_fault::NOT_ARMED != 0
+                    && ServoFaults::from_bits_retain(l.sample.faults)
+                        .contains(ServoFaults::NOT_ARMED)
                     && l.sample.link_healthy == 1
                 {
                     let wanted = self.current;
@@ -189,7 +190,7 @@ fn a_joint_goal_is_reached_within_tolerance_and_limits() {
             model.limits[i].max_vel.to_degrees()
         );
     }
-    assert_eq!(last.faults & servo_fault::JOINT_LIMIT, 0);
+    assert!(!ServoFaults::from_bits_retain(last.faults).contains(ServoFaults::JOINT_LIMIT));
     let _ = &mut lab;
 }
 
@@ -289,7 +290,7 @@ fn estop_latches_and_holds_until_reset() {
     exec.watch(Duration::from_millis(500), |_| false);
     let held = exec.state();
     assert_eq!(held.estop_latched, 1);
-    assert!(held.faults & servo_fault::ESTOP != 0);
+    assert!(ServoFaults::from_bits_retain(held.faults).contains(ServoFaults::ESTOP));
     exec.watch(Duration::from_secs(1), |s| {
         assert_eq!(s.estop_latched, 1);
         assert!(
@@ -339,10 +340,10 @@ fn a_stalled_link_faults_and_holds() {
     lab.sim_control("stall 800");
     let stalled = Instant::now();
     assert!(
-        exec.watch(Duration::from_millis(300), |s| s.faults
-            & servo_fault::LINK_STALE
-            != 0
-            && s.link_healthy == 0),
+        exec.watch(Duration::from_millis(300), |s| {
+            ServoFaults::from_bits_retain(s.faults).contains(ServoFaults::LINK_STALE)
+                && s.link_healthy == 0
+        }),
         "link stall not detected"
     );
     assert!(stalled.elapsed() < Duration::from_millis(400));

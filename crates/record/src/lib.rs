@@ -7,12 +7,43 @@
 //! `#[repr(C)]` bytes — exactly what crossed shared memory — so a record reads back only into
 //! the same type version; the header's type names make a mismatch a clear error, never a
 //! misread.
+//!
+//! The byte views are zerocopy's, not hand-written: every sample derives `IntoBytes`,
+//! `FromBytes` and `Immutable` in shared_types, so the compiler proves what the old
+//! `unsafe` blocks only claimed — no implicit padding (every byte of a sample is
+//! initialised) and any bytes a valid value (a record read back cannot make an invalid
+//! sample, even from a corrupt file). [`Sample`] names those bounds.
+
+#![forbid(unsafe_code)]
 
 use std::io::{BufWriter, Read, Write};
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 use shared_types::{topic_info, Topic, TopicInfo};
+use zerocopy::{FromBytes, Immutable, IntoBytes};
+
+/// A topic sample as bytes and back, without `unsafe`: what every topic of the contract is.
+pub trait Sample: Topic + Copy + FromBytes + IntoBytes + Immutable {}
+
+impl<T: Topic + Copy + FromBytes + IntoBytes + Immutable> Sample for T {}
+
+/// A sample from exactly its bytes (`None` when `bytes` is not `size_of::<T>()` long).
+/// Any bytes of the right length make a valid sample; whether they mean one is what the
+/// recording's header (type version and size) is for.
+pub fn sample_from_bytes<T: Sample>(bytes: &[u8]) -> Option<T> {
+    // Filled in place rather than `read_from_bytes`, whose copies through `Unalign` put
+    // several stereo pairs (600 KiB each) on the stack of an unoptimised build.
+    let mut s = T::new_zeroed();
+    fill(&mut s, bytes)?;
+    Some(s)
+}
+
+/// Copies exactly `size_of::<T>()` bytes into `s`; `None` for another length.
+fn fill<T: Sample>(s: &mut T, bytes: &[u8]) -> Option<()> {
+    let to = s.as_mut_bytes();
+    (to.len() == bytes.len()).then(|| to.copy_from_slice(bytes))
+}
 
 const MAGIC: &[u8] = b"HMCTR-REC\n";
 /// The format version this build writes and reads.
@@ -138,13 +169,6 @@ fn entry(t: &TopicInfo) -> TopicEntry {
     }
 }
 
-/// The raw bytes of a sample.
-fn bytes_of<T: Topic + Copy>(sample: &T) -> &[u8] {
-    // SAFETY: every topic type is a `#[repr(C)]` plain-old-data struct with explicit padding
-    // fields (the layout table in shared_types pins it), so all its bytes are initialised.
-    unsafe { std::slice::from_raw_parts(sample as *const T as *const u8, size_of::<T>()) }
-}
-
 /// Writes a recording.
 pub struct Writer {
     out: BufWriter<std::fs::File>,
@@ -195,14 +219,14 @@ impl Writer {
     }
 
     /// Appends one sample of `T`, received `t_ns` after the start.
-    pub fn write<T: Topic + Copy>(&mut self, t_ns: u64, sample: &T) -> Result<(), RecordError> {
+    pub fn write<T: Sample>(&mut self, t_ns: u64, sample: &T) -> Result<(), RecordError> {
         let Some(i) = self.topics.iter().position(|e| e.name == T::NAME) else {
             return Err(RecordError::NotRecorded(T::NAME));
         };
         let r = Record {
             topic: i as u16,
             t_ns,
-            bytes: bytes_of(sample).to_vec(),
+            bytes: sample.as_bytes().to_vec(),
         };
         let bytes = postcard::to_stdvec(&r).map_err(RecordError::Encode)?;
         self.frame(&bytes)?;
@@ -356,23 +380,34 @@ impl Recording {
     }
 
     /// Every sample of `T` with its arrival time, in order.
-    pub fn samples<T: Topic + Copy>(&self) -> Result<Vec<(u64, T)>, RecordError> {
+    pub fn samples<T: Sample>(&self) -> Result<Vec<(u64, T)>, RecordError> {
         let Some(i) = self.topic_index::<T>()? else {
             return Ok(Vec::new());
         };
-        Ok(self
+        // The size was checked at load against the header, and the header's against `T` by
+        // topic_index; a record of another length (a hand-made `Recording`) is an error.
+        // Each sample is filled where it lies in the vector: a stereo pair never sits on the
+        // stack more than once.
+        let mut out: Vec<(u64, T)> = Vec::new();
+        for (k, r) in self
             .records
             .iter()
-            .filter(|r| r.topic == i)
-            .map(|r| {
-                // SAFETY: the size was checked at load and the type version by topic_index;
-                // the bytes were written from this very type, so every field holds a value
-                // of its own type. read_unaligned: a Vec<u8> has no alignment promise.
-                (r.t_ns, unsafe {
-                    std::ptr::read_unaligned(r.bytes.as_ptr() as *const T)
-                })
-            })
-            .collect())
+            .enumerate()
+            .filter(|(_, r)| r.topic == i)
+        {
+            out.push((r.t_ns, T::new_zeroed()));
+            let filled = out.last_mut().and_then(|(_, s)| fill(s, &r.bytes));
+            if filled.is_none() {
+                return Err(RecordError::SampleSize {
+                    file: String::from("(in memory)"),
+                    record: k + 1,
+                    topic: T::NAME.into(),
+                    len: r.bytes.len(),
+                    size: size_of::<T>() as u32,
+                });
+            }
+        }
+        Ok(out)
     }
 
     /// Per topic: name and number of records.
@@ -450,8 +485,8 @@ mod tests {
         let mut w = Writer::create(&p, "test", &table).unwrap();
         macro_rules! write_one {
             ($i:expr, $t:ty) => {{
-                // SAFETY: every topic is plain old data; all-zero bytes are a valid value.
-                let mut s: Box<$t> = unsafe { Box::<$t>::new_zeroed().assume_init() };
+                // On the heap: a stereo pair is too big for a test thread's stack.
+                let mut s: Box<$t> = zerocopy::FromZeros::new_box_zeroed().unwrap();
                 shared_types::Stamped::set_header(&mut *s, $i as u64 + 1, 7);
                 w.write($i as u64, &*s).unwrap();
             }};
@@ -469,6 +504,33 @@ mod tests {
             }};
         }
         shared_types::for_each_topic!(read_one);
+        let _ = std::fs::remove_file(p);
+    }
+
+    #[test]
+    fn a_record_of_another_length_is_refused_not_misread() {
+        let m = MasterState {
+            seq: 9,
+            ..Default::default()
+        };
+        let bytes = m.as_bytes();
+        assert_eq!(sample_from_bytes::<MasterState>(bytes), Some(m));
+        assert_eq!(sample_from_bytes::<MasterState>(&bytes[1..]), None);
+        let mut long = bytes.to_vec();
+        long.push(0);
+        assert_eq!(sample_from_bytes::<MasterState>(&long), None);
+        // A recording put together in memory with a short record: an error naming it.
+        let p = tmp("short");
+        write_some(&p);
+        let mut r = Recording::load(&p).unwrap();
+        let i = r.topic_index::<MasterState>().unwrap().unwrap();
+        let k = r.records.iter().position(|x| x.topic == i).unwrap();
+        r.records[k].bytes.pop();
+        let e = r.samples::<MasterState>().unwrap_err();
+        assert!(
+            matches!(e, RecordError::SampleSize { record, .. } if record == k + 1),
+            "{e:?}"
+        );
         let _ = std::fs::remove_file(p);
     }
 

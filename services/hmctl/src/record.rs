@@ -3,31 +3,32 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+use anyhow::anyhow;
 use hmctr_ipc::{Ipc, TopicPublisher, TopicSubscriber};
-use hmctr_record::{Recording, Writer};
+use hmctr_record::{sample_from_bytes, Recording, Sample, Writer};
 use shared_types::*;
 
 /// One topic being recorded.
 trait Tap {
     fn name(&self) -> &'static str;
     /// Writes what arrived; returns how many samples.
-    fn drain(&mut self, w: &mut Writer, t_ns: u64) -> Result<usize, String>;
+    fn drain(&mut self, w: &mut Writer, t_ns: u64) -> anyhow::Result<usize>;
     /// Samples lost between the ones recorded (gaps in `seq`).
     fn missed(&self) -> u64;
 }
 
-struct TopicTap<T: Topic + Copy> {
+struct TopicTap<T: Sample> {
     sub: TopicSubscriber<T>,
     last_seq: u64,
     missed: u64,
 }
 
-impl<T: Topic + Copy> Tap for TopicTap<T> {
+impl<T: Sample> Tap for TopicTap<T> {
     fn name(&self) -> &'static str {
         T::NAME
     }
 
-    fn drain(&mut self, w: &mut Writer, t_ns: u64) -> Result<usize, String> {
+    fn drain(&mut self, w: &mut Writer, t_ns: u64) -> anyhow::Result<usize> {
         let mut err = None;
         let (last, missed) = (&mut self.last_seq, &mut self.missed);
         let n = self.sub.drain_ref(|s| {
@@ -42,7 +43,7 @@ impl<T: Topic + Copy> Tap for TopicTap<T> {
             }
         });
         match err {
-            Some(e) => Err(e),
+            Some(e) => Err(anyhow!(e)),
             None => Ok(n),
         }
     }
@@ -52,16 +53,16 @@ impl<T: Topic + Copy> Tap for TopicTap<T> {
     }
 }
 
-fn tap<T: Topic + Copy>(ipc: &Ipc) -> Result<Box<dyn Tap>, String> {
+fn tap<T: Sample>(ipc: &Ipc) -> anyhow::Result<Box<dyn Tap>> {
     Ok(Box::new(TopicTap::<T> {
-        sub: ipc.subscriber().map_err(|e| format!("{}: {e}", T::NAME))?,
+        sub: ipc.subscriber().map_err(|e| anyhow!("{}: {e}", T::NAME))?,
         last_seq: 0,
         missed: 0,
     }))
 }
 
 /// A tap for every topic of the contract table that is among `topics`.
-fn taps(ipc: &Ipc, topics: &[TopicInfo]) -> Result<Vec<Box<dyn Tap>>, String> {
+fn taps(ipc: &Ipc, topics: &[TopicInfo]) -> anyhow::Result<Vec<Box<dyn Tap>>> {
     let mut taps = Vec::new();
     macro_rules! add {
         ($i:expr, $t:ty) => {
@@ -80,13 +81,13 @@ pub fn record(
     path: &Path,
     duration: Option<Duration>,
     stereo: bool,
-) -> Result<(), String> {
+) -> anyhow::Result<()> {
     let mut topics: Vec<TopicInfo> = topic_table().into_iter().collect();
     if !stereo {
         topics.retain(|t| t.name != <StereoFrame as Topic>::NAME);
     }
     let mut taps = taps(ipc, &topics)?;
-    let mut w = Writer::create(path, ipc.instance(), &topics).map_err(|e| e.to_string())?;
+    let mut w = Writer::create(path, ipc.instance(), &topics)?;
     let start = Instant::now();
     let mut counts = vec![0usize; taps.len()];
     eprintln!(
@@ -109,7 +110,7 @@ pub fn record(
         std::thread::sleep(Duration::from_micros(500));
     }
     let records = w.records;
-    w.finish().map_err(|e| e.to_string())?;
+    w.finish()?;
     println!(
         "{records} samples in {:.1} s to {}",
         start.elapsed().as_secs_f64(),
@@ -133,37 +134,36 @@ pub fn record(
 
 /// One topic being replayed.
 trait Tape {
-    fn publish(&mut self, bytes: &[u8]) -> Result<(), String>;
+    fn publish(&mut self, bytes: &[u8]) -> anyhow::Result<()>;
 }
 
-struct TopicTape<T: Topic + Copy> {
+struct TopicTape<T: Sample> {
     publisher: TopicPublisher<T>,
 }
 
-impl<T: Topic + Copy> Tape for TopicTape<T> {
-    fn publish(&mut self, bytes: &[u8]) -> Result<(), String> {
-        if bytes.len() != size_of::<T>() {
-            return Err(format!("{}: record of {} bytes", T::NAME, bytes.len()));
-        }
-        // SAFETY: the recording's header matched this type version and size (checked by
-        // `open_tape` through `topic_index`); the bytes came from this type.
-        let s: T = unsafe { std::ptr::read_unaligned(bytes.as_ptr() as *const T) };
+impl<T: Sample> Tape for TopicTape<T> {
+    fn publish(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
+        // The recording's header matched this type version and size (`open_tape` through
+        // `topic_index`); any bytes of the right length are a valid sample (zerocopy).
+        let Some(s) = sample_from_bytes::<T>(bytes) else {
+            return Err(anyhow!("{}: record of {} bytes", T::NAME, bytes.len()));
+        };
         self.publisher
             .publish(s)
             .map(drop)
-            .map_err(|e| format!("{}: {e:?}", T::NAME))
+            .map_err(|e| anyhow!("{}: {e:?}", T::NAME))
     }
 }
 
-fn open_tape<T: Topic + Copy>(ipc: &Ipc, rec: &Recording, tapes: &mut Tapes) -> Result<(), String> {
-    let Some(i) = rec.topic_index::<T>().map_err(|e| e.to_string())? else {
+fn open_tape<T: Sample>(ipc: &Ipc, rec: &Recording, tapes: &mut Tapes) -> anyhow::Result<()> {
+    let Some(i) = rec.topic_index::<T>()? else {
         return Ok(());
     };
     if !rec.records.iter().any(|r| r.topic == i) {
         return Ok(());
     }
     let publisher = ipc.publisher::<T>().map_err(|e| {
-        format!(
+        anyhow!(
             "cannot publish {}: {e} (is a lab running in this instance? replay into an \
              instance of its own: HMCTR_INSTANCE=replay hmctl replay …)",
             T::NAME
@@ -177,7 +177,7 @@ fn open_tape<T: Topic + Copy>(ipc: &Ipc, rec: &Recording, tapes: &mut Tapes) -> 
 type Tapes = Vec<(u16, Box<dyn Tape>)>;
 
 /// A tape for every topic of the contract table that has samples in `rec`.
-fn open_tapes(ipc: &Ipc, rec: &Recording) -> Result<Tapes, String> {
+fn open_tapes(ipc: &Ipc, rec: &Recording) -> anyhow::Result<Tapes> {
     let mut tapes = Vec::new();
     macro_rules! add {
         ($i:expr, $t:ty) => {
@@ -189,8 +189,8 @@ fn open_tapes(ipc: &Ipc, rec: &Recording) -> Result<Tapes, String> {
 }
 
 /// Publishes a recording's samples again with their timing (`speed` × faster).
-pub fn replay(ipc: &Ipc, path: &Path, speed: f64) -> Result<(), String> {
-    let rec = Recording::load(path).map_err(|e| e.to_string())?;
+pub fn replay(ipc: &Ipc, path: &Path, speed: f64) -> anyhow::Result<()> {
+    let rec = Recording::load(path)?;
     if rec.truncated {
         eprintln!(
             "{}: cut short; replaying the complete samples",
@@ -253,8 +253,8 @@ mod tests {
         let mut w = Writer::create(&path, "test", &table).unwrap();
         macro_rules! one {
             ($i:expr, $t:ty) => {{
-                // SAFETY: every topic is plain old data; all-zero bytes are a valid value.
-                let s: Box<$t> = unsafe { Box::<$t>::new_zeroed().assume_init() };
+                // On the heap: a stereo pair is too big for a test thread's stack.
+                let s: Box<$t> = zerocopy::FromZeros::new_box_zeroed().unwrap();
                 w.write($i as u64, &*s).unwrap();
             }};
         }

@@ -3,15 +3,16 @@
 
 use std::time::{Duration, Instant};
 
+use anyhow::anyhow;
 use hmctr_ipc::Ipc;
 use shared_types::{
-    monotonic_ns, servo_fault, ControllerMode, EstopAction, EstopRequest, EstopSource,
-    ExecutiveMode, FsmState, MotionState, Segment, ServoState, Text,
+    monotonic_ns, ControllerMode, EstopAction, EstopRequest, EstopSource, ExecutiveMode, FsmState,
+    MotionState, Segment, ServoFaults, ServoState, Text,
 };
 
 /// Waits up to `timeout` for a servo state sample no older than 100 ms.
-pub fn wait_state(ipc: &Ipc, timeout: Duration) -> Result<ServoState, String> {
-    let mut sub = ipc.subscriber::<ServoState>().map_err(|e| e.to_string())?;
+pub fn wait_state(ipc: &Ipc, timeout: Duration) -> anyhow::Result<ServoState> {
+    let mut sub = ipc.subscriber::<ServoState>()?;
     let deadline = Instant::now() + timeout;
     loop {
         if let Some(l) = sub.latest(monotonic_ns()) {
@@ -20,7 +21,7 @@ pub fn wait_state(ipc: &Ipc, timeout: Duration) -> Result<ServoState, String> {
             }
         }
         if Instant::now() > deadline {
-            return Err("no servo is running in this lab (no fresh hmctr/servo/state). Start the lab with `hmctl up`, or check `HMCTR_INSTANCE`.".into());
+            return Err(anyhow!("no servo is running in this lab (no fresh hmctr/servo/state). Start the lab with `hmctl up`, or check `HMCTR_INSTANCE`."));
         }
         std::thread::sleep(Duration::from_millis(5));
     }
@@ -34,22 +35,7 @@ fn deg(v: &[f64]) -> String {
 }
 
 fn fault_names(f: u32) -> String {
-    let names = [
-        (servo_fault::LINK_STALE, "link-stale"),
-        (servo_fault::SOURCE_STALE, "source-stale"),
-        (servo_fault::ESTOP, "estop"),
-        (servo_fault::INPUT_REJECTED, "input-rejected"),
-        (servo_fault::JOINT_LIMIT, "joint-limit"),
-        (servo_fault::CONTROLLER, "controller"),
-        (servo_fault::SEGMENT_REJECTED, "segment-rejected"),
-        (servo_fault::NEAR_SINGULAR, "near-singular"),
-        (servo_fault::NOT_ARMED, "not-armed"),
-    ];
-    let v: Vec<&str> = names
-        .iter()
-        .filter(|(b, _)| f & b != 0)
-        .map(|(_, n)| *n)
-        .collect();
+    let v: Vec<&str> = ServoFaults::from_bits_retain(f).names().collect();
     if v.is_empty() {
         "none".into()
     } else {
@@ -93,8 +79,8 @@ pub fn describe(s: &ServoState) -> String {
 }
 
 /// Sends an e-stop request (or a reset) straight to the servo.
-pub fn estop(ipc: &Ipc, action: EstopAction, reason: &str) -> Result<(), String> {
-    let mut p = ipc.publisher::<EstopRequest>().map_err(|e| e.to_string())?;
+pub fn estop(ipc: &Ipc, action: EstopAction, reason: &str) -> anyhow::Result<()> {
+    let mut p = ipc.publisher::<EstopRequest>()?;
     // A subscriber that connects late would miss it; give the servo's connection a moment.
     std::thread::sleep(Duration::from_millis(50));
     p.publish(EstopRequest {
@@ -103,7 +89,7 @@ pub fn estop(ipc: &Ipc, action: EstopAction, reason: &str) -> Result<(), String>
         reason: Text::new(reason),
         ..Default::default()
     })
-    .map_err(|e| format!("send e-stop request: {e:?}"))?;
+    .map_err(|e| anyhow!("send e-stop request: {e:?}"))?;
     std::thread::sleep(Duration::from_millis(50));
     Ok(())
 }
@@ -127,12 +113,10 @@ pub fn run_segment(
     duration_s: f64,
     timeout: Duration,
     report: &mut dyn FnMut(&ServoState),
-) -> Result<SegmentRun, String> {
-    let mut mode = ipc
-        .publisher::<ExecutiveMode>()
-        .map_err(|e| e.to_string())?;
-    let mut seg = ipc.publisher::<Segment>().map_err(|e| e.to_string())?;
-    let mut state = ipc.subscriber::<ServoState>().map_err(|e| e.to_string())?;
+) -> anyhow::Result<SegmentRun> {
+    let mut mode = ipc.publisher::<ExecutiveMode>()?;
+    let mut seg = ipc.publisher::<Segment>()?;
+    let mut state = ipc.subscriber::<ServoState>()?;
     let traj = ExecutiveMode {
         segment_id,
         controller_mode: ControllerMode::Traj as u8,
@@ -146,7 +130,7 @@ pub fn run_segment(
         gripper: 0.7,
         ..Default::default()
     })
-    .map_err(|e| format!("{e:?}"))?;
+    .map_err(|e| anyhow!("{e:?}"))?;
     let start = Instant::now();
     let mut run = SegmentRun::default();
     let mut first_overruns = None;
@@ -154,7 +138,7 @@ pub fn run_segment(
     let mut last_report = Instant::now() - Duration::from_secs(1);
     while start.elapsed() < timeout {
         if last_beat.elapsed() >= Duration::from_millis(50) {
-            mode.publish(traj).map_err(|e| format!("{e:?}"))?;
+            mode.publish(traj).map_err(|e| anyhow!("{e:?}"))?;
             last_beat = Instant::now();
         }
         if let Some(l) = state.latest(monotonic_ns()).filter(|l| l.fresh) {
@@ -186,15 +170,17 @@ pub fn run_segment(
             if s.estop_latched == 1 {
                 break;
             }
-            if s.faults & servo_fault::NOT_ARMED != 0 && s.link_healthy == 1 {
+            if ServoFaults::from_bits_retain(s.faults).contains(ServoFaults::NOT_ARMED)
+                && s.link_healthy == 1
+            {
                 // A link glitch interrupted the move: acknowledge with PAUSE, then continue.
                 let pause = ExecutiveMode {
                     controller_mode: ControllerMode::Pause as u8,
                     ..traj
                 };
-                mode.publish(pause).map_err(|e| format!("{e:?}"))?;
+                mode.publish(pause).map_err(|e| anyhow!("{e:?}"))?;
                 std::thread::sleep(Duration::from_millis(5));
-                mode.publish(traj).map_err(|e| format!("{e:?}"))?;
+                mode.publish(traj).map_err(|e| anyhow!("{e:?}"))?;
             }
         }
         std::thread::sleep(Duration::from_millis(2));

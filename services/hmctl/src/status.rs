@@ -9,6 +9,7 @@
 
 use std::time::{Duration, Instant};
 
+use anyhow::anyhow;
 use hmctr_ipc::{Ipc, NodeLiveness, TopicSubscriber};
 use serde::{Serialize, Serializer};
 use shared_types::*;
@@ -142,7 +143,7 @@ impl ServoReport {
             motion: name_of(s.motion, MotionState::from_u8, |m| m.name()),
             link_healthy: s.link_healthy == 1,
             estop_latched: s.estop_latched == 1,
-            faults: fault_names(s.faults),
+            faults: ServoFaults::from_bits_retain(s.faults).names().collect(),
             q_rad: s.q,
             qd_rad_s: s.qd,
             q_cmd_rad: s.q_cmd,
@@ -166,25 +167,6 @@ impl ServoReport {
             bad_frames: s.bad_frames,
         }
     }
-}
-
-/// The names of [`servo_fault`] bits.
-fn fault_names(f: u32) -> Vec<&'static str> {
-    [
-        (servo_fault::LINK_STALE, "link-stale"),
-        (servo_fault::SOURCE_STALE, "source-stale"),
-        (servo_fault::ESTOP, "estop"),
-        (servo_fault::INPUT_REJECTED, "input-rejected"),
-        (servo_fault::JOINT_LIMIT, "joint-limit"),
-        (servo_fault::CONTROLLER, "controller"),
-        (servo_fault::SEGMENT_REJECTED, "segment-rejected"),
-        (servo_fault::NEAR_SINGULAR, "near-singular"),
-        (servo_fault::NOT_ARMED, "not-armed"),
-    ]
-    .into_iter()
-    .filter(|(b, _)| f & b != 0)
-    .map(|(_, n)| n)
-    .collect()
 }
 
 /// The whole lab.
@@ -249,14 +231,14 @@ impl Report {
     }
 
     /// One JSON object (serde_json: NaN and infinities become `null`, strings are escaped).
-    pub fn json(&self) -> Result<String, String> {
+    pub fn json(&self) -> anyhow::Result<String> {
         serde_json::to_string(&JsonReport {
             healthy: self.exit_code() == 0,
             exit_code: self.exit_code(),
             services: &self.services,
             servo: self.servo.as_ref().map(ServoReport::from_state),
         })
-        .map_err(|e| format!("cannot write the report as JSON: {e}"))
+        .map_err(|e| anyhow!("cannot write the report as JSON: {e}"))
     }
 }
 
@@ -307,7 +289,7 @@ fn servo_service(alive: bool, servo: Option<(ServoState, f64)>) -> Service {
                 motion: name_of(s.motion, MotionState::from_u8, |m| m.name()),
                 link_healthy: s.link_healthy == 1,
                 estop_latched: s.estop_latched == 1,
-                faults: fault_names(s.faults),
+                faults: ServoFaults::from_bits_retain(s.faults).names().collect(),
                 overruns: s.timing.overruns,
             })
         }),
@@ -367,8 +349,8 @@ fn executive_service(
 }
 
 /// Looks at the lab for about `window`.
-pub fn gather(ipc: &Ipc, window: Duration) -> Result<Report, String> {
-    let nodes = hmctr_ipc::nodes(ipc.instance()).map_err(|e| e.to_string())?;
+pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
+    let nodes = hmctr_ipc::nodes(ipc.instance())?;
     let inaccessible = nodes
         .iter()
         .filter(|n| n.state == NodeLiveness::Inaccessible)
@@ -379,7 +361,7 @@ pub fn gather(ipc: &Ipc, window: Duration) -> Result<Report, String> {
             .any(|n| n.state == NodeLiveness::Alive && n.name == node)
     };
     if inaccessible > 0 && !alive("hmctr_servo") {
-        return Err(format!(
+        return Err(anyhow!(
             "{inaccessible} services of this lab belong to another user and cannot be read: \
              run hmctl as a member of the `hmctr` group (sudo usermod -aG hmctr $USER, then log in again)"
         ));

@@ -66,7 +66,7 @@ fn default_reset_confirm() -> f64 {
     1000.0
 }
 
-pub use hmctr_runtime::rt::RealtimeConfig;
+pub use hmctr_runtime::rt::{RealtimeConfig, RealtimeError};
 
 /// Staleness limits per input: older than this counts as absent.
 #[derive(Debug, Clone, Deserialize)]
@@ -161,14 +161,32 @@ impl DlsConfig {
 }
 
 /// A config file that could not be used, with where and why.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
 pub struct ConfigError(pub String);
-impl std::fmt::Display for ConfigError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
+
+/// A value the servo's checks refuse; each message names the key and the value given.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CheckError {
+    #[error("{key} must be a positive number, got {value}")]
+    NotPositive { key: &'static str, value: f64 },
+    #[error("rate_hz {0} is above 10 kHz")]
+    RateAbove10kHz(f64),
+    #[error(
+        "motion.gripper_settle_tolerance must be in (0, 1] (a fraction of the opening), got {0}"
+    )]
+    GripperSettleTolerance(f64),
+    #[error("motion.position_gain {gain} /s is above rate_hz {rate_hz}: it would close more than the whole error in one cycle")]
+    GainAboveRate { gain: f64, rate_hz: f64 },
+    #[error("motion.position_margin_deg must be ≥ 0, got {0}")]
+    PositionMargin(f64),
+    #[error("motion.teleop_scale[{joint}] = {scale} is not a plausible scale")]
+    TeleopScale { joint: usize, scale: f64 },
+    #[error(transparent)]
+    Realtime(#[from] RealtimeError),
+    #[error("dls: need 0 ≤ sigma_stop < sigma_slowdown and lambda_max ≥ 0")]
+    Dls,
 }
-impl std::error::Error for ConfigError {}
 
 impl ServoConfig {
     /// Parses and checks `text`; `origin` names the file in errors.
@@ -192,17 +210,17 @@ impl ServoConfig {
         Ok(cfg)
     }
 
-    fn check(&self) -> Result<(), String> {
-        let positive = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
+    fn check(&self) -> Result<(), CheckError> {
+        let positive = |key: &'static str, value: f64| {
+            if value.is_finite() && value > 0.0 {
                 Ok(())
             } else {
-                Err(format!("{name} must be a positive number, got {v}"))
+                Err(CheckError::NotPositive { key, value })
             }
         };
         positive("rate_hz", self.rate_hz)?;
         if self.rate_hz > 10_000.0 {
-            return Err(format!("rate_hz {} is above 10 kHz", self.rate_hz));
+            return Err(CheckError::RateAbove10kHz(self.rate_hz));
         }
         positive("link.timeout_ms", self.link.timeout_ms)?;
         positive("link.reconnect_ms", self.link.reconnect_ms)?;
@@ -217,35 +235,34 @@ impl ServoConfig {
         )?;
         let g = self.motion.gripper_settle_tolerance;
         if !(g.is_finite() && g > 0.0 && g <= 1.0) {
-            return Err(format!(
-                "motion.gripper_settle_tolerance must be in (0, 1] (a fraction of the opening), got {g}"
-            ));
+            return Err(CheckError::GripperSettleTolerance(g));
         }
         positive("motion.position_gain", self.motion.position_gain)?;
         if self.motion.position_gain > self.rate_hz {
-            return Err(format!(
-                "motion.position_gain {} /s is above rate_hz {}: it would close more than the whole error in one cycle",
-                self.motion.position_gain, self.rate_hz
-            ));
+            return Err(CheckError::GainAboveRate {
+                gain: self.motion.position_gain,
+                rate_hz: self.rate_hz,
+            });
         }
         positive("motion.max_linear_speed", self.motion.max_linear_speed)?;
         positive("motion.max_angular_speed", self.motion.max_angular_speed)?;
         positive("motion.max_segment_s", self.motion.max_segment_s)?;
         let m = self.motion.position_margin_deg;
         if !(m.is_finite() && m >= 0.0) {
-            return Err(format!("motion.position_margin_deg must be ≥ 0, got {m}"));
+            return Err(CheckError::PositionMargin(m));
         }
         for (i, s) in self.motion.teleop_scale.iter().enumerate() {
             if !s.is_finite() || s.abs() > 10.0 {
-                return Err(format!(
-                    "motion.teleop_scale[{i}] = {s} is not a plausible scale"
-                ));
+                return Err(CheckError::TeleopScale {
+                    joint: i,
+                    scale: *s,
+                });
             }
         }
         self.realtime.check()?;
         let d = &self.dls;
         if !(d.sigma_stop >= 0.0 && d.sigma_stop < d.sigma_slowdown && d.lambda_max >= 0.0) {
-            return Err("dls: need 0 ≤ sigma_stop < sigma_slowdown and lambda_max ≥ 0".into());
+            return Err(CheckError::Dls);
         }
         Ok(())
     }

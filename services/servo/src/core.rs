@@ -25,8 +25,8 @@
 use hmctr_kinematics::{DlsParams, Joints, Titan2};
 use hmctr_titan_link::{Feedback, Setpoint, SetpointFlags, StatusFlags};
 use shared_types::{
-    master_button, servo_fault, AssistedTwist, ControllerMode, EstopAction, ExecutiveMode,
-    MasterState, MotionState, Segment, ServoState,
+    AssistedTwist, ControllerMode, EstopAction, ExecutiveMode, MasterButtons, MasterState,
+    MotionState, Segment, ServoFaults, ServoState,
 };
 
 use crate::config::ServoConfig;
@@ -51,20 +51,23 @@ pub struct Inputs {
     pub segment: Option<Input<Segment>>,
 }
 
-/// Things worth a log line; reported by [`ServoCore::take_events`] as bits, logged outside
-/// the cycle.
-pub mod event {
-    pub const ESTOP_LATCHED: u32 = 1 << 0;
-    pub const ESTOP_RESET: u32 = 1 << 1;
-    pub const LINK_LOST: u32 = 1 << 2;
-    pub const LINK_UP: u32 = 1 << 3;
-    pub const SOURCE_STALE: u32 = 1 << 4;
-    pub const SEGMENT_STARTED: u32 = 1 << 5;
-    pub const SEGMENT_DONE: u32 = 1 << 6;
-    pub const SEGMENT_REJECTED: u32 = 1 << 7;
-    pub const SEGMENT_STRETCHED: u32 = 1 << 8;
-    pub const INPUT_REJECTED: u32 = 1 << 9;
-    pub const MODE_CHANGED: u32 = 1 << 10;
+bitflags::bitflags! {
+    /// Things worth a log line; reported by [`ServoCore::take_events`] as a set, logged
+    /// outside the cycle (the supervisor's `EVENT_NAMES`).
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+    pub struct ServoEvents: u32 {
+        const ESTOP_LATCHED = 1 << 0;
+        const ESTOP_RESET = 1 << 1;
+        const LINK_LOST = 1 << 2;
+        const LINK_UP = 1 << 3;
+        const SOURCE_STALE = 1 << 4;
+        const SEGMENT_STARTED = 1 << 5;
+        const SEGMENT_DONE = 1 << 6;
+        const SEGMENT_REJECTED = 1 << 7;
+        const SEGMENT_STRETCHED = 1 << 8;
+        const INPUT_REJECTED = 1 << 9;
+        const MODE_CHANGED = 1 << 10;
+    }
 }
 
 /// What the executive asks for, as far as re-arming is concerned: the mode and the segment it
@@ -251,8 +254,8 @@ pub struct ServoCore {
     seg: ActiveSegment,
     rejected_segment: u64,
     singularity_scale: f64,
-    faults: u32,
-    events: u32,
+    faults: ServoFaults,
+    events: ServoEvents,
     rejected_inputs: u64,
 }
 
@@ -304,8 +307,8 @@ impl ServoCore {
             seg: ActiveSegment::default(),
             rejected_segment: 0,
             singularity_scale: 1.0,
-            faults: 0,
-            events: 0,
+            faults: ServoFaults::empty(),
+            events: ServoEvents::empty(),
             rejected_inputs: 0,
         }
     }
@@ -338,9 +341,9 @@ impl ServoCore {
         let before = self.safety;
         self.safety = before.next(ev);
         if self.safety.is_latched() && !before.is_latched() {
-            self.events |= event::ESTOP_LATCHED;
+            self.events |= ServoEvents::ESTOP_LATCHED;
         } else if before.is_latched() && !self.safety.is_latched() {
-            self.events |= event::ESTOP_RESET;
+            self.events |= ServoEvents::ESTOP_RESET;
             // The controller latched its e-stop with ours; clear it along with ours.
             self.controller_reset = ControllerReset::Requested;
         }
@@ -348,18 +351,18 @@ impl ServoCore {
 
     fn reject(&mut self) {
         self.rejected_inputs += 1;
-        self.faults |= servo_fault::INPUT_REJECTED;
-        self.events |= event::INPUT_REJECTED;
+        self.faults |= ServoFaults::INPUT_REJECTED;
+        self.events |= ServoEvents::INPUT_REJECTED;
     }
 
-    /// Event bits since the last call.
-    pub fn take_events(&mut self) -> u32 {
-        core::mem::take(&mut self.events)
+    /// Events since the last call.
+    pub fn take_events(&mut self) -> ServoEvents {
+        core::mem::replace(&mut self.events, ServoEvents::empty())
     }
 
     /// One cycle: decide the setpoint to send.
     pub fn step(&mut self, inp: &Inputs) -> Setpoint {
-        self.faults = 0;
+        self.faults = ServoFaults::empty();
         // 1. Controller feedback: only finite frames count; the controller's own state.
         let link_ok = self.read_feedback(inp);
         self.watch_controller(inp.now_ns, link_ok);
@@ -397,9 +400,9 @@ impl ServoCore {
             .is_some_and(|t| now.saturating_sub(t) <= self.p.link_timeout_ns);
         if link_ok != self.link_healthy {
             self.events |= if link_ok {
-                event::LINK_UP
+                ServoEvents::LINK_UP
             } else {
-                event::LINK_LOST
+                ServoEvents::LINK_LOST
             };
             self.link_healthy = link_ok;
         }
@@ -429,7 +432,7 @@ impl ServoCore {
             || st.contains(StatusFlags::SETPOINT_TIMEOUT)
             || st.contains(StatusFlags::JOINT_LIMIT)
         {
-            self.faults |= servo_fault::CONTROLLER;
+            self.faults |= ServoFaults::CONTROLLER;
         }
     }
 
@@ -438,7 +441,7 @@ impl ServoCore {
         let m = inp
             .master
             .filter(|m| m.age_ns <= self.p.master_timeout_ns && m.sample.link_healthy == 1)?;
-        if m.sample.buttons & master_button::ESTOP != 0 {
+        if MasterButtons::from_bits_retain(m.sample.buttons).contains(MasterButtons::ESTOP) {
             self.estop();
         }
         Some(m)
@@ -469,7 +472,7 @@ impl ServoCore {
     /// state, so it restarts from the measured pose when the link returns. Losing a link that
     /// was up disarms.
     fn brake_without_link(&mut self) -> Setpoint {
-        self.faults |= servo_fault::LINK_STALE;
+        self.faults |= ServoFaults::LINK_STALE;
         if self.initialized {
             self.initialized = false;
             self.interrupt_motion();
@@ -478,7 +481,7 @@ impl ServoCore {
             });
         }
         if self.safety.is_latched() {
-            self.faults |= servo_fault::ESTOP;
+            self.faults |= ServoFaults::ESTOP;
         }
         self.mode_in_force = ControllerMode::Pause;
         self.motion = MotionState::Holding;
@@ -500,7 +503,7 @@ impl ServoCore {
     /// E-stop latched: brake, and follow the measured pose so a reset starts from where the
     /// arm is.
     fn hold_estopped(&mut self) -> Setpoint {
-        self.faults |= servo_fault::ESTOP;
+        self.faults |= ServoFaults::ESTOP;
         self.interrupt_motion();
         self.mode_in_force = ControllerMode::Pause;
         self.q_cmd = self.fb.q;
@@ -516,22 +519,22 @@ impl ServoCore {
             self.on(SafetyEvent::Request(r));
         }
         if !self.safety.is_armed() {
-            self.faults |= servo_fault::NOT_ARMED;
+            self.faults |= ServoFaults::NOT_ARMED;
         }
         let mode = match requested {
             Some(r) if self.safety.is_armed() => r.mode,
             _ => ControllerMode::Pause,
         };
         if requested.is_none() && self.mode_in_force != ControllerMode::Pause {
-            self.faults |= servo_fault::SOURCE_STALE;
-            self.events |= event::SOURCE_STALE;
+            self.faults |= ServoFaults::SOURCE_STALE;
+            self.events |= ServoEvents::SOURCE_STALE;
         }
         if mode != self.mode_in_force {
             if self.mode_in_force == ControllerMode::Traj {
                 self.interrupt_motion();
             }
             self.teleop.indexed = false;
-            self.events |= event::MODE_CHANGED;
+            self.events |= ServoEvents::MODE_CHANGED;
             self.mode_in_force = mode;
         }
         mode
@@ -567,8 +570,8 @@ impl ServoCore {
                 self.reject();
             }
             if self.teleop.indexed {
-                self.faults |= servo_fault::SOURCE_STALE;
-                self.events |= event::SOURCE_STALE;
+                self.faults |= ServoFaults::SOURCE_STALE;
+                self.events |= ServoEvents::SOURCE_STALE;
             }
             self.teleop.indexed = false;
             return Desire::Hold;
@@ -603,8 +606,8 @@ impl ServoCore {
     fn teleopas_desire(&mut self, inp: &Inputs, master: Option<Input<MasterState>>) -> Desire {
         let Some(t) = inp.twist.filter(|t| t.age_ns <= self.p.twist_timeout_ns) else {
             if self.motion == MotionState::Following {
-                self.faults |= servo_fault::SOURCE_STALE;
-                self.events |= event::SOURCE_STALE;
+                self.faults |= ServoFaults::SOURCE_STALE;
+                self.events |= ServoEvents::SOURCE_STALE;
             }
             return Desire::Hold;
         };
@@ -626,7 +629,7 @@ impl ServoCore {
             .resolved_rate(&q, &nalgebra::Vector6::from(tw), &self.p.dls);
         self.singularity_scale = sol.scale;
         if sol.scale < 1.0 {
-            self.faults |= servo_fault::NEAR_SINGULAR;
+            self.faults |= ServoFaults::NEAR_SINGULAR;
         }
         let mut qd = [0.0; 6];
         for (i, v) in qd.iter_mut().enumerate() {
@@ -650,14 +653,14 @@ impl ServoCore {
         };
         if seg.segment_id != self.seg.id {
             if seg.segment_id == self.rejected_segment {
-                self.faults |= servo_fault::SEGMENT_REJECTED;
+                self.faults |= ServoFaults::SEGMENT_REJECTED;
                 return Desire::Hold;
             }
             if !self.segment_valid(&seg) {
                 self.rejected_segment = seg.segment_id;
                 self.reject();
-                self.faults |= servo_fault::SEGMENT_REJECTED;
-                self.events |= event::SEGMENT_REJECTED;
+                self.faults |= ServoFaults::SEGMENT_REJECTED;
+                self.events |= ServoEvents::SEGMENT_REJECTED;
                 return Desire::Hold;
             }
             self.seg = ActiveSegment {
@@ -668,7 +671,7 @@ impl ServoCore {
                 ..ActiveSegment::default()
             };
             self.start_profile(inp.now_ns, 0.0);
-            self.events |= event::SEGMENT_STARTED;
+            self.events |= ServoEvents::SEGMENT_STARTED;
         } else if self.seg.interrupted && !self.seg.done {
             // Resume the same move from wherever the arm stopped, with the time it had left.
             if self.motion != MotionState::Holding {
@@ -715,7 +718,7 @@ impl ServoCore {
             t = t.max(1.05 * min_duration(self.seg.goal[i] - self.q_cmd[i], l.max_vel, l.max_acc));
         }
         if t > remaining * (1.0 + 1e-9) {
-            self.events |= event::SEGMENT_STRETCHED;
+            self.events |= ServoEvents::SEGMENT_STRETCHED;
         }
         let t = t.max(self.p.dt);
         for i in 0..6 {
@@ -741,7 +744,7 @@ impl ServoCore {
             && (self.fb.gripper - self.seg.gripper).abs() <= self.p.gripper_settle_tol;
         if settled {
             self.seg.done = true;
-            self.events |= event::SEGMENT_DONE;
+            self.events |= ServoEvents::SEGMENT_DONE;
         }
     }
 
@@ -797,7 +800,7 @@ impl ServoCore {
             let v_lo = (2.0 * l.max_acc * (q - lo).max(0.0)).sqrt();
             let v = qd_des[i];
             if v > v_hi || v < -v_lo {
-                self.faults |= servo_fault::JOINT_LIMIT;
+                self.faults |= ServoFaults::JOINT_LIMIT;
             }
             let cap = if v > 0.0 {
                 l.max_vel.min(v_hi)
@@ -874,7 +877,7 @@ impl ServoCore {
             if q < lo || q > hi {
                 self.q_cmd[i] = q.clamp(lo, hi);
                 self.qd_cmd[i] = 0.0;
-                self.faults |= servo_fault::JOINT_LIMIT;
+                self.faults |= ServoFaults::JOINT_LIMIT;
             }
             if !self.q_cmd[i].is_finite() {
                 // Unreachable by construction; if it ever happens, hold where the arm is.
@@ -935,7 +938,7 @@ impl ServoCore {
         s.segment_progress = self.seg.progress;
         s.segment_done = self.seg.done as u8;
         s.singularity_scale = self.singularity_scale;
-        s.faults = self.faults;
+        s.faults = self.faults.bits();
         s.mode = self.mode_in_force as u8;
         s.motion = self.motion as u8;
         s.estop_latched = self.safety.is_latched() as u8;
@@ -952,7 +955,7 @@ impl ServoCore {
     pub fn link_healthy(&self) -> bool {
         self.link_healthy
     }
-    pub fn faults(&self) -> u32 {
+    pub fn faults(&self) -> ServoFaults {
         self.faults
     }
     pub fn motion(&self) -> MotionState {

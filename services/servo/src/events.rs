@@ -2,9 +2,11 @@
 
 use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU32, AtomicU64, Ordering};
 
+use crate::core::ServoEvents;
+
 #[derive(Debug, Default)]
 pub struct Shared {
-    /// `core::event` bits not yet logged.
+    /// [`ServoEvents`] bits not yet logged.
     events: AtomicU32,
     /// Cycles completed.
     pub cycles: AtomicU64,
@@ -25,12 +27,12 @@ impl Shared {
             ..Default::default()
         }
     }
-    pub fn post(&self, bits: u32) {
-        if bits != 0 {
-            self.events.fetch_or(bits, Ordering::Relaxed);
+    pub fn post(&self, events: ServoEvents) {
+        if !events.is_empty() {
+            self.events.fetch_or(events.bits(), Ordering::Relaxed);
         }
     }
-    pub fn take(&self) -> u32 {
-        self.events.swap(0, Ordering::Relaxed)
+    pub fn take(&self) -> ServoEvents {
+        ServoEvents::from_bits_retain(self.events.swap(0, Ordering::Relaxed))
     }
 }

@@ -8,7 +8,7 @@ use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use crate::core::event;
+use crate::core::ServoEvents;
 use crate::events::Shared;
 use crate::link::open_device;
 
@@ -23,39 +23,40 @@ pub struct SupervisorConfig {
     pub watchdog_fallback: Option<Duration>,
 }
 
-const EVENT_NAMES: &[(u32, &str)] = &[
+/// The log line of every [`ServoEvents`] flag, in bit order.
+const EVENT_NAMES: &[(ServoEvents, &str)] = &[
     (
-        event::ESTOP_LATCHED,
+        ServoEvents::ESTOP_LATCHED,
         "e-stop latched: brakes on, holding until reset",
     ),
     (
-        event::ESTOP_RESET,
+        ServoEvents::ESTOP_RESET,
         "e-stop reset: holding until the executive asks for a mode",
     ),
     (
-        event::LINK_LOST,
+        ServoEvents::LINK_LOST,
         "arm controller link lost: braking and holding",
     ),
-    (event::LINK_UP, "arm controller link up"),
+    (ServoEvents::LINK_UP, "arm controller link up"),
     (
-        event::SOURCE_STALE,
+        ServoEvents::SOURCE_STALE,
         "the selected input went stale: decelerating to rest",
     ),
-    (event::SEGMENT_STARTED, "segment started"),
-    (event::SEGMENT_DONE, "segment done"),
+    (ServoEvents::SEGMENT_STARTED, "segment started"),
+    (ServoEvents::SEGMENT_DONE, "segment done"),
     (
-        event::SEGMENT_REJECTED,
+        ServoEvents::SEGMENT_REJECTED,
         "segment rejected (non-finite, outside limits or bad duration)",
     ),
     (
-        event::SEGMENT_STRETCHED,
+        ServoEvents::SEGMENT_STRETCHED,
         "segment too fast for joint limits: duration stretched",
     ),
     (
-        event::INPUT_REJECTED,
+        ServoEvents::INPUT_REJECTED,
         "input rejected (non-finite or out of range)",
     ),
-    (event::MODE_CHANGED, "controller mode changed"),
+    (ServoEvents::MODE_CHANGED, "controller mode changed"),
 ];
 
 /// Runs until `shared.stop` is set.
@@ -68,12 +69,16 @@ pub fn run(shared: Arc<Shared>, cfg: SupervisorConfig, notifier: Notifier) {
     let watchdog = notifier.watchdog_every.or(cfg.watchdog_fallback);
     while !shared.stop.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(10));
-        let bits = shared.take();
-        for (bit, text) in EVENT_NAMES {
-            if bits & bit != 0 {
-                if *bit & (event::ESTOP_LATCHED | event::LINK_LOST | event::SOURCE_STALE) != 0 {
+        let events = shared.take();
+        for &(event, text) in EVENT_NAMES {
+            if events.contains(event) {
+                if event.intersects(
+                    ServoEvents::ESTOP_LATCHED | ServoEvents::LINK_LOST | ServoEvents::SOURCE_STALE,
+                ) {
                     tracing::warn!("{text}");
-                } else if *bit & (event::INPUT_REJECTED | event::SEGMENT_REJECTED) != 0 {
+                } else if event
+                    .intersects(ServoEvents::INPUT_REJECTED | ServoEvents::SEGMENT_REJECTED)
+                {
                     tracing::warn!("{text}");
                 } else {
                     tracing::info!("{text}");
@@ -121,6 +126,36 @@ pub fn run(shared: Arc<Shared>, cfg: SupervisorConfig, notifier: Notifier) {
                     }
                 }
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_event_has_one_distinct_bit_and_one_log_line() {
+        let mut all = ServoEvents::empty();
+        for (_, event) in ServoEvents::all().iter_names() {
+            assert_eq!(event.bits().count_ones(), 1, "{event:?}");
+            assert!(!all.intersects(event), "{event:?} shares a bit");
+            all |= event;
+        }
+        assert_eq!(all, ServoEvents::all());
+        // EVENT_NAMES covers every flag once, in bit order, and names round-trip.
+        let logged: Vec<ServoEvents> = EVENT_NAMES.iter().map(|&(e, _)| e).collect();
+        let flags: Vec<ServoEvents> = ServoEvents::all().iter().collect();
+        assert_eq!(logged, flags);
+        for (name, event) in ServoEvents::all().iter_names() {
+            assert_eq!(ServoEvents::from_name(name), Some(event));
+            let texts: Vec<&str> = EVENT_NAMES
+                .iter()
+                .filter(|&&(e, _)| e == event)
+                .map(|&(_, t)| t)
+                .collect();
+            assert_eq!(texts.len(), 1, "{name}: {texts:?}");
+            assert!(!texts[0].is_empty(), "{name}");
         }
     }
 }

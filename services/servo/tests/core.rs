@@ -6,12 +6,12 @@ mod common;
 
 use common::*;
 use hmctr_kinematics::Titan2;
-use hmctr_servo::core::{event, Input, Inputs, ModeRequest, Safety, SafetyEvent};
+use hmctr_servo::core::{Input, Inputs, ModeRequest, Safety, SafetyEvent, ServoEvents};
 use hmctr_servo::ServoConfig;
 use hmctr_titan_link::SetpointFlags;
 use shared_types::{
-    master_button, servo_fault, AssistedTwist, ControllerMode, EstopAction, ExecutiveMode,
-    MasterState, MotionState,
+    AssistedTwist, ControllerMode, EstopAction, ExecutiveMode, MasterButtons, MasterState,
+    MotionState, ServoFaults,
 };
 
 fn twist(v: [f64; 6], age_ns: u64) -> Option<Input<AssistedTwist>> {
@@ -153,7 +153,7 @@ fn bad_segments_are_rejected_and_the_arm_holds() {
             assert_eq!(sp.q, q0, "{name}");
         }
         assert!(
-            b.core.faults() & servo_fault::SEGMENT_REJECTED != 0,
+            b.core.faults().contains(ServoFaults::SEGMENT_REJECTED),
             "{name}"
         );
         assert_eq!(b.core.rejected_inputs(), 1, "{name}: counted once");
@@ -266,7 +266,7 @@ fn estop_latches_holds_until_reset_and_needs_a_fresh_request() {
         assert!(sp.flags.contains(SetpointFlags::DRIVE));
         assert_eq!(sp.q, held);
         assert!(
-            b.core.faults() & servo_fault::NOT_ARMED != 0,
+            b.core.faults().contains(ServoFaults::NOT_ARMED),
             "the hold says why"
         );
     }
@@ -305,7 +305,7 @@ fn the_master_estop_key_latches() {
     let mut b = Bench::new(home(&Titan2::nominal()));
     let master = Some(Input {
         sample: MasterState {
-            buttons: master_button::ESTOP,
+            buttons: MasterButtons::ESTOP.bits(),
             link_healthy: 1,
             ..Default::default()
         },
@@ -336,7 +336,7 @@ fn stale_link_brakes_and_restarts_from_the_measured_pose() {
         });
     }
     assert!(sp.flags.contains(SetpointFlags::BRAKE) && !sp.flags.contains(SetpointFlags::DRIVE));
-    assert!(b.core.faults() & servo_fault::LINK_STALE != 0);
+    assert!(b.core.faults().contains(ServoFaults::LINK_STALE));
     // The arm was moved by hand meanwhile; the servo resumes from where it is.
     let mut moved = q0;
     moved[3] += 0.1;
@@ -588,10 +588,7 @@ fn after_an_estop_reset_only_a_fresh_request_rearms() {
             since: req(ControllerMode::Traj, 1)
         }
     );
-    assert_eq!(
-        b.core.take_events() & event::ESTOP_LATCHED,
-        event::ESTOP_LATCHED
-    );
+    assert!(b.core.take_events().contains(ServoEvents::ESTOP_LATCHED));
     let held = b.fb.q;
 
     // The reset clears the latch, not the hold.
@@ -602,16 +599,13 @@ fn after_an_estop_reset_only_a_fresh_request_rearms() {
             since: req(ControllerMode::Traj, 1)
         }
     );
-    assert_eq!(
-        b.core.take_events() & event::ESTOP_RESET,
-        event::ESTOP_RESET
-    );
+    assert!(b.core.take_events().contains(ServoEvents::ESTOP_RESET));
     let not_armed_holds = |b: &mut Bench, inputs: Inputs, what: &str| {
         for _ in 0..100 {
             let sp = b.step(inputs);
             assert!(sp.flags.contains(SetpointFlags::DRIVE), "{what}");
             assert_eq!(sp.q, held, "{what}: held");
-            assert!(b.core.faults() & servo_fault::NOT_ARMED != 0, "{what}");
+            assert!(b.core.faults().contains(ServoFaults::NOT_ARMED), "{what}");
             assert!(matches!(b.core.safety(), Safety::NotArmed { .. }), "{what}");
         }
     };
@@ -650,7 +644,7 @@ fn after_an_estop_reset_only_a_fresh_request_rearms() {
     goal2[1] -= 0.2;
     let sp = run_traj(&mut b, 2, goal2, 1);
     assert_eq!(b.core.safety(), Safety::Armed);
-    assert_eq!(b.core.faults() & servo_fault::NOT_ARMED, 0);
+    assert!(!b.core.faults().contains(ServoFaults::NOT_ARMED));
     assert!(sp.flags.contains(SetpointFlags::DRIVE));
     run_traj(&mut b, 2, goal2, 5000);
     assert_eq!(b.core.segment().0, 2);
@@ -679,7 +673,7 @@ fn link_loss_holds_not_armed_until_a_fresh_request() {
         });
         assert!(!sp.flags.contains(SetpointFlags::ESTOP));
     }
-    assert!(b.core.faults() & servo_fault::LINK_STALE != 0);
+    assert!(b.core.faults().contains(ServoFaults::LINK_STALE));
     assert_eq!(
         b.core.safety(),
         Safety::NotArmed {
@@ -694,8 +688,8 @@ fn link_loss_holds_not_armed_until_a_fresh_request() {
         let sp = run_traj(&mut b, 1, goal, 1);
         assert!(sp.flags.contains(SetpointFlags::DRIVE));
         assert_eq!(sp.q, held);
-        assert!(b.core.faults() & servo_fault::NOT_ARMED != 0);
-        assert_eq!(b.core.faults() & servo_fault::LINK_STALE, 0);
+        assert!(b.core.faults().contains(ServoFaults::NOT_ARMED));
+        assert!(!b.core.faults().contains(ServoFaults::LINK_STALE));
     }
     // PAUSE re-arms; TRAJ again then resumes toward the same goal.
     let m = b.mode(ControllerMode::Pause, 0);
@@ -704,7 +698,7 @@ fn link_loss_holds_not_armed_until_a_fresh_request() {
         ..Default::default()
     });
     assert_eq!(b.core.safety(), Safety::Armed);
-    assert_eq!(b.core.faults() & servo_fault::NOT_ARMED, 0);
+    assert!(!b.core.faults().contains(ServoFaults::NOT_ARMED));
     for _ in 0..5000 {
         run_traj(&mut b, 1, goal, 1);
         if b.core.segment().2 {
@@ -734,7 +728,7 @@ fn an_estop_while_not_armed_stays_latched() {
         assert!(
             sp.flags.contains(SetpointFlags::ESTOP) && !sp.flags.contains(SetpointFlags::DRIVE)
         );
-        assert!(b.core.faults() & servo_fault::ESTOP != 0);
+        assert!(b.core.faults().contains(ServoFaults::ESTOP));
         assert!(b.core.estop_latched());
     }
     // A link loss while latched leaves it latched.
@@ -754,7 +748,7 @@ fn an_estop_while_not_armed_stays_latched() {
     b.core.estop_request(EstopAction::Reset as u8);
     let master = Some(Input {
         sample: MasterState {
-            buttons: master_button::ESTOP,
+            buttons: MasterButtons::ESTOP.bits(),
             link_healthy: 1,
             ..Default::default()
         },
@@ -770,10 +764,10 @@ fn an_estop_while_not_armed_stays_latched() {
     let sp = b.step(pause(&b));
     assert_eq!(b.core.safety(), Safety::Armed);
     assert!(sp.flags.contains(SetpointFlags::DRIVE));
-    assert_eq!(
-        b.core.faults() & (servo_fault::ESTOP | servo_fault::NOT_ARMED),
-        0
-    );
+    assert!(!b
+        .core
+        .faults()
+        .intersects(ServoFaults::ESTOP | ServoFaults::NOT_ARMED));
 }
 
 #[test]
