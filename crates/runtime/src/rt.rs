@@ -26,14 +26,19 @@ impl Default for RealtimeConfig {
     }
 }
 
+/// A `[realtime]` value [`RealtimeConfig::check`] refuses; the message names the key.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum RealtimeError {
+    /// `fifo_priority` outside 0 (off) and 1–99: the value given.
+    #[error("realtime.fifo_priority must be 0 (off) or 1–99, got {0}")]
+    FifoPriority(i32),
+}
+
 impl RealtimeConfig {
     /// Checks the values; the error names the key (`realtime.fifo_priority`).
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), RealtimeError> {
         if !(0..=99).contains(&self.fifo_priority) {
-            return Err(format!(
-                "realtime.fifo_priority must be 0 (off) or 1–99, got {}",
-                self.fifo_priority
-            ));
+            return Err(RealtimeError::FifoPriority(self.fifo_priority));
         }
         Ok(())
     }
@@ -111,6 +116,8 @@ mod tests {
             }
             .check()
             .unwrap_err();
+            assert_eq!(e, RealtimeError::FifoPriority(bad));
+            let e = e.to_string();
             assert!(
                 e.contains("realtime.fifo_priority") && e.contains(&bad.to_string()),
                 "{e}"

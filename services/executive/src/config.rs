@@ -9,6 +9,13 @@ use serde::Deserialize;
 
 use crate::service::Timeouts;
 
+/// A value [`ExecutiveConfig::check`] refuses; the message names the key and the value given.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CheckError {
+    #[error("{key} must be a positive number, got {value}")]
+    NotPositive { key: &'static str, value: f64 },
+}
+
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ExecutiveConfig {
@@ -42,16 +49,16 @@ impl ExecutiveConfig {
     }
 
     /// Every number must be positive and finite; the error names the key.
-    pub fn check(&self) -> Result<(), String> {
-        for (name, v) in [
+    pub fn check(&self) -> Result<(), CheckError> {
+        for (key, value) in [
             ("rate_hz", self.rate_hz),
             ("heartbeat_ms", self.heartbeat_ms),
             ("servo_timeout_ms", self.servo_timeout_ms),
             ("master_timeout_ms", self.master_timeout_ms),
             ("time_scale", self.time_scale),
         ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} must be a positive number, got {v}"));
+            if !(value.is_finite() && value > 0.0) {
+                return Err(CheckError::NotPositive { key, value });
             }
         }
         Ok(())
@@ -90,7 +97,8 @@ mod tests {
                 _ => c.time_scale = bad,
             }
             let e = c.check().unwrap_err();
-            assert!(e.starts_with(key), "{e}");
+            assert!(matches!(e, CheckError::NotPositive { key: k, .. } if k == key));
+            assert!(e.to_string().starts_with(key), "{e}");
         }
     }
 }

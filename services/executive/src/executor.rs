@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use hmctr_kinematics::{Joints, Titan2};
 use hmctr_plan::{Action, CheckOptions, ParseOptions, Plan};
 use shared_types::{
-    assist_fn, servo_fault, AssistConfig, ControllerMode, ExecutiveReply, FsmState, Segment,
+    assist_fn, AssistConfig, ControllerMode, ExecutiveReply, FsmState, Segment, ServoFaults,
     ServoState, StepAction, StepState, StepStatus, Stimulus, SubchainState, Text,
 };
 
@@ -220,8 +220,10 @@ impl Executor {
         // the plan and say so; the operator decides when to continue. Never re-armed behind
         // the operator's back.
         let running = matches!(self.state.sub, SubchainState::Exec | SubchainState::EndPlan);
-        let disarmed =
-            servo.is_none_or(|s| s.link_healthy == 0 || s.faults & servo_fault::NOT_ARMED != 0);
+        let disarmed = servo.is_none_or(|s| {
+            s.link_healthy == 0
+                || ServoFaults::from_bits_retain(s.faults).contains(ServoFaults::NOT_ARMED)
+        });
         if running && self.state.fsm == FsmState::Autoexec && disarmed {
             let n = self
                 .journal

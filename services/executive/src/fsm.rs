@@ -99,38 +99,70 @@ fn no(why: &str) -> Outcome {
     Outcome::Refused(why.to_string())
 }
 
-/// StartAuto(): the servo must be there; a plan must be loaded.
-fn start_auto(h: &Health) -> Result<(), String> {
+/// A transition component that checks the hardware it needs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Component {
+    StartAuto,
+    StartTeleop,
+}
+
+impl std::fmt::Display for Component {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Component::StartAuto => "StartAuto",
+            Component::StartTeleop => "StartTeleop",
+        })
+    }
+}
+
+/// Why a transition component returned ERROR: what was missing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum ComponentError {
+    #[error("{0}: ERROR, the servo is not running or has no arm link")]
+    NoServo(Component),
+    #[error("{0}: ERROR, the servo's e-stop is latched (reset it first)")]
+    EstopLatched(Component),
+    #[error("StartAuto: ERROR, no task plan is loaded")]
+    NoPlan,
+    #[error("StartTeleop: ERROR, the mini-master is not connected")]
+    NoMaster,
+    #[error("BackToIdle: ERROR, the servo's e-stop is still latched (hmctl reset)")]
+    EstopStillLatched,
+}
+
+/// The servo checks StartAuto and StartTeleop share.
+fn servo_ready(c: Component, h: &Health) -> Result<(), ComponentError> {
     if !h.servo {
-        return Err("StartAuto: ERROR, the servo is not running or has no arm link".into());
+        return Err(ComponentError::NoServo(c));
     }
     if h.servo_estop {
-        return Err("StartAuto: ERROR, the servo's e-stop is latched (reset it first)".into());
+        return Err(ComponentError::EstopLatched(c));
     }
+    Ok(())
+}
+
+/// StartAuto(): the servo must be there; a plan must be loaded.
+fn start_auto(h: &Health) -> Result<(), ComponentError> {
+    servo_ready(Component::StartAuto, h)?;
     if !h.plan_loaded {
-        return Err("StartAuto: ERROR, no task plan is loaded".into());
+        return Err(ComponentError::NoPlan);
     }
     Ok(())
 }
 
 /// StartTeleop(): the servo and the mini-master must be there.
-fn start_teleop(h: &Health) -> Result<(), String> {
-    if !h.servo {
-        return Err("StartTeleop: ERROR, the servo is not running or has no arm link".into());
-    }
-    if h.servo_estop {
-        return Err("StartTeleop: ERROR, the servo's e-stop is latched (reset it first)".into());
-    }
+fn start_teleop(h: &Health) -> Result<(), ComponentError> {
+    servo_ready(Component::StartTeleop, h)?;
     if !h.master {
-        return Err("StartTeleop: ERROR, the mini-master is not connected".into());
+        return Err(ComponentError::NoMaster);
     }
     Ok(())
 }
 
 /// BackToIdle(): from ESTOP only once the servo's e-stop is reset.
-fn back_to_idle(from: FsmState, h: &Health) -> Result<(), String> {
+fn back_to_idle(from: FsmState, h: &Health) -> Result<(), ComponentError> {
     if from == FsmState::Estop && h.servo_estop {
-        return Err("BackToIdle: ERROR, the servo's e-stop is still latched (hmctl reset)".into());
+        return Err(ComponentError::EstopStillLatched);
     }
     Ok(())
 }
@@ -166,7 +198,7 @@ pub fn transition(s: State, stim: Stimulus, h: &Health, src: Source) -> Outcome 
         (F::Idle, S::Autoexec) => match start_auto(h) {
             // START goes on to PAUSE by itself: the operator then says Execute.
             Ok(()) => go(State::auto(C::Pause), Effect::Hold),
-            Err(e) => Outcome::Refused(e),
+            Err(e) => Outcome::Refused(e.to_string()),
         },
         (F::Idle, S::ManualTeleop) => match start_teleop(h) {
             Ok(()) => go(
@@ -176,20 +208,20 @@ pub fn transition(s: State, stim: Stimulus, h: &Health, src: Source) -> Outcome 
                 },
                 Effect::Teleop,
             ),
-            Err(e) => Outcome::Refused(e),
+            Err(e) => Outcome::Refused(e.to_string()),
         },
         (F::Idle, S::Idle) => no("already IDLE"),
         (F::Idle, _) => no("not in AUTOEXEC: choose Autoexec or Teleop first"),
 
         (F::ManualTeleop, S::Idle) => match back_to_idle(s.fsm, h) {
             Ok(()) => go(State::IDLE, Effect::Hold),
-            Err(e) => Outcome::Refused(e),
+            Err(e) => Outcome::Refused(e.to_string()),
         },
         (F::ManualTeleop, _) => no("in MANUAL_TELEOP: only Idle or Estop"),
 
         (F::Estop, S::Idle) => match back_to_idle(s.fsm, h) {
             Ok(()) => go(State::IDLE, Effect::Hold),
-            Err(e) => Outcome::Refused(e),
+            Err(e) => Outcome::Refused(e.to_string()),
         },
         (F::Estop, _) => no("in ESTOP: only Idle leads out (after the e-stop reset)"),
 
@@ -231,7 +263,7 @@ fn subchain(sub: SubchainState, stim: Stimulus, h: &Health, src: Source) -> Outc
         (C::Pause, S::Quit) => go(State::IDLE, Effect::Finish),
         (C::Pause, S::Teleop) => match start_teleop(h) {
             Ok(()) => go(State::auto(C::UnplanTeleop), Effect::Teleop),
-            Err(e) => Outcome::Refused(e),
+            Err(e) => Outcome::Refused(e.to_string()),
         },
         (C::Pause, S::Pause) => no("already paused"),
         (C::Pause, S::Next) => no("paused: nothing is running to finish"),

@@ -7,8 +7,8 @@ use std::time::{Duration, Instant};
 
 use hmctr_ipc::{Ipc, IpcError, ServiceServer, TopicPublisher, TopicSubscriber};
 use shared_types::{
-    fit_message, monotonic_ns, request_flag, AssistConfig, ControlKind, EstopAction, EstopRequest,
-    EstopSource, ExecutiveControl, ExecutiveMode, ExecutiveReply, ExecutiveRequest, MasterState,
+    fit_message, monotonic_ns, AssistConfig, ControlKind, EstopAction, EstopRequest, EstopSource,
+    ExecutiveControl, ExecutiveMode, ExecutiveReply, ExecutiveRequest, MasterState, RequestFlags,
     Segment, ServoState, StepStatus, Stimulus, Text, TextAssembly, TextPart, STEP_PAGE,
 };
 
@@ -213,7 +213,7 @@ impl Conversation {
             Some(k @ (ControlKind::LoadPlan | ControlKind::CheckPlan)) => executor.load_plan(
                 &name,
                 &text,
-                flags & request_flag::LEGACY_TYPOS != 0,
+                RequestFlags::from_bits_retain(flags).contains(RequestFlags::LEGACY_TYPOS),
                 k == ControlKind::LoadPlan,
             ),
             Some(ControlKind::ShowPlan) => executor.show_plan(),

@@ -12,6 +12,7 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+use anyhow::anyhow;
 use hmctr_ipc::Ipc;
 use shared_types::{
     monotonic_ns, ControllerMode, ExecutiveMode, FsmState, MasterState, ServoState, Stimulus,
@@ -24,7 +25,7 @@ use crate::{executive, lab, servo};
 /// the executive keeps every move at or above what the joints allow.
 pub const DEFAULT_TIME_SCALE: f64 = 0.05;
 
-pub fn run(ipc: &Ipc, time_scale: f64) -> Result<bool, String> {
+pub fn run(ipc: &Ipc, time_scale: f64) -> anyhow::Result<bool> {
     let instance = hmctr_ipc::instance();
     let mut own_lab = None;
     if servo::wait_state(ipc, Duration::from_millis(300)).is_err() {
@@ -46,7 +47,9 @@ pub fn run(ipc: &Ipc, time_scale: f64) -> Result<bool, String> {
             break;
         }
         if started.elapsed() > Duration::from_secs(10) {
-            return Err("the servo has no link to the arm controller (see the lab logs)".into());
+            return Err(anyhow!(
+                "the servo has no link to the arm controller (see the lab logs)"
+            ));
         }
     }
     let plan = config_dir.join("plans/fig_b14.plan");
@@ -55,23 +58,23 @@ pub fn run(ipc: &Ipc, time_scale: f64) -> Result<bool, String> {
         display(&plan)
     );
     if !retry(|| executive::plan(ipc, &plan, true, true))? {
-        return Err("the executive refused the plan (see above)".into());
+        return Err(anyhow!("the executive refused the plan (see above)"));
     }
     let cut = cutting_plane(&plan)?;
     if !retry(|| executive::define_assist(ipc, &cut.definition))? {
-        return Err("the executive refused the demo's assist definition (see above)".into());
+        return Err(anyhow!(
+            "the executive refused the demo's assist definition (see above)"
+        ));
     }
     for s in [Stimulus::Autoexec, Stimulus::Execute] {
         if !retry(|| executive::stimulus(ipc, s))? {
-            return Err(format!("{} refused", s.name()));
+            return Err(anyhow!("{} refused", s.name()));
         }
     }
 
-    let mut mode = ipc
-        .subscriber::<ExecutiveMode>()
-        .map_err(|e| e.to_string())?;
-    let mut state = ipc.subscriber::<ServoState>().map_err(|e| e.to_string())?;
-    let mut master = ipc.subscriber::<MasterState>().map_err(|e| e.to_string())?;
+    let mut mode = ipc.subscriber::<ExecutiveMode>()?;
+    let mut state = ipc.subscriber::<ServoState>()?;
+    let mut master = ipc.subscriber::<MasterState>()?;
     // During TELEOPAS: the tool's largest distance from the plane, and the operator's own
     // motion along its normal, integrated.
     let (mut assisted_off, mut operator_off, mut operator_along) = (0.0f64, 0.0f64, 0.0f64);
@@ -84,7 +87,7 @@ pub fn run(ipc: &Ipc, time_scale: f64) -> Result<bool, String> {
     let mut left_idle = false;
     loop {
         if t0.elapsed() > deadline {
-            return Err(format!("the plan did not finish within {deadline:?}"));
+            return Err(anyhow!("the plan did not finish within {deadline:?}"));
         }
         let now = monotonic_ns();
         if let Some(s) = state.latest(now).map(|l| l.sample) {
@@ -180,11 +183,11 @@ struct CuttingPlane {
 
 /// A plane through the pose of the move before the plan's first bare `teleop_assist`, with
 /// the tool's Z as its normal and the goal 150 mm ahead along the tool's X.
-fn cutting_plane(plan: &Path) -> Result<CuttingPlane, String> {
+fn cutting_plane(plan: &Path) -> anyhow::Result<CuttingPlane> {
     use hmctr_plan::{Action, ParseOptions};
-    let text = std::fs::read_to_string(plan).map_err(|e| format!("{}: {e}", plan.display()))?;
+    let text = std::fs::read_to_string(plan).map_err(|e| anyhow!("{}: {e}", plan.display()))?;
     let opts = ParseOptions::new(plan.display().to_string()).with_legacy_typos();
-    let p = hmctr_plan::parse(&text, &opts).map_err(|e| e.to_string())?;
+    let p = hmctr_plan::parse(&text, &opts)?;
     let mut before = None;
     for step in &p.steps {
         match &step.action {
@@ -193,7 +196,7 @@ fn cutting_plane(plan: &Path) -> Result<CuttingPlane, String> {
             _ => {}
         }
     }
-    let m = before.ok_or("the plan has no move before a teleop_assist step")?;
+    let m = before.ok_or_else(|| anyhow!("the plan has no move before a teleop_assist step"))?;
     let r = hmctr_kinematics::Rpy::new(m.rpy_rad[0], m.rpy_rad[1], m.rpy_rad[2]).to_rotation();
     let (x, y, z) = (
         r * nalgebra::Vector3::x(),
@@ -222,7 +225,7 @@ fn display(p: &Path) -> String {
 }
 
 /// The executive may still be starting: retry a request for a few seconds.
-fn retry(mut f: impl FnMut() -> Result<bool, String>) -> Result<bool, String> {
+fn retry(mut f: impl FnMut() -> anyhow::Result<bool>) -> anyhow::Result<bool> {
     let end = Instant::now() + Duration::from_secs(10);
     loop {
         match f() {

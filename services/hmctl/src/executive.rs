@@ -5,11 +5,12 @@
 use std::path::Path;
 use std::time::Duration;
 
+use anyhow::anyhow;
 use hmctr_ipc::{Ipc, ServiceClient};
 use serde::Serialize;
 use shared_types::{
-    assist_fn, monotonic_ns, request_flag, ControlKind, ControllerMode, ExecutiveControl,
-    ExecutiveReply, ExecutiveRequest, FsmState, RequestSource, StepAction, StepState, StepStatus,
+    assist_fn, monotonic_ns, ControlKind, ControllerMode, ExecutiveControl, ExecutiveReply,
+    ExecutiveRequest, FsmState, RequestFlags, RequestSource, StepAction, StepState, StepStatus,
     Stimulus, SubchainState, Text, TextAssembly, TextPart, TEXT_TOTAL_MAX,
 };
 
@@ -37,27 +38,25 @@ struct Talk {
 }
 
 impl Talk {
-    fn open(ipc: &Ipc) -> Result<Talk, String> {
+    fn open(ipc: &Ipc) -> anyhow::Result<Talk> {
         Ok(Talk {
-            client: ipc
-                .client::<ExecutiveControl>()
-                .map_err(|e| e.to_string())?,
+            client: ipc.client::<ExecutiveControl>()?,
         })
     }
 
-    fn send(&mut self, mut r: ExecutiveRequest) -> Result<ExecutiveReply, String> {
+    fn send(&mut self, mut r: ExecutiveRequest) -> anyhow::Result<ExecutiveReply> {
         r.source = RequestSource::Hmctl as u8;
         self.client.request(r, TIMEOUT).map_err(|e| match e {
             hmctr_ipc::RequestError::NoServer(_) | hmctr_ipc::RequestError::Timeout(..) => {
-                format!("{e}. Is hmctr-executive running? (`hmctl up` starts the simulated lab)")
+                anyhow!("{e}. Is hmctr-executive running? (`hmctl up` starts the simulated lab)")
             }
-            e => e.to_string(),
+            e => anyhow!(e),
         })
     }
 
     /// `first` and the parts after it.
-    fn rest(&mut self, first: ExecutiveReply) -> Result<Full, String> {
-        let broken = |e: &dyn std::fmt::Display| format!("the executive's reply came apart: {e}");
+    fn rest(&mut self, first: ExecutiveReply) -> anyhow::Result<Full> {
+        let broken = |e: &dyn std::fmt::Display| anyhow!("the executive's reply came apart: {e}");
         let mut body = TextAssembly::start(&first.body).map_err(|e| broken(&e))?;
         let mut steps = first.step_page().to_vec();
         for k in 1..first.body.count() {
@@ -89,16 +88,16 @@ impl Talk {
     }
 
     /// A request without text, answered whole.
-    fn ask(&mut self, r: ExecutiveRequest) -> Result<Full, String> {
+    fn ask(&mut self, r: ExecutiveRequest) -> anyhow::Result<Full> {
         let first = self.send(r)?;
         self.rest(first)
     }
 
     /// A request carrying `text`, in as many parts as it needs; the answer to the last part,
     /// whole (or the refusal of an earlier part).
-    fn ask_with_text(&mut self, r: ExecutiveRequest, text: &str) -> Result<Full, String> {
+    fn ask_with_text(&mut self, r: ExecutiveRequest, text: &str) -> anyhow::Result<Full> {
         if text.len() > TEXT_TOTAL_MAX {
-            return Err(format!(
+            return Err(anyhow!(
                 "{} bytes: the executive takes at most {TEXT_TOTAL_MAX}",
                 text.len()
             ));
@@ -116,7 +115,7 @@ impl Talk {
     }
 }
 
-fn ask(ipc: &Ipc, r: ExecutiveRequest) -> Result<Full, String> {
+fn ask(ipc: &Ipc, r: ExecutiveRequest) -> anyhow::Result<Full> {
     Talk::open(ipc)?.ask(r)
 }
 
@@ -141,7 +140,7 @@ fn short_name(name: &str) -> String {
 }
 
 /// Sends a stimulus and prints the answer; Ok(false) when refused.
-pub fn stimulus(ipc: &Ipc, s: Stimulus) -> Result<bool, String> {
+pub fn stimulus(ipc: &Ipc, s: Stimulus) -> anyhow::Result<bool> {
     let a = ask(
         ipc,
         ExecutiveRequest {
@@ -158,8 +157,8 @@ pub fn stimulus(ipc: &Ipc, s: Stimulus) -> Result<bool, String> {
 }
 
 /// Checks (and with `load`, loads) a plan file of any length; prints the per-step report.
-pub fn plan(ipc: &Ipc, file: &Path, legacy: bool, load: bool) -> Result<bool, String> {
-    let text = std::fs::read_to_string(file).map_err(|e| format!("{}: {e}", file.display()))?;
+pub fn plan(ipc: &Ipc, file: &Path, legacy: bool, load: bool) -> anyhow::Result<bool> {
+    let text = std::fs::read_to_string(file).map_err(|e| anyhow!("{}: {e}", file.display()))?;
     let name = file
         .file_name()
         .map(|n| n.to_string_lossy().to_string())
@@ -167,10 +166,11 @@ pub fn plan(ipc: &Ipc, file: &Path, legacy: bool, load: bool) -> Result<bool, St
     let r = ExecutiveRequest {
         name: Text::new(&short_name(&name)),
         flags: if legacy {
-            request_flag::LEGACY_TYPOS
+            RequestFlags::LEGACY_TYPOS
         } else {
-            0
-        },
+            RequestFlags::empty()
+        }
+        .bits(),
         ..kind(if load {
             ControlKind::LoadPlan
         } else {
@@ -179,7 +179,7 @@ pub fn plan(ipc: &Ipc, file: &Path, legacy: bool, load: bool) -> Result<bool, St
     };
     let a = Talk::open(ipc)?
         .ask_with_text(r, &text)
-        .map_err(|e| format!("{}: {e}", file.display()))?;
+        .map_err(|e| anyhow!("{}: {e}", file.display()))?;
     if !a.body.is_empty() {
         println!("{}", a.body);
     }
@@ -343,7 +343,7 @@ impl ExecutiveStatus {
 }
 
 /// The executive's whole status.
-pub fn status(ipc: &Ipc) -> Result<ExecutiveStatus, String> {
+pub fn status(ipc: &Ipc) -> anyhow::Result<ExecutiveStatus> {
     Ok(ExecutiveStatus::from_reply(&ask(
         ipc,
         kind(ControlKind::Status),
@@ -351,7 +351,7 @@ pub fn status(ipc: &Ipc) -> Result<ExecutiveStatus, String> {
 }
 
 /// Prints the executive's answer to a show/status request.
-pub fn show(ipc: &Ipc, k: ControlKind) -> Result<bool, String> {
+pub fn show(ipc: &Ipc, k: ControlKind) -> anyhow::Result<bool> {
     let a = ask(ipc, kind(k))?;
     match k {
         ControlKind::Status => print!("{}", ExecutiveStatus::from_reply(&a).text()),
@@ -376,7 +376,7 @@ pub fn show(ipc: &Ipc, k: ControlKind) -> Result<bool, String> {
 }
 
 /// Defines (or with empty text clears) the operator's assist geometry; prints the answer.
-pub fn define_assist(ipc: &Ipc, text: &str) -> Result<bool, String> {
+pub fn define_assist(ipc: &Ipc, text: &str) -> anyhow::Result<bool> {
     let a = Talk::open(ipc)?.ask_with_text(kind(ControlKind::DefineAssist), text)?;
     println!("{}", a.message());
     if !a.body.is_empty() {
@@ -386,26 +386,26 @@ pub fn define_assist(ipc: &Ipc, text: &str) -> Result<bool, String> {
 }
 
 /// The loaded plan's name and file text.
-pub fn plan_text(ipc: &Ipc) -> Result<(String, String), String> {
+pub fn plan_text(ipc: &Ipc) -> anyhow::Result<(String, String)> {
     let a = ask(ipc, kind(ControlKind::PlanText))?;
     if !a.accepted() {
-        return Err(a.message().to_string());
+        return Err(anyhow!(a.message().to_string()));
     }
     Ok((a.message().to_string(), a.body))
 }
 
 /// `hmctl plan edit`: the loaded plan in `$EDITOR`; loaded only if it passes the check.
-pub fn edit_plan(ipc: &Ipc, legacy: bool) -> Result<bool, String> {
+pub fn edit_plan(ipc: &Ipc, legacy: bool) -> anyhow::Result<bool> {
     let (name, text) = plan_text(ipc)?;
     let dir = std::env::temp_dir().join(format!("hmctl-edit-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    std::fs::create_dir_all(&dir).map_err(|e| anyhow!("{}: {e}", dir.display()))?;
     let base = if name.is_empty() {
         "plan.plan".to_string()
     } else {
         name
     };
     let file = dir.join(&base);
-    std::fs::write(&file, &text).map_err(|e| format!("{}: {e}", file.display()))?;
+    std::fs::write(&file, &text).map_err(|e| anyhow!("{}: {e}", file.display()))?;
     let editor = std::env::var("VISUAL")
         .or_else(|_| std::env::var("EDITOR"))
         .unwrap_or_else(|_| "vi".into());
@@ -416,14 +416,14 @@ pub fn edit_plan(ipc: &Ipc, legacy: bool) -> Result<bool, String> {
         .arg("hmctl-editor")
         .arg(&file)
         .status()
-        .map_err(|e| format!("cannot run the editor {editor:?}: {e}"))?;
+        .map_err(|e| anyhow!("cannot run the editor {editor:?}: {e}"))?;
     if !status.success() {
-        return Err(format!(
+        return Err(anyhow!(
             "the editor {editor:?} failed ({status}); the loaded plan is unchanged (your copy: {})",
             file.display()
         ));
     }
-    let edited = std::fs::read_to_string(&file).map_err(|e| format!("{}: {e}", file.display()))?;
+    let edited = std::fs::read_to_string(&file).map_err(|e| anyhow!("{}: {e}", file.display()))?;
     if edited == text {
         println!("no change: the loaded plan stays as it is");
         let _ = std::fs::remove_dir_all(&dir);

@@ -3,6 +3,7 @@
 
 use std::time::{Duration, Instant};
 
+use anyhow::anyhow;
 use clap::Subcommand;
 use hmctr_ipc::Ipc;
 use shared_types::{
@@ -64,21 +65,19 @@ fn ask(
     ipc: &Ipc,
     mut r: SensorHeadRequest,
     timeout: Duration,
-) -> Result<(SensorHeadReply, String), String> {
+) -> anyhow::Result<(SensorHeadReply, String)> {
     r.source = RequestSource::Hmctl as u8;
-    let mut client = ipc
-        .client::<SensorHeadControl>()
-        .map_err(|e| e.to_string())?;
+    let mut client = ipc.client::<SensorHeadControl>()?;
     let mut send = |r: SensorHeadRequest, timeout: Duration| {
         client.request(r, timeout).map_err(|e| match e {
             hmctr_ipc::RequestError::NoServer(_) | hmctr_ipc::RequestError::Timeout(..) => {
-                format!("{e}. Is hmctr-sensor-head running?")
+                anyhow!("{e}. Is hmctr-sensor-head running?")
             }
-            e => e.to_string(),
+            e => anyhow!(e),
         })
     };
     let first = send(r, timeout)?;
-    let broken = |e: &dyn std::fmt::Display| format!("the sensor head's reply came apart: {e}");
+    let broken = |e: &dyn std::fmt::Display| anyhow!("the sensor head's reply came apart: {e}");
     let mut body = TextAssembly::start(&first.body).map_err(|e| broken(&e))?;
     for k in 1..first.body.count() {
         let part = send(
@@ -106,7 +105,7 @@ fn request(kind: HeadControlKind) -> SensorHeadRequest {
 }
 
 /// "3", "3in", "3\"", "2.5", "2-1/2", "2½" → inches.
-fn parse_size(s: &str) -> Result<f64, String> {
+fn parse_size(s: &str) -> anyhow::Result<f64> {
     let t = s
         .trim()
         .trim_end_matches("in")
@@ -114,16 +113,16 @@ fn parse_size(s: &str) -> Result<f64, String> {
         .replace("-1/2", ".5")
         .replace('½', ".5");
     t.parse::<f64>()
-        .map_err(|_| format!("size {s:?}: give the nominal size in inches (1, 2, 2.5, 3, 4)"))
+        .map_err(|_| anyhow!("size {s:?}: give the nominal size in inches (1, 2, 2.5, 3, 4)"))
 }
 
-fn part_kind(s: &str) -> Result<ModelPartKind, String> {
+fn part_kind(s: &str) -> anyhow::Result<ModelPartKind> {
     match s.to_ascii_lowercase().as_str() {
         "pipe" => Ok(ModelPartKind::Pipe),
         "tee" => Ok(ModelPartKind::Tee),
         "elbow90" | "elbow" => Ok(ModelPartKind::Elbow90),
         "elbow45" => Ok(ModelPartKind::Elbow45),
-        other => Err(format!(
+        other => Err(anyhow!(
             "part kind {other:?}: one of pipe, tee, elbow90, elbow45"
         )),
     }
@@ -139,10 +138,8 @@ fn mm(v: &[f64; 3]) -> String {
 }
 
 /// Prints the newest state sample, or says there is none.
-fn print_state(ipc: &Ipc) -> Result<(), String> {
-    let mut sub = ipc
-        .subscriber::<SensorHeadState>()
-        .map_err(|e| e.to_string())?;
+fn print_state(ipc: &Ipc) -> anyhow::Result<()> {
+    let mut sub = ipc.subscriber::<SensorHeadState>()?;
     let deadline = Instant::now() + Duration::from_secs(1);
     loop {
         if let Some(l) = sub.latest(monotonic_ns()) {
@@ -172,7 +169,7 @@ fn print_state(ipc: &Ipc) -> Result<(), String> {
 }
 
 /// Runs one `hmctl head` command; Ok(false) when the service refused it.
-pub fn run(ipc: &Ipc, cmd: HeadCmd) -> Result<bool, String> {
+pub fn run(ipc: &Ipc, cmd: HeadCmd) -> anyhow::Result<bool> {
     const SHORT: Duration = Duration::from_secs(5);
     let (r, timeout) = match cmd {
         HeadCmd::Status => {
@@ -211,7 +208,7 @@ pub fn run(ipc: &Ipc, cmd: HeadCmd) -> Result<bool, String> {
         ),
         HeadCmd::Parts => (request(HeadControlKind::Parts), SHORT),
         HeadCmd::Save { file } | HeadCmd::Load { file } if file.len() > HEAD_PATH_MAX => {
-            return Err(format!(
+            return Err(anyhow!(
                 "{file}: the path is {} bytes, at most {HEAD_PATH_MAX} fit in a request",
                 file.len()
             ))
@@ -258,13 +255,19 @@ mod tests {
 
     #[test]
     fn sizes_and_kinds() {
-        assert_eq!(parse_size("3"), Ok(3.0));
-        assert_eq!(parse_size("3in"), Ok(3.0));
-        assert_eq!(parse_size("2-1/2"), Ok(2.5));
-        assert_eq!(parse_size("2½\""), Ok(2.5));
-        assert!(parse_size("big").unwrap_err().contains("inches"));
-        assert_eq!(part_kind("Pipe"), Ok(ModelPartKind::Pipe));
-        assert_eq!(part_kind("elbow45"), Ok(ModelPartKind::Elbow45));
-        assert!(part_kind("flange").unwrap_err().contains("flange"));
+        assert_eq!(parse_size("3").unwrap(), 3.0);
+        assert_eq!(parse_size("3in").unwrap(), 3.0);
+        assert_eq!(parse_size("2-1/2").unwrap(), 2.5);
+        assert_eq!(parse_size("2½\"").unwrap(), 2.5);
+        assert!(parse_size("big")
+            .unwrap_err()
+            .to_string()
+            .contains("inches"));
+        assert_eq!(part_kind("Pipe").unwrap(), ModelPartKind::Pipe);
+        assert_eq!(part_kind("elbow45").unwrap(), ModelPartKind::Elbow45);
+        assert!(part_kind("flange")
+            .unwrap_err()
+            .to_string()
+            .contains("flange"));
     }
 }

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use anyhow::anyhow;
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 
@@ -23,14 +24,14 @@ pub struct LabPaths {
 impl LabPaths {
     /// Binaries beside this executable; config from `HMCTR_CONFIG_DIR`, `./config` or
     /// `/etc/hmctr`; runtime files under `/tmp/hmctr-<instance>`.
-    pub fn discover(instance: &str) -> Result<Self, String> {
-        let exe = std::env::current_exe().map_err(|e| format!("cannot find hmctl itself: {e}"))?;
+    pub fn discover(instance: &str) -> anyhow::Result<Self> {
+        let exe = std::env::current_exe().map_err(|e| anyhow!("cannot find hmctl itself: {e}"))?;
         let bin_dir = exe.parent().unwrap_or(Path::new(".")).to_path_buf();
         let config_dir = std::env::var_os("HMCTR_CONFIG_DIR")
             .map(PathBuf::from)
             .or_else(|| Some(PathBuf::from("config")).filter(|p| p.join("servo.toml").exists()))
             .or_else(|| Some(PathBuf::from("/etc/hmctr")).filter(|p| p.join("servo.toml").exists()))
-            .ok_or("no configuration found: set HMCTR_CONFIG_DIR, or run from the repository (./config), or install to /etc/hmctr")?;
+            .ok_or_else(|| anyhow!("no configuration found: set HMCTR_CONFIG_DIR, or run from the repository (./config), or install to /etc/hmctr"))?;
         let name = if instance.is_empty() { "lab" } else { instance };
         let run_dir = std::env::temp_dir().join(format!("hmctr-{name}"));
         Ok(Self {
@@ -73,11 +74,10 @@ impl Lab {
         paths: LabPaths,
         operator: Option<&Path>,
         progress: &mut dyn FnMut(&str),
-    ) -> Result<Self, String> {
+    ) -> anyhow::Result<Self> {
         std::fs::create_dir_all(&paths.run_dir)
-            .map_err(|e| format!("{}: {e}", paths.run_dir.display()))?;
-        let file = hmctr_lab::Lab::load(&paths.config_dir.join(hmctr_lab::LAB_FILE))
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| anyhow!("{}: {e}", paths.run_dir.display()))?;
+        let file = hmctr_lab::Lab::load(&paths.config_dir.join(hmctr_lab::LAB_FILE))?;
         let places = hmctr_lab::Places {
             config_dir: paths.config_dir.clone(),
             run_dir: paths.run_dir.clone(),
@@ -118,7 +118,7 @@ impl Lab {
         &self.paths
     }
 
-    fn spawn(&mut self, i: usize) -> Result<(), String> {
+    fn spawn(&mut self, i: usize) -> anyhow::Result<()> {
         let log = self.paths.run_dir.join(self.members[i].member.log_name());
         let m = &mut self.members[i];
         let bin = self.paths.bin(&m.member.binary);
@@ -126,7 +126,7 @@ impl Lab {
             .create(true)
             .append(true)
             .open(&log)
-            .map_err(|e| format!("{}: {e}", log.display()))?;
+            .map_err(|e| anyhow!("{}: {e}", log.display()))?;
         let mut cmd = Command::new(&bin);
         // A lab lives as long as its hmctl: however hmctl ends (Ctrl-C, SIGKILL, a panic),
         // the kernel sends each member SIGTERM, so no lab is left running on its own.
@@ -148,18 +148,18 @@ impl Lab {
             });
         let mut child = cmd
             .spawn()
-            .map_err(|e| format!("cannot start {}: {e} ({})", m.member.name, bin.display()))?;
+            .map_err(|e| anyhow!("cannot start {}: {e} ({})", m.member.name, bin.display()))?;
         if let Some(ready) = &m.member.ready {
             use std::io::BufRead;
             let out = child.stdout.take().expect("piped");
             let mut line = String::new();
             std::io::BufReader::new(out)
                 .read_line(&mut line)
-                .map_err(|e| format!("{}: {e}", m.member.name))?;
+                .map_err(|e| anyhow!("{}: {e}", m.member.name))?;
             if !line.starts_with(ready.as_str()) {
                 let _ = child.kill();
                 let _ = child.wait();
-                return Err(format!(
+                return Err(anyhow!(
                     "{} did not start (see {})",
                     m.member.name,
                     log.display()
@@ -193,7 +193,7 @@ impl Lab {
                 let name = m.member.name.clone();
                 match self.spawn(i) {
                     Ok(()) => progress(&format!("{name} restarted")),
-                    Err(e) => progress(&e),
+                    Err(e) => progress(&e.to_string()),
                 }
             }
         }

@@ -13,11 +13,12 @@ mod topics;
 use std::process::ExitCode;
 use std::time::Duration;
 
+use anyhow::anyhow;
 use clap::{Parser, Subcommand};
 use hmctr_ipc::Ipc;
 use shared_types::{ControlKind, EstopAction, Stimulus};
 
-fn stim(s: Stimulus) -> Result<ExitCode, String> {
+fn stim(s: Stimulus) -> anyhow::Result<ExitCode> {
     let ok = executive::stimulus(&open()?, s)?;
     Ok(if ok {
         ExitCode::SUCCESS
@@ -255,6 +256,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli.command) {
         Ok(code) => code,
+        // `{e}`: the message alone, as the operator has always seen it; `{e:#}` would append
+        // each source error, which the messages already quote.
         Err(e) => {
             eprintln!("hmctl: {e}");
             ExitCode::FAILURE
@@ -262,14 +265,14 @@ fn main() -> ExitCode {
     }
 }
 
-fn open() -> Result<Ipc, String> {
+fn open() -> anyhow::Result<Ipc> {
     Ipc::open("hmctl").map_err(|e| {
-        hmctr_ipc::access_problem(&hmctr_ipc::instance())
-            .unwrap_or_else(|| format!("cannot reach the lab: {e}"))
+        anyhow!(hmctr_ipc::access_problem(&hmctr_ipc::instance())
+            .unwrap_or_else(|| format!("cannot reach the lab: {e}")))
     })
 }
 
-fn run(cmd: Cmd) -> Result<ExitCode, String> {
+fn run(cmd: Cmd) -> anyhow::Result<ExitCode> {
     match cmd {
         Cmd::Status { json } => {
             let ipc = open()?;
@@ -335,7 +338,7 @@ fn run(cmd: Cmd) -> Result<ExitCode, String> {
                 );
             })?;
             if !r.done {
-                return Err(format!(
+                return Err(anyhow!(
                     "the move did not finish within {timeout:?} (see `hmctl status`)"
                 ));
             }
@@ -351,12 +354,12 @@ fn run(cmd: Cmd) -> Result<ExitCode, String> {
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Echo { topic, count } => {
-            hmctr_runtime::signals::install().map_err(|e| e.to_string())?;
+            hmctr_runtime::signals::install()?;
             topics::echo(&open()?, &topic, count)?;
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Hz { topic, window } => {
-            hmctr_runtime::signals::install().map_err(|e| e.to_string())?;
+            hmctr_runtime::signals::install()?;
             let ok = topics::hz(&open()?, &topic, Duration::from_secs_f64(window.max(0.1)))?;
             Ok(if ok {
                 ExitCode::SUCCESS
@@ -365,12 +368,12 @@ fn run(cmd: Cmd) -> Result<ExitCode, String> {
             })
         }
         Cmd::Watch => {
-            hmctr_runtime::signals::install().map_err(|e| e.to_string())?;
+            hmctr_runtime::signals::install()?;
             let ipc = open()?;
             while !hmctr_runtime::signals::stop_requested() {
                 let text = match status::gather(&ipc, Duration::from_millis(200)) {
                     Ok(r) => r.text(),
-                    Err(e) => e,
+                    Err(e) => e.to_string(),
                 };
                 // Clear the screen and home the cursor, then redraw.
                 print!("\x1b[2J\x1b[H{text}");
@@ -409,7 +412,7 @@ fn run(cmd: Cmd) -> Result<ExitCode, String> {
         } => {
             let mut paths = lab::LabPaths::discover(&hmctr_ipc::instance())?;
             paths.time_scale = time_scale;
-            hmctr_runtime::signals::install().map_err(|e| e.to_string())?;
+            hmctr_runtime::signals::install()?;
             let mut lab =
                 lab::Lab::start(paths, operator.as_deref(), &mut |m| println!("[lab] {m}"))?;
             let ipc = open()?;
@@ -465,16 +468,16 @@ fn run(cmd: Cmd) -> Result<ExitCode, String> {
             duration,
             stereo,
         } => {
-            hmctr_runtime::signals::install().map_err(|e| e.to_string())?;
+            hmctr_runtime::signals::install()?;
             let d = duration.map(|s| Duration::from_secs_f64(s.max(0.0)));
             record::record(&open()?, &file, d, stereo)?;
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Replay { file, speed } => {
             if !(speed > 0.0 && speed.is_finite()) {
-                return Err(format!("--speed {speed}: must be a positive number"));
+                return Err(anyhow!("--speed {speed}: must be a positive number"));
             }
-            hmctr_runtime::signals::install().map_err(|e| e.to_string())?;
+            hmctr_runtime::signals::install()?;
             record::replay(&open()?, &file, speed)?;
             Ok(ExitCode::SUCCESS)
         }

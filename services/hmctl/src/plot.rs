@@ -9,6 +9,7 @@
 
 use std::path::{Path, PathBuf};
 
+use anyhow::anyhow;
 use hmctr_assist::AssistChain;
 use hmctr_record::Recording;
 use nalgebra::Vector3;
@@ -18,19 +19,19 @@ use shared_types::{assist_fn, AssistConfig, AssistedTwist, MasterState, ServoSta
 /// Series of one axis: (t s, value).
 type Series = Vec<(f64, f64)>;
 
-fn err<E: std::fmt::Display>(what: &str) -> impl FnOnce(E) -> String + '_ {
-    move |e| format!("{what}: {e}")
+fn err<E: std::fmt::Display>(what: &str) -> impl FnOnce(E) -> anyhow::Error + '_ {
+    move |e| anyhow!("{what}: {e}")
 }
 
 /// Renders the plots of `file` into `out`; returns the files written.
-pub fn plot(file: &Path, out: &Path) -> Result<Vec<PathBuf>, String> {
-    let rec = Recording::load(file).map_err(|e| e.to_string())?;
-    let master = rec.samples::<MasterState>().map_err(|e| e.to_string())?;
-    let assisted = rec.samples::<AssistedTwist>().map_err(|e| e.to_string())?;
-    let servo = rec.samples::<ServoState>().map_err(|e| e.to_string())?;
-    let configs = rec.samples::<AssistConfig>().map_err(|e| e.to_string())?;
+pub fn plot(file: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    let rec = Recording::load(file)?;
+    let master = rec.samples::<MasterState>()?;
+    let assisted = rec.samples::<AssistedTwist>()?;
+    let servo = rec.samples::<ServoState>()?;
+    let configs = rec.samples::<AssistConfig>()?;
     if master.is_empty() && assisted.is_empty() {
-        return Err(format!(
+        return Err(anyhow!(
             "{}: no operator or assisted twists recorded (record while the operator teleoperates)",
             file.display()
         ));
@@ -132,7 +133,7 @@ fn velocity_figure(
     frame: &str,
     non_scaled: &[Series; 6],
     scaled: &[Series; 6],
-) -> Result<(), String> {
+) -> anyhow::Result<()> {
     let root = SVGBackend::new(path, (1200, 900)).into_drawing_area();
     root.fill(&WHITE).map_err(err("plot"))?;
     let root = root
@@ -190,7 +191,7 @@ fn velocity_figure(
     root.present().map_err(err(&path.display().to_string()))
 }
 
-fn line_figure(path: &Path, title: &str, unit: &str, s: &Series) -> Result<(), String> {
+fn line_figure(path: &Path, title: &str, unit: &str, s: &Series) -> anyhow::Result<()> {
     let root = SVGBackend::new(path, (1000, 400)).into_drawing_area();
     root.fill(&WHITE).map_err(err("plot"))?;
     let (t0, t1, lo, hi) = range(&[s]);

@@ -3,6 +3,7 @@
 
 use std::time::{Duration, Instant};
 
+use anyhow::anyhow;
 use hmctr_ipc::{Ipc, TopicSubscriber};
 use shared_types::{monotonic_ns, topic_table, StereoFrame, Topic};
 
@@ -24,14 +25,14 @@ macro_rules! by_name {
     }};
 }
 
-fn unknown(name: &str) -> String {
+fn unknown(name: &str) -> anyhow::Error {
     let names: Vec<&str> = topic_table().iter().map(|t| t.name).collect();
-    format!("no topic {name:?}; the topics are: {}", names.join(", "))
+    anyhow!("no topic {name:?}; the topics are: {}", names.join(", "))
 }
 
 /// Whether a topic has a sample younger than `fresh` right now.
-fn live<T: Topic + Copy>(ipc: &Ipc, fresh: Duration) -> Result<Option<u64>, String> {
-    let mut sub: TopicSubscriber<T> = ipc.subscriber().map_err(|e| e.to_string())?;
+fn live<T: Topic + Copy>(ipc: &Ipc, fresh: Duration) -> anyhow::Result<Option<u64>> {
+    let mut sub: TopicSubscriber<T> = ipc.subscriber()?;
     let end = Instant::now() + Duration::from_millis(150);
     while Instant::now() < end {
         if let Some(l) = sub.latest(monotonic_ns()) {
@@ -44,7 +45,7 @@ fn live<T: Topic + Copy>(ipc: &Ipc, fresh: Duration) -> Result<Option<u64>, Stri
     Ok(None)
 }
 
-pub fn list(ipc: &Ipc) -> Result<(), String> {
+pub fn list(ipc: &Ipc) -> anyhow::Result<()> {
     println!(
         "{:<26} {:<26} {:>8}  {:>7} {:>6}  now",
         "topic", "type", "bytes", "history", "buffer"
@@ -67,8 +68,8 @@ pub fn list(ipc: &Ipc) -> Result<(), String> {
     Ok(())
 }
 
-fn echo_typed<T: Topic + Copy + std::fmt::Debug>(ipc: &Ipc, count: usize) -> Result<(), String> {
-    let mut sub: TopicSubscriber<T> = ipc.subscriber().map_err(|e| e.to_string())?;
+fn echo_typed<T: Topic + Copy + std::fmt::Debug>(ipc: &Ipc, count: usize) -> anyhow::Result<()> {
+    let mut sub: TopicSubscriber<T> = ipc.subscriber()?;
     let mut seen = 0;
     while seen < count && !hmctr_runtime::signals::stop_requested() {
         sub.drain(|s| {
@@ -83,9 +84,9 @@ fn echo_typed<T: Topic + Copy + std::fmt::Debug>(ipc: &Ipc, count: usize) -> Res
 }
 
 /// Prints `count` decoded samples of `name` as they arrive.
-pub fn echo(ipc: &Ipc, name: &str, count: usize) -> Result<(), String> {
+pub fn echo(ipc: &Ipc, name: &str, count: usize) -> anyhow::Result<()> {
     if name == <StereoFrame as Topic>::NAME {
-        let mut sub: TopicSubscriber<StereoFrame> = ipc.subscriber().map_err(|e| e.to_string())?;
+        let mut sub: TopicSubscriber<StereoFrame> = ipc.subscriber()?;
         let mut seen = 0;
         while seen < count && !hmctr_runtime::signals::stop_requested() {
             sub.drain_ref(|f| {
@@ -100,8 +101,8 @@ pub fn echo(ipc: &Ipc, name: &str, count: usize) -> Result<(), String> {
     by_name!(name, echo_typed, (ipc, count), Err(unknown(name)))
 }
 
-fn hz_typed<T: Topic>(ipc: &Ipc, window: Duration) -> Result<(usize, f64, f64), String> {
-    let mut sub: TopicSubscriber<T> = ipc.subscriber().map_err(|e| e.to_string())?;
+fn hz_typed<T: Topic>(ipc: &Ipc, window: Duration) -> anyhow::Result<(usize, f64, f64)> {
+    let mut sub: TopicSubscriber<T> = ipc.subscriber()?;
     let start = Instant::now();
     let (mut n, mut age_sum, mut age_max) = (0usize, 0.0, 0.0f64);
     while start.elapsed() < window && !hmctr_runtime::signals::stop_requested() {
@@ -117,7 +118,7 @@ fn hz_typed<T: Topic>(ipc: &Ipc, window: Duration) -> Result<(usize, f64, f64), 
 }
 
 /// Measures a topic's rate and the age of its samples on arrival over `window`.
-pub fn hz(ipc: &Ipc, name: &str, window: Duration) -> Result<bool, String> {
+pub fn hz(ipc: &Ipc, name: &str, window: Duration) -> anyhow::Result<bool> {
     let r = if name == <StereoFrame as Topic>::NAME {
         hz_typed::<StereoFrame>(ipc, window)
     } else {

@@ -58,6 +58,19 @@ pub struct FilterConfig {
     pub alpha: f64,
 }
 
+/// A value the mini-master's checks refuse; each message names the key and the value given.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CheckError {
+    #[error("{key} must be a positive number, got {value}")]
+    NotPositive { key: &'static str, value: f64 },
+    #[error("encoders.counts_per_rad[{joint}] must be finite and non-zero, got {counts}")]
+    CountsPerRad { joint: usize, counts: f64 },
+    #[error("filter.alpha must be within 0.5 … 1 (more lag than one sample otherwise), got {0}")]
+    FilterAlpha(f64),
+    #[error("filter.deadband_counts must be ≥ 0")]
+    NegativeDeadband(f64),
+}
+
 impl MinimasterConfig {
     /// Reads and checks `path`; the arm models' paths become relative to its directory.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
@@ -85,12 +98,12 @@ impl MinimasterConfig {
         JointFilter::new(deadband, self.filter.alpha)
     }
 
-    fn check(&self) -> Result<(), String> {
-        let pos = |n: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
+    fn check(&self) -> Result<(), CheckError> {
+        let pos = |key: &'static str, value: f64| {
+            if value.is_finite() && value > 0.0 {
                 Ok(())
             } else {
-                Err(format!("{n} must be a positive number, got {v}"))
+                Err(CheckError::NotPositive { key, value })
             }
         };
         pos("rate_hz", self.rate_hz)?;
@@ -103,19 +116,17 @@ impl MinimasterConfig {
         pos("link.reconnect_ms", self.link.reconnect_ms)?;
         for (i, c) in self.encoders.counts_per_rad.iter().enumerate() {
             if !(c.is_finite() && *c != 0.0) {
-                return Err(format!(
-                    "encoders.counts_per_rad[{i}] must be finite and non-zero, got {c}"
-                ));
+                return Err(CheckError::CountsPerRad {
+                    joint: i,
+                    counts: *c,
+                });
             }
         }
         if !(0.5..=1.0).contains(&self.filter.alpha) {
-            return Err(format!(
-                "filter.alpha must be within 0.5 … 1 (more lag than one sample otherwise), got {}",
-                self.filter.alpha
-            ));
+            return Err(CheckError::FilterAlpha(self.filter.alpha));
         }
         if self.filter.deadband_counts.is_nan() || self.filter.deadband_counts < 0.0 {
-            return Err("filter.deadband_counts must be ≥ 0".into());
+            return Err(CheckError::NegativeDeadband(self.filter.deadband_counts));
         }
         Ok(())
     }

@@ -70,7 +70,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         return Err(format!("hmctr-sim head said {line:?}").into());
     }
 
-    let result = (|| -> Result<(), String> {
+    let result = (|| -> Result<(), Box<dyn std::error::Error>> {
         let mut svc = ServiceConfig::load(&config.join("sensor-head-service.toml"))?;
         svc.ptu.device = ptu_link.clone();
         svc.lrf.device = lrf_link.clone();
@@ -83,7 +83,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             std::thread::sleep(Duration::from_millis(5));
         }
-        let scene = hmctr_scene::Scene::load(&scene_path).map_err(|e| e.to_string())?;
+        let scene = hmctr_scene::Scene::load(&scene_path)?;
         let targets = Targets::from_scene(scene, &svc.calibration)?;
         let t = Instant::now();
         let outcome = calibration::run(&mut head, &nominal, &targets)?;
@@ -121,7 +121,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let _ = child.kill();
     let _ = child.wait();
     let _ = std::fs::remove_dir_all(&dir);
-    result.map_err(Into::into)
+    result
 }
 
 fn path_value(p: &Path) -> toml::Value {

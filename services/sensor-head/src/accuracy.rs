@@ -20,13 +20,54 @@
 //! line from two readings inside. The operator's eye supplies only where to walk: the
 //! pipe's true end, which the simulator's scene knows.
 
-use hmctr_head_frames::HeadGeometry;
-use hmctr_parts::{model_pipe, Catalogue, ModelerConfig, NominalSize, PartKind, Schedule, Spot};
+use hmctr_head_frames::{AimError, HeadGeometry};
+use hmctr_parts::{
+    model_pipe, Catalogue, ModelerConfig, NominalSize, PartKind, PlacementError, Schedule, Spot,
+};
 use hmctr_scene::{Scene, Shape, Surface, Texture};
 use nalgebra::{Point3, Vector3};
 
-use crate::head::Pointing;
-use crate::procedure::{find_edge, mean_range};
+use crate::head::{HeadError, Pointing};
+use crate::procedure::{find_edge, mean_range, EdgeError};
+
+/// Why the bench scene file could not be written.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SceneFileError {
+    #[error(transparent)]
+    Parse(#[from] toml::de::Error),
+    #[error("the base scene has no [[surface]]")]
+    NoSurfaces,
+    #[error(transparent)]
+    Write(#[from] toml::ser::Error),
+}
+
+/// Why a pipe could not be measured. Ranges in m.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MeasureError {
+    /// The geometry cannot aim at a point of the walk.
+    #[error(transparent)]
+    Aim(#[from] AimError),
+    #[error(transparent)]
+    Head(#[from] HeadError),
+    /// The walk off the end found no step.
+    #[error(transparent)]
+    Edge(#[from] EdgeError),
+    #[error("no return from the pipe inside its end")]
+    NoReturnInside,
+    #[error("no return at the end")]
+    NoReturnAtEnd,
+    /// The reading steps by only `step` past the end.
+    #[error(
+        "the reading steps by only {:.0} mm past the end: too little behind it",
+        step * 1e3
+    )]
+    SmallStep { step: f64 },
+    /// The modeler refused the two spots.
+    #[error(transparent)]
+    Placement(#[from] PlacementError),
+    #[error("the modeler gave no length")]
+    NoLength,
+}
 
 /// Seed Table 4.3 as printed: (actual, modelled, absolute error, % error), mm and %.
 ///
@@ -257,12 +298,12 @@ pub fn scene(base: &Scene, pipes: &[TestPipe]) -> Scene {
 
 /// The bench scene as a scene file's text (for `hmctr-sim head`): the file `base_text`
 /// without its cylinders, with the test pipes added (mm, as scene files are).
-pub fn scene_file(base_text: &str, pipes: &[TestPipe]) -> Result<String, String> {
-    let mut table: toml::Table = toml::from_str(base_text).map_err(|e| e.to_string())?;
+pub fn scene_file(base_text: &str, pipes: &[TestPipe]) -> Result<String, SceneFileError> {
+    let mut table: toml::Table = toml::from_str(base_text)?;
     let surfaces = table
         .get_mut("surface")
         .and_then(|v| v.as_array_mut())
-        .ok_or("the base scene has no [[surface]]")?;
+        .ok_or(SceneFileError::NoSurfaces)?;
     surfaces.retain(|s| s.get("shape").and_then(|v| v.as_str()) != Some("cylinder"));
     for (i, p) in pipes.iter().enumerate() {
         let mm = |q: &Point3<f64>| toml::Value::Array(q.iter().map(|v| (v * 1e3).into()).collect());
@@ -278,7 +319,7 @@ pub fn scene_file(base_text: &str, pipes: &[TestPipe]) -> Result<String, String>
         t.insert("texture".into(), tex.into());
         surfaces.push(t.into());
     }
-    toml::to_string(&table).map_err(|e| e.to_string())
+    Ok(toml::to_string(&table)?)
 }
 
 /// The spot diameter the operator sees at distance `d` (seed Figure 40: almost an inch at
@@ -325,14 +366,14 @@ pub fn end_spot(
     pipe: &TestPipe,
     end: Point3<f64>,
     other: Point3<f64>,
-) -> Result<Spot, String> {
-    let toward = g.aim_at(&end).map_err(|e| e.to_string())?;
+) -> Result<Spot, MeasureError> {
+    let toward = g.aim_at(&end)?;
     let sensor = g.lrf_beam(toward.pan, toward.tilt).origin;
     let w = end_walk(pipe, end, other, &sensor);
-    let aim = |p: &Point3<f64>| g.aim_at(p).map_err(|e| e.to_string());
+    let aim = |p: &Point3<f64>| g.aim_at(p);
     let (deep, inside, outside) = (aim(&w.deep)?, aim(&w.inside)?, aim(&w.outside)?);
     head.point(deep.pan, deep.tilt)?;
-    let r_deep = mean_range(head, 3)?.ok_or("no return from the pipe inside its end")?;
+    let r_deep = mean_range(head, 3)?.ok_or(MeasureError::NoReturnInside)?;
     // The pipe's range along the walk, from its two inside readings (filled in below).
     let r_inside = std::cell::Cell::new(f64::NAN);
     let slope =
@@ -356,10 +397,7 @@ pub fn end_spot(
     let r_in = r_inside.get();
     if let (Some(a), Some(b)) = c.ends {
         if b - a < 3.0 * spot_diameter(a) {
-            return Err(format!(
-                "the reading steps by only {:.0} mm past the end: too little behind it",
-                (b - a) * 1e3
-            ));
+            return Err(MeasureError::SmallStep { step: b - a });
         }
     }
     let range = r_in + slope(r_in) * c.s;
@@ -379,10 +417,10 @@ pub struct Row {
     pub range: f64,
     pub actual: f64,
     /// `Err`: why the pipe could not be modelled.
-    pub modelled: Result<f64, String>,
+    pub modelled: Result<f64, MeasureError>,
     /// For comparison: the length from spots aimed straight at the ends' facing points
     /// (half the spot past the end, the reading mixed), when measured.
-    pub aimed: Option<Result<f64, String>>,
+    pub aimed: Option<Result<f64, MeasureError>>,
 }
 
 impl Row {
@@ -399,10 +437,8 @@ pub fn measure(head: &mut impl Pointing, g: &HeadGeometry, pipe: &TestPipe) -> R
     let modelled = (|| {
         let a = end_spot(head, g, pipe, pipe.a, pipe.b)?;
         let b = end_spot(head, g, pipe, pipe.b, pipe.a)?;
-        let part = model_pipe(a, b, pipe.size, Schedule::Sch40, &ModelerConfig::default())
-            .map_err(|e| e.to_string())?;
-        part.length
-            .ok_or_else(|| "the modeler gave no length".to_string())
+        let part = model_pipe(a, b, pipe.size, Schedule::Sch40, &ModelerConfig::default())?;
+        part.length.ok_or(MeasureError::NoLength)
     })();
     Row {
         wallpaper: pipe.wallpaper,
@@ -420,17 +456,17 @@ pub fn measure_aimed(
     head: &mut impl Pointing,
     g: &HeadGeometry,
     pipe: &TestPipe,
-) -> Result<f64, String> {
+) -> Result<f64, MeasureError> {
     let mut spots = Vec::new();
     for (end, other) in [(pipe.a, pipe.b), (pipe.b, pipe.a)] {
-        let toward = g.aim_at(&end).map_err(|e| e.to_string())?;
+        let toward = g.aim_at(&end)?;
         let sensor = g.lrf_beam(toward.pan, toward.tilt).origin;
         let t = (end - other).normalize();
         let v = sensor - end;
         let facing = end + (v - t * v.dot(&t)).normalize() * pipe.radius();
-        let aim = g.aim_at(&facing).map_err(|e| e.to_string())?;
+        let aim = g.aim_at(&facing)?;
         let (pan, tilt) = head.point(aim.pan, aim.tilt)?;
-        let range = mean_range(head, 3)?.ok_or("no return at the end")?;
+        let range = mean_range(head, 3)?.ok_or(MeasureError::NoReturnAtEnd)?;
         let beam = g.lrf_beam(pan, tilt);
         spots.push(Spot {
             point: beam.at(range),
@@ -443,10 +479,8 @@ pub fn measure_aimed(
         pipe.size,
         Schedule::Sch40,
         &ModelerConfig::default(),
-    )
-    .map_err(|e| e.to_string())?;
-    part.length
-        .ok_or_else(|| "the modeler gave no length".to_string())
+    )?;
+    part.length.ok_or(MeasureError::NoLength)
 }
 
 /// Table 4.3's columns, plus the size and distance (and, when measured, the length from

@@ -29,13 +29,15 @@
 //! something else), and the measured range must agree with the predicted one within 10 %.
 //! After the fit, sightings more than 5 σ off are dropped once and the fit repeated.
 
-use hmctr_head_frames::{calibrate_sightings, Calibration, GridPanel, HeadGeometry, Sighting};
+use hmctr_head_frames::{
+    calibrate_sightings, AimError, Calibration, CalibrationError, GridPanel, HeadGeometry, Sighting,
+};
 use hmctr_scene::{Scene, Shape};
 use nalgebra::{Isometry3, Point3, Rotation3, Unit, UnitQuaternion, Vector3};
 
 use crate::config::CalibrationConfig;
-use crate::head::Pointing;
-use crate::procedure::{find_edge, mean_range};
+use crate::head::{HeadError, Pointing};
+use crate::procedure::{find_edge, mean_range, EdgeError};
 
 /// How far the current geometry may be off, rad: each pointing must still meet its surface
 /// with the beam turned this much each way.
@@ -50,6 +52,50 @@ const MAX_INCIDENCE: f64 = 70.0 * std::f64::consts::PI / 180.0;
 /// Readings averaged per spot.
 const READINGS: usize = 3;
 
+/// Why the calibration's targets are not in the scene (names as in the config).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TargetsError {
+    #[error("calibration panel {0:?} is not in the scene")]
+    NoPanel(String),
+    #[error("calibration panel {0:?} is not a panel")]
+    NotAPanel(String),
+    #[error("calibration plane {0:?} is not in the scene")]
+    NoPlane(String),
+    #[error("calibration plane {0:?} is not a plane")]
+    NotAPlane(String),
+}
+
+/// Why one sighting was left out of the calibration. Ranges in m.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SightingError {
+    /// The current geometry cannot aim at the point.
+    #[error(transparent)]
+    Aim(#[from] AimError),
+    #[error(transparent)]
+    Head(#[from] HeadError),
+    /// The edge search found no crossing.
+    #[error(transparent)]
+    Edge(#[from] EdgeError),
+    /// The beam, turned by the margin, could meet another surface.
+    #[error("too near another surface")]
+    NearAnotherSurface,
+    #[error("no return")]
+    NoReturn,
+    #[error("the commanded beam misses the surface")]
+    Misses,
+    #[error("read {range:.3} m where {predicted:.3} m was expected: not on the surface")]
+    NotOnSurface { range: f64, predicted: f64 },
+    #[error("something stands in front of the panel near it")]
+    BeforePanel,
+    #[error("its inside point is too near another surface")]
+    InsideNearAnotherSurface,
+    /// The range steps by only `step` at the edge.
+    #[error("the step at the edge is only {:.0} mm", step * 1e3)]
+    SmallStep { step: f64 },
+    #[error("its inside point read {range:.3} m where the panel was expected at {predicted:.3} m")]
+    InsideOffPanel { range: f64, predicted: f64 },
+}
+
 /// The known surfaces calibration aims at, from the scene.
 #[derive(Debug, Clone)]
 pub struct Targets {
@@ -63,10 +109,10 @@ pub struct Targets {
 impl Targets {
     /// The panel and planes named in `cfg`; refused if the scene lacks them or they are not
     /// a panel and planes.
-    pub fn from_scene(scene: Scene, cfg: &CalibrationConfig) -> Result<Self, String> {
+    pub fn from_scene(scene: Scene, cfg: &CalibrationConfig) -> Result<Self, TargetsError> {
         let (panel_surface, surface) = scene
             .surface(&cfg.panel)
-            .ok_or_else(|| format!("calibration panel {:?} is not in the scene", cfg.panel))?;
+            .ok_or_else(|| TargetsError::NoPanel(cfg.panel.clone()))?;
         let Shape::Panel {
             center,
             right,
@@ -75,7 +121,7 @@ impl Targets {
             half_height,
         } = surface.shape
         else {
-            return Err(format!("calibration panel {:?} is not a panel", cfg.panel));
+            return Err(TargetsError::NotAPanel(cfg.panel.clone()));
         };
         let normal = right.cross(&up);
         let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_basis_unchecked(&[
@@ -94,9 +140,9 @@ impl Targets {
         for name in &cfg.planes {
             let (i, s) = scene
                 .surface(name)
-                .ok_or_else(|| format!("calibration plane {name:?} is not in the scene"))?;
+                .ok_or_else(|| TargetsError::NoPlane(name.clone()))?;
             let Shape::Plane { point, normal } = s.shape else {
-                return Err(format!("calibration plane {name:?} is not a plane"));
+                return Err(TargetsError::NotAPlane(name.clone()));
             };
             planes.push((i, point, normal));
         }
@@ -227,7 +273,7 @@ pub fn run(
     head: &mut impl Pointing,
     current: &HeadGeometry,
     targets: &Targets,
-) -> Result<Outcome, String> {
+) -> Result<Outcome, CalibrationError> {
     let mut skipped = Vec::new();
     let mut sightings: Vec<(Sighting, &'static str)> = Vec::new();
     let g = current;
@@ -322,7 +368,7 @@ pub fn run(
             tilt.to_degrees()
         );
         if !targets.robustly_on(g, pan, tilt, surface) {
-            skipped.push(format!("{what}: too near another surface"));
+            skipped.push(format!("{what}: {}", SightingError::NearAnotherSurface));
             continue;
         }
         match measure_plane(head, g, targets, pan, tilt, surface, point, n) {
@@ -332,7 +378,7 @@ pub fn run(
     }
 
     let all: Vec<Sighting> = sightings.iter().map(|s| s.0).collect();
-    let first = calibrate_sightings(&all, g).map_err(|e| e.to_string())?;
+    let first = calibrate_sightings(&all, g)?;
     // One pass of outlier rejection: a spot that met something unplanned.
     let fitted = g.calibrated(&first);
     let rms = first.fit.map_or(0.0, |f| f.rms);
@@ -354,7 +400,7 @@ pub fn run(
     let calibration = if all.len() == sightings_len(&first) {
         first
     } else {
-        calibrate_sightings(&all, g).map_err(|e| e.to_string())?
+        calibrate_sightings(&all, g)?
     };
     let count = |k: &str| kept.iter().filter(|s| s.1 == k).count();
     Ok(Outcome {
@@ -406,10 +452,10 @@ fn plane_spot(
     surface: usize,
     p0: Point3<f64>,
     normal: Unit<Vector3<f64>>,
-) -> Result<Sighting, String> {
-    let aim = g.aim_at(target).map_err(|e| e.to_string())?;
+) -> Result<Sighting, SightingError> {
+    let aim = g.aim_at(target)?;
     if !targets.robustly_on(g, aim.pan, aim.tilt, surface) {
-        return Err("too near another surface".into());
+        return Err(SightingError::NearAnotherSurface);
     }
     measure_plane(head, g, targets, aim.pan, aim.tilt, surface, p0, normal)
 }
@@ -424,18 +470,16 @@ fn measure_plane(
     surface: usize,
     point: Point3<f64>,
     normal: Unit<Vector3<f64>>,
-) -> Result<Sighting, String> {
+) -> Result<Sighting, SightingError> {
     let (pan, tilt) = head.point(pan, tilt)?;
-    let range = mean_range(head, READINGS)?.ok_or("no return")?;
+    let range = mean_range(head, READINGS)?.ok_or(SightingError::NoReturn)?;
     let predicted = targets
         .hit(g, pan, tilt)
         .filter(|h| h.0 == surface)
         .map(|h| h.1)
-        .ok_or("the commanded beam misses the surface")?;
+        .ok_or(SightingError::Misses)?;
     if (range - predicted).abs() > 0.05 + RANGE_AGREEMENT * predicted {
-        return Err(format!(
-            "read {range:.3} m where {predicted:.3} m was expected: not on the surface"
-        ));
+        return Err(SightingError::NotOnSurface { range, predicted });
     }
     Ok(Sighting::Plane {
         pan,
@@ -455,21 +499,17 @@ fn edge(
     point: Point3<f64>,
     along: Vector3<f64>,
     inward: Vector3<f64>,
-) -> Result<Sighting, String> {
-    let a = g
-        .aim_at(&(point + inward * EDGE_BRACKET))
-        .map_err(|e| e.to_string())?;
-    let b = g
-        .aim_at(&(point - inward * EDGE_BRACKET))
-        .map_err(|e| e.to_string())?;
+) -> Result<Sighting, SightingError> {
+    let a = g.aim_at(&(point + inward * EDGE_BRACKET))?;
+    let b = g.aim_at(&(point - inward * EDGE_BRACKET))?;
     for s in [0.0, 0.25, 0.5, 0.75, 1.0] {
         let (pan, tilt) = (a.pan + s * (b.pan - a.pan), a.tilt + s * (b.tilt - a.tilt));
         if !targets.nothing_before_panel(g, pan, tilt) {
-            return Err("something stands in front of the panel near it".into());
+            return Err(SightingError::BeforePanel);
         }
     }
     if !targets.robustly_on(g, a.pan, a.tilt, targets.panel_surface) {
-        return Err("its inside point is too near another surface".into());
+        return Err(SightingError::InsideNearAnotherSurface);
     }
     // The predicted ranges along the path (panel plane, what is behind), shifted by what the
     // ends measured: the threshold is halfway between the two surfaces all along.
@@ -496,18 +536,16 @@ fn edge(
     let c = find_edge(head, (a.pan, a.tilt), (b.pan, b.tilt), on)?;
     if let (Some(r_in), Some(r_out)) = c.ends {
         if r_out - r_in < 0.05 {
-            return Err(format!(
-                "the step at the edge is only {:.0} mm",
-                (r_out - r_in) * 1e3
-            ));
+            return Err(SightingError::SmallStep { step: r_out - r_in });
         }
     }
     let predicted = near(0.0);
     if let Some(r_in) = c.ends.0 {
         if (r_in - predicted).abs() > 0.05 + RANGE_AGREEMENT * predicted {
-            return Err(format!(
-                "its inside point read {r_in:.3} m where the panel was expected at {predicted:.3} m"
-            ));
+            return Err(SightingError::InsideOffPanel {
+                range: r_in,
+                predicted,
+            });
         }
     }
     Ok(Sighting::Edge {

@@ -6,6 +6,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use hmctr_head_frames::HeadGeometry;
+use hmctr_ipc::PublishError;
 use hmctr_scene::Scene;
 use hmctr_stereo::{CaptureError, FileSource, Playback, SimCamera, SimConfig, StereoSource};
 use shared_types::{StereoFrame, STEREO_HEIGHT, STEREO_WIDTH};
@@ -25,11 +26,17 @@ pub struct CameraInput {
 /// Shared between the device loop (writer) and the camera thread (reader).
 pub type SharedInput = Arc<Mutex<CameraInput>>;
 
+/// The configured directory of PGM pairs cannot be played back.
+// The capture error is in the message, not a `source`: `{:#}` would print it twice.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("stereo files: {0}")]
+pub struct SourceError(pub CaptureError);
+
 /// The stereo source the config names: the scene rendered, or PGM pairs played back.
 pub fn open_source(
     backend: &StereoBackend,
     scene: Scene,
-) -> Result<Box<dyn StereoSource + Send>, String> {
+) -> Result<Box<dyn StereoSource + Send>, SourceError> {
     Ok(match backend {
         StereoBackend::Sim { threads } => Box::new(SimCamera::new(
             scene,
@@ -40,7 +47,7 @@ pub fn open_source(
         )),
         StereoBackend::Files(dir) => Box::new(
             FileSource::open(dir, Playback::Loop, STEREO_WIDTH, STEREO_HEIGHT)
-                .map_err(|e| format!("stereo files: {e}"))?,
+                .map_err(SourceError)?,
         ),
     })
 }
@@ -68,11 +75,7 @@ pub fn spawn(
                 source,
                 input,
                 interval,
-                |fill| {
-                    publisher
-                        .publish_in_place(|f| fill(f))
-                        .map_err(|e| format!("{e:?}"))
-                },
+                |fill| publisher.publish_in_place(|f| fill(f)),
                 hmctr_runtime::signals::stop_requested,
             );
         })
@@ -85,7 +88,7 @@ pub fn run(
     mut source: Box<dyn StereoSource>,
     input: SharedInput,
     interval: Duration,
-    mut publish: impl FnMut(&mut dyn FnMut(&mut StereoFrame)) -> Result<u64, String>,
+    mut publish: impl FnMut(&mut dyn FnMut(&mut StereoFrame)) -> Result<u64, PublishError>,
     stop: impl Fn() -> bool,
 ) {
     let mut next = Instant::now();
@@ -129,7 +132,7 @@ pub fn run(
                     return;
                 }
             }
-            (Err(e), None) => tracing::warn!("stereo pair not published: {e}"),
+            (Err(e), None) => tracing::warn!("stereo pair not published: {e:?}"),
             (Ok(_), None) => {
                 frames += 1;
                 last_error = None;

@@ -6,7 +6,22 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use hmctr_head_frames::{Calibration, HeadGeometry};
+use hmctr_runtime::config::ConfigError;
 use serde::Deserialize;
+
+/// A value [`ServiceConfig::parse`] refuses; the message names the key.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CheckError {
+    #[error("{key} must be a positive number, got {value}")]
+    NotPositive { key: &'static str, value: f64 },
+    #[error("{0} must be > 0")]
+    ZeroBaud(&'static str),
+    #[error("stereo.directory is needed with source = \"files\"")]
+    NoStereoDirectory,
+    /// `stereo.source` is neither "sim" nor "files": what it is.
+    #[error("stereo.source must be \"sim\" or \"files\", got {0:?}")]
+    StereoSource(String),
+}
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -134,11 +149,11 @@ impl StartGeometry {
 impl ServiceConfig {
     /// Loads the nominal geometry and the calibration file. A calibration file that is there
     /// but bad stops the start: a silently nominal head would put every spot centimetres off.
-    pub fn start_geometry(&self) -> Result<StartGeometry, String> {
-        let nominal = HeadGeometry::load(&self.geometry).map_err(|e| e.to_string())?;
+    pub fn start_geometry(&self) -> Result<StartGeometry, hmctr_head_frames::ConfigError> {
+        let nominal = HeadGeometry::load(&self.geometry)?;
         let file = self.calibration_file();
         let calibration = if file.exists() {
-            let c = Calibration::load(&file).map_err(|e| e.to_string())?;
+            let c = Calibration::load(&file)?;
             tracing::info!(
                 "calibration {}: LRF pan offset {:.3} deg, tilt offset {:.3} deg",
                 file.display(),
@@ -164,16 +179,19 @@ impl ServiceConfig {
         self.state_dir.join("calibration.toml")
     }
 
-    pub fn load(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
+            path: path.to_path_buf(),
+            error,
+        })?;
         Self::parse(&text, path)
     }
 
     /// Parses `text` read from `path`; errors name the file and the field (and, for syntax
     /// and type errors, the line).
-    pub fn parse(text: &str, path: &Path) -> Result<Self, String> {
-        let name = path.display();
-        let raw: RawConfig = toml::from_str(text).map_err(|e| format!("{name}: {e}"))?;
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        let invalid = |e: CheckError| ConfigError::invalid(path, e);
+        let raw: RawConfig = toml::from_str(text).map_err(|e| ConfigError::invalid(path, e))?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let resolve = |p: &Path| {
             if p.is_relative() {
@@ -182,33 +200,31 @@ impl ServiceConfig {
                 p.to_owned()
             }
         };
-        let positive = |field: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(v)
+        let positive = |key: &'static str, value: f64| {
+            if value.is_finite() && value > 0.0 {
+                Ok(value)
             } else {
-                Err(format!(
-                    "{name}: {field} must be a positive number, got {v}"
-                ))
+                Err(invalid(CheckError::NotPositive { key, value }))
             }
         };
-        let ms = |field: &str, v: f64| positive(field, v).map(|v| Duration::from_secs_f64(v / 1e3));
-        for (field, baud) in [("ptu.baud", raw.ptu.baud), ("lrf.baud", raw.lrf.baud)] {
+        let ms =
+            |key: &'static str, v: f64| positive(key, v).map(|v| Duration::from_secs_f64(v / 1e3));
+        for (key, baud) in [("ptu.baud", raw.ptu.baud), ("lrf.baud", raw.lrf.baud)] {
             if baud == 0 {
-                return Err(format!("{name}: {field} must be > 0"));
+                return Err(invalid(CheckError::ZeroBaud(key)));
             }
         }
         let stereo = match raw.stereo.source.as_str() {
             "sim" => StereoBackend::Sim {
                 threads: raw.stereo.threads,
             },
-            "files" => StereoBackend::Files(resolve(raw.stereo.directory.as_deref().ok_or_else(
-                || format!("{name}: stereo.directory is needed with source = \"files\""),
-            )?)),
-            other => {
-                return Err(format!(
-                    "{name}: stereo.source must be \"sim\" or \"files\", got {other:?}"
-                ))
-            }
+            "files" => StereoBackend::Files(resolve(
+                raw.stereo
+                    .directory
+                    .as_deref()
+                    .ok_or_else(|| invalid(CheckError::NoStereoDirectory))?,
+            )),
+            other => return Err(invalid(CheckError::StereoSource(other.to_string()))),
         };
         Ok(Self {
             state_dir: resolve(&raw.state_dir),
@@ -262,7 +278,8 @@ mod tests {
     fn errors_name_the_file_and_field() {
         let text = std::fs::read_to_string(shipped()).unwrap();
         let e = ServiceConfig::parse(&text.replace("poll_ms = 40", "poll_ms = -1"), &shipped())
-            .unwrap_err();
+            .unwrap_err()
+            .to_string();
         assert!(
             e.contains("sensor-head-service.toml") && e.contains("ptu.poll_ms"),
             "{e}"
@@ -271,9 +288,12 @@ mod tests {
             &text.replace("source = \"sim\"", "source = \"cam\""),
             &shipped(),
         )
-        .unwrap_err();
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("stereo.source"), "{e}");
-        let e = ServiceConfig::parse(&format!("{text}\nbogus = 1\n"), &shipped()).unwrap_err();
+        let e = ServiceConfig::parse(&format!("{text}\nbogus = 1\n"), &shipped())
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("bogus"), "{e}");
     }
 }

@@ -11,6 +11,7 @@
 //! unit costs a reply timeout per attempt), so a restarted simulator or a replugged cable
 //! is picked up without restarting the service.
 
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use hmctr_head_frames::HeadGeometry;
@@ -31,14 +32,64 @@ const WAIT_SLICE: Duration = Duration::from_millis(2);
 /// Position reads while a move is awaited.
 const MOVE_POLL: Duration = Duration::from_millis(10);
 
+/// Why the head did not point or read. Angles in rad (the messages say degrees).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum HeadError {
+    /// The PTU driver failed (device gone, no reply, refused).
+    #[error(transparent)]
+    Ptu(#[from] hmctr_ptu::Error),
+    /// The LRF driver failed.
+    #[error(transparent)]
+    Lrf(#[from] hmctr_lrf::Error),
+    /// The PTU on `device` was lost recently; it is tried again every `retry`.
+    #[error("the PTU on {} is not answering (retrying every {retry:?})", device.display())]
+    PtuRetrying { device: PathBuf, retry: Duration },
+    /// The pointing is beyond the unit's limits (`error` says which axis), not sent.
+    #[error("pan {:.3} deg / tilt {:.3} deg: {error}", pan.to_degrees(), tilt.to_degrees())]
+    OutOfLimits {
+        pan: f64,
+        tilt: f64,
+        error: hmctr_ptu::Error,
+    },
+    /// The PTU stopped answering while moving to `pan`, `tilt`.
+    #[error(
+        "the PTU was lost while moving to pan {:.3} deg, tilt {:.3} deg",
+        pan.to_degrees(),
+        tilt.to_degrees()
+    )]
+    LostWhileMoving { pan: f64, tilt: f64 },
+    /// The PTU was not at `target` (pan, tilt) within `timeout`, but at `at`.
+    #[error(
+        "the PTU did not reach pan {:.3} deg, tilt {:.3} deg within {timeout:?} (at {:.3}, {:.3})",
+        target.0.to_degrees(),
+        target.1.to_degrees(),
+        at.0.to_degrees(),
+        at.1.to_degrees()
+    )]
+    NotReached {
+        target: (f64, f64),
+        timeout: Duration,
+        at: (f64, f64),
+    },
+    /// No LRF sample from `device` within `timeout`.
+    #[error("no LRF sample from {} within {timeout:?}", device.display())]
+    NoSample { device: PathBuf, timeout: Duration },
+    /// The LRF sent a sample that is not a calibrated range.
+    #[error("unexpected LRF sample {0:?}")]
+    UnexpectedSample(Option<Sample>),
+    /// A range was read but the PTU's position was not.
+    #[error("the PTU is not answering: no pan/tilt for the spot")]
+    NoPosition,
+}
+
 /// What the procedures need from a sensor head: point it and read a range. [`Head`]
 /// implements it over the real drivers; tests drive the simulator's pure model with it.
 pub trait Pointing {
     /// Commands `pan`, `tilt` (rad) and returns once the unit is there, with the angles it
     /// holds (whole PTU steps).
-    fn point(&mut self, pan: f64, tilt: f64) -> Result<(f64, f64), String>;
+    fn point(&mut self, pan: f64, tilt: f64) -> Result<(f64, f64), HeadError>;
     /// One range measured after the unit settled: `Some(m)`, or `None` for no return.
-    fn range(&mut self) -> Result<Option<f64>, String>;
+    fn range(&mut self) -> Result<Option<f64>, HeadError>;
 }
 
 /// The newest state of the head.
@@ -112,14 +163,18 @@ pub struct Head {
 impl Head {
     /// The drivers for the configured devices with `geometry` (the calibrated one). The
     /// devices need not be there yet: they are opened when they appear.
-    pub fn new(ptu: PtuConfig, lrf: LrfConfig, geometry: HeadGeometry) -> Result<Self, String> {
+    pub fn new(
+        ptu: PtuConfig,
+        lrf: LrfConfig,
+        geometry: HeadGeometry,
+    ) -> Result<Self, hmctr_lrf::Error> {
         let settings = Settings {
             sample_interval: lrf.sample_interval,
             max_range: lrf.max_range,
             // Millimetres: 0.1 mm steps, where inches have 0.254 mm.
             output: OutputMode::new(Output::Millimetres, Format::Ascii),
         };
-        let driver = Lrf::new(&lrf.device, lrf.baud, settings).map_err(|e| e.to_string())?;
+        let driver = Lrf::new(&lrf.device, lrf.baud, settings)?;
         let mut head = Self {
             ptu_cfg: ptu,
             ptu: None,
@@ -258,12 +313,12 @@ impl Head {
         !self.ptu_healthy && self.ptu_retry_at.is_some_and(|t| Instant::now() < t)
     }
 
-    fn ptu(&mut self) -> Result<&mut Ptu, String> {
+    fn ptu(&mut self) -> Result<&mut Ptu, HeadError> {
         if self.ptu_retry_pending() {
-            return Err(format!(
-                "the PTU on {} is not answering (retrying every {PTU_RETRY:?})",
-                self.ptu_cfg.device.display()
-            ));
+            return Err(HeadError::PtuRetrying {
+                device: self.ptu_cfg.device.clone(),
+                retry: PTU_RETRY,
+            });
         }
         if self.ptu.is_none() {
             match Ptu::open(
@@ -273,9 +328,8 @@ impl Head {
             ) {
                 Ok(p) => self.ptu = Some(p),
                 Err(e) => {
-                    let why = e.to_string();
-                    self.ptu_unhealthy(&why);
-                    return Err(why);
+                    self.ptu_unhealthy(&e.to_string());
+                    return Err(e.into());
                 }
             }
         }
@@ -286,7 +340,7 @@ impl Head {
     }
 
     /// After a (re)connect the unit has its power-up speeds: set ours.
-    fn configure_after_connect(&mut self) -> Result<(), String> {
+    fn configure_after_connect(&mut self) -> Result<(), hmctr_ptu::Error> {
         let speed = self.ptu_cfg.speed;
         let Some(ptu) = self.ptu.as_mut() else {
             return Ok(());
@@ -297,8 +351,7 @@ impl Head {
         }
         for axis in Axis::BOTH {
             let (lo, hi) = ptu.speed_limits(axis);
-            ptu.set_speed(axis, speed.clamp(lo, hi))
-                .map_err(|e| e.to_string())?;
+            ptu.set_speed(axis, speed.clamp(lo, hi))?;
         }
         self.ptu_connects = connects;
         tracing::info!(
@@ -316,8 +369,13 @@ impl Head {
         }
         let result = self
             .ptu()
-            .and_then(|p| p.position().map_err(|e| e.to_string()));
-        match result.and_then(|pt| self.configure_after_connect().map(|()| pt)) {
+            .and_then(|p| p.position().map_err(HeadError::from));
+        let result = result.and_then(|pt| {
+            self.configure_after_connect()
+                .map(|()| pt)
+                .map_err(HeadError::from)
+        });
+        match result {
             Ok((pan, tilt)) => {
                 (self.pan, self.tilt) = (pan, tilt);
                 if !self.ptu_healthy {
@@ -326,7 +384,7 @@ impl Head {
                 self.ptu_healthy = true;
                 self.ptu_down_logged = false;
             }
-            Err(e) => self.ptu_unhealthy(&e),
+            Err(e) => self.ptu_unhealthy(&e.to_string()),
         }
     }
 
@@ -347,7 +405,7 @@ impl Head {
 
     /// Points the head at `pan`, `tilt` (rad) and returns once the unit reports it is there,
     /// with the angles it holds (whole steps). Refused beyond the unit's limits.
-    pub fn point(&mut self, pan: f64, tilt: f64) -> Result<(f64, f64), String> {
+    pub fn point(&mut self, pan: f64, tilt: f64) -> Result<(f64, f64), HeadError> {
         let timeout = self.ptu_cfg.move_timeout;
         let ptu = self.ptu()?;
         let step = [Axis::Pan, Axis::Tilt].map(|a| ptu.axis(a).rad_per_position());
@@ -361,39 +419,32 @@ impl Head {
                 .into_iter()
                 .find_map(Result::err)
                 .unwrap_or_else(|| unreachable!("one of the two failed"));
-            return Err(format!(
-                "pan {:.3} deg / tilt {:.3} deg: {e}",
-                pan.to_degrees(),
-                tilt.to_degrees()
-            ));
+            return Err(HeadError::OutOfLimits {
+                pan,
+                tilt,
+                error: e,
+            });
         };
         if let Err(e) = ptu.set_pan_tilt(pan, tilt) {
-            let why = e.to_string();
-            self.ptu_unhealthy(&why);
-            return Err(why);
+            self.ptu_unhealthy(&e.to_string());
+            return Err(e.into());
         }
         let deadline = Instant::now() + timeout;
         loop {
             self.poll_lrf();
             self.read_position();
             if !self.ptu_healthy {
-                return Err(format!(
-                    "the PTU was lost while moving to pan {:.3} deg, tilt {:.3} deg",
-                    tp.to_degrees(),
-                    tt.to_degrees()
-                ));
+                return Err(HeadError::LostWhileMoving { pan: tp, tilt: tt });
             }
             if (self.pan - tp).abs() < step[0] / 2.0 && (self.tilt - tt).abs() < step[1] / 2.0 {
                 return Ok((tp, tt));
             }
             if Instant::now() >= deadline {
-                return Err(format!(
-                    "the PTU did not reach pan {:.3} deg, tilt {:.3} deg within {timeout:?} (at {:.3}, {:.3})",
-                    tp.to_degrees(),
-                    tt.to_degrees(),
-                    self.pan.to_degrees(),
-                    self.tilt.to_degrees()
-                ));
+                return Err(HeadError::NotReached {
+                    target: (tp, tt),
+                    timeout,
+                    at: (self.pan, self.tilt),
+                });
             }
             std::thread::sleep(MOVE_POLL);
         }
@@ -401,30 +452,30 @@ impl Head {
 
     /// One range measured after this call: the first sample to arrive may have been
     /// measured before (it was on the line), so the second is taken.
-    pub fn range(&mut self) -> Result<Option<f64>, String> {
+    pub fn range(&mut self) -> Result<Option<f64>, HeadError> {
         self.poll_lrf();
         let start = self.lrf_samples;
         let timeout = (self.lrf_cfg.sample_interval * 10).max(self.lrf_cfg.silence)
             + Duration::from_millis(500);
         if !self.wait(timeout, |h| h.lrf_samples >= start + 2) {
-            return Err(format!(
-                "no LRF sample from {} within {timeout:?}",
-                self.lrf_cfg.device.display()
-            ));
+            return Err(HeadError::NoSample {
+                device: self.lrf_cfg.device.clone(),
+                timeout,
+            });
         }
         match self.lrf.latest().map(|r| r.sample) {
             Some(Sample::Calibrated(Range::Distance(d))) => Ok(Some(d)),
             Some(Sample::Calibrated(Range::NoReturn)) => Ok(None),
-            other => Err(format!("unexpected LRF sample {other:?}")),
+            other => Err(HeadError::UnexpectedSample(other)),
         }
     }
 
     /// A fresh reading where the head points now.
-    pub fn reading(&mut self) -> Result<Reading, String> {
+    pub fn reading(&mut self) -> Result<Reading, HeadError> {
         let range = self.range()?;
         self.read_position();
         if !self.ptu_healthy {
-            return Err("the PTU is not answering: no pan/tilt for the spot".into());
+            return Err(HeadError::NoPosition);
         }
         let beam = self.geometry.lrf_beam(self.pan, self.tilt);
         Ok(Reading {
@@ -438,11 +489,11 @@ impl Head {
 }
 
 impl Pointing for Head {
-    fn point(&mut self, pan: f64, tilt: f64) -> Result<(f64, f64), String> {
+    fn point(&mut self, pan: f64, tilt: f64) -> Result<(f64, f64), HeadError> {
         Head::point(self, pan, tilt)
     }
 
-    fn range(&mut self) -> Result<Option<f64>, String> {
+    fn range(&mut self) -> Result<Option<f64>, HeadError> {
         Head::range(self)
     }
 }

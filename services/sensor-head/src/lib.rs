@@ -25,4 +25,4 @@ pub mod head;
 pub mod procedure;
 pub mod service;
 
-pub use head::{Head, HeadState, Pointing, Reading};
+pub use head::{Head, HeadError, HeadState, Pointing, Reading};

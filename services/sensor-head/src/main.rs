@@ -42,14 +42,13 @@ fn main() -> ExitCode {
 }
 
 fn run(args: Args) -> anyhow::Result<()> {
-    let mut cfg = ServiceConfig::load(&args.config.path("sensor-head-service.toml"))
-        .map_err(anyhow::Error::msg)?;
+    let mut cfg = ServiceConfig::load(&args.config.path("sensor-head-service.toml"))?;
     cfg.state_dir = args.state_dir.unwrap_or(cfg.state_dir);
     cfg.ptu.device = args.ptu_device.unwrap_or(cfg.ptu.device);
     cfg.lrf.device = args.lrf_device.unwrap_or(cfg.lrf.device);
     std::fs::create_dir_all(&cfg.state_dir)
         .with_context(|| format!("state_dir {}", cfg.state_dir.display()))?;
-    let start = cfg.start_geometry().map_err(anyhow::Error::msg)?;
+    let start = cfg.start_geometry()?;
     let geometry = start.current();
     let scene = Scene::load(&cfg.scene)?;
     let targets = Targets::from_scene(scene.clone(), &cfg.calibration);
@@ -66,12 +65,11 @@ fn run(args: Args) -> anyhow::Result<()> {
         ptu_healthy: false,
         geometry: geometry.clone(),
     }));
-    let source = camera::open_source(&cfg.stereo, scene).map_err(anyhow::Error::msg)?;
+    let source = camera::open_source(&cfg.stereo, scene)?;
     let camera =
         camera::spawn(source, camera_input.clone(), cfg.frame_interval).context("stereo thread")?;
 
-    let mut head =
-        Head::new(cfg.ptu.clone(), cfg.lrf.clone(), geometry).map_err(anyhow::Error::msg)?;
+    let mut head = Head::new(cfg.ptu.clone(), cfg.lrf.clone(), geometry)?;
     let input = camera_input.clone();
     // Fed from the observer, which every wait keeps calling (at least every 100 ms), so a
     // minute-long calibration does not look like a hung loop.

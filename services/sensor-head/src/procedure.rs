@@ -1,13 +1,13 @@
 //! Pointing procedures on any [`Pointing`] head: averaged ranges, and finding where the
 //! beam leaves a surface by the step in the range readings (a panel's edge, a pipe's end).
 
-use crate::head::Pointing;
+use crate::head::{HeadError, Pointing};
 
 /// Most probes one edge search takes (a bracket of 10° halves to a PTU step in ~10).
 const MAX_PROBES: usize = 24;
 
 /// The mean of `n` fresh ranges; `None` (no return) if most of them had none.
-pub fn mean_range(head: &mut impl Pointing, n: usize) -> Result<Option<f64>, String> {
+pub fn mean_range(head: &mut impl Pointing, n: usize) -> Result<Option<f64>, HeadError> {
     let mut sum = 0.0;
     let mut got = 0usize;
     for _ in 0..n.max(1) {
@@ -17,6 +17,22 @@ pub fn mean_range(head: &mut impl Pointing, n: usize) -> Result<Option<f64>, Str
         }
     }
     Ok((2 * got > n.max(1)).then(|| sum / got as f64))
+}
+
+/// Why [`find_edge`] found no crossing. Ranges in m (`None`: no return).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EdgeError {
+    #[error(transparent)]
+    Head(#[from] HeadError),
+    /// The inside end reads something other than the near surface.
+    #[error("the inside end does not read the near surface ({0:?} m)")]
+    InsideOff(Option<f64>),
+    /// Both ends read the near surface.
+    #[error("the reading does not step between the ends ({inside:?} m, {outside:?} m)")]
+    NoStep {
+        inside: Option<f64>,
+        outside: Option<f64>,
+    },
 }
 
 /// Where the beam crosses an edge.
@@ -47,7 +63,7 @@ pub fn find_edge(
     inside: (f64, f64),
     outside: (f64, f64),
     on: impl Fn(f64, Option<f64>, (Option<f64>, Option<f64>)) -> bool,
-) -> Result<Crossing, String> {
+) -> Result<Crossing, EdgeError> {
     let lerp = |s: f64| {
         (
             inside.0 + s * (outside.0 - inside.0),
@@ -60,14 +76,13 @@ pub fn find_edge(
     let r_out = mean_range(head, 3)?;
     let ends = (r_in, r_out);
     if !on(0.0, r_in, ends) {
-        return Err(format!(
-            "the inside end does not read the near surface ({r_in:?} m)"
-        ));
+        return Err(EdgeError::InsideOff(r_in));
     }
     if on(1.0, r_out, ends) {
-        return Err(format!(
-            "the reading does not step between the ends ({r_in:?} m, {r_out:?} m)"
-        ));
+        return Err(EdgeError::NoStep {
+            inside: r_in,
+            outside: r_out,
+        });
     }
     let mut probes = 2;
     while probes < MAX_PROBES {

@@ -23,7 +23,7 @@ use shared_types::{
     TextPart,
 };
 
-use crate::calibration::{self, Targets};
+use crate::calibration::{self, Targets, TargetsError};
 use crate::head::{Head, Reading};
 
 /// Most marks kept: the oldest go first.
@@ -69,12 +69,17 @@ impl Answer {
 /// Receives the geometry whenever a calibration changes it (the camera thread's copy).
 pub type GeometrySink = Box<dyn FnMut(&HeadGeometry)>;
 
+/// A Save or Load request without a file name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("no model file named")]
+pub struct NoModelFile;
+
 /// The sensor head's request handler and what it keeps: marks, the master part list.
 pub struct Service {
     pub head: Head,
     parts: PartList,
     marks: Vec<Spot>,
-    targets: Result<Targets, String>,
+    targets: Result<Targets, TargetsError>,
     nominal: HeadGeometry,
     calibration: Option<Calibration>,
     calibration_file: PathBuf,
@@ -95,7 +100,7 @@ impl Service {
         calibration: Option<Calibration>,
         calibration_file: PathBuf,
         state_dir: PathBuf,
-        targets: Result<Targets, String>,
+        targets: Result<Targets, TargetsError>,
     ) -> Self {
         Self {
             head,
@@ -227,7 +232,7 @@ impl Service {
                         p.to_degrees(),
                         t.to_degrees()
                     )),
-                    Err(e) => Answer::refused(e),
+                    Err(e) => Answer::refused(e.to_string()),
                 }
             }
             HeadControlKind::Aim => self.aim(Point3::from(r.values)),
@@ -237,7 +242,7 @@ impl Service {
                     a.reading = Some(reading);
                     a
                 }
-                Err(e) => Answer::refused(e),
+                Err(e) => Answer::refused(e.to_string()),
             },
             HeadControlKind::Mark => match self.head.reading() {
                 Ok(reading) => match reading.spot {
@@ -259,7 +264,7 @@ impl Service {
                     }
                     None => Answer::refused("no return: nothing marked (aim at the part)"),
                 },
-                Err(e) => Answer::refused(e),
+                Err(e) => Answer::refused(e.to_string()),
             },
             HeadControlKind::ClearMarks => {
                 let n = self.marks.len();
@@ -284,7 +289,7 @@ impl Service {
                     )),
                     Err(e) => Answer::refused(e.to_string()),
                 },
-                Err(e) => Answer::refused(e),
+                Err(e) => Answer::refused(e.to_string()),
             },
             HeadControlKind::Load => match self.path(r) {
                 Ok(path) => {
@@ -300,7 +305,7 @@ impl Service {
                         }
                     }
                 }
-                Err(e) => Answer::refused(e),
+                Err(e) => Answer::refused(e.to_string()),
             },
             HeadControlKind::Calibrate => self.calibrate(),
             HeadControlKind::ReplyPart => Answer::refused("a reply part is answered by handle"),
@@ -316,7 +321,7 @@ impl Service {
             Err(e) => return Answer::refused(e.to_string()),
         };
         if let Err(e) = self.head.point(aim.pan, aim.tilt) {
-            return Answer::refused(e);
+            return Answer::refused(e.to_string());
         }
         match self.head.reading() {
             Ok(reading) => {
@@ -396,10 +401,10 @@ impl Service {
     }
 
     /// The request's path; a relative one is in the state directory.
-    fn path(&self, r: &SensorHeadRequest) -> Result<PathBuf, String> {
+    fn path(&self, r: &SensorHeadRequest) -> Result<PathBuf, NoModelFile> {
         let p = r.path.as_str();
         if p.is_empty() {
-            return Err("no model file named".into());
+            return Err(NoModelFile);
         }
         let path = Path::new(p);
         Ok(if path.is_relative() {

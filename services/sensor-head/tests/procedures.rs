@@ -14,7 +14,7 @@ use hmctr_scene::Scene;
 use hmctr_sensor_head::accuracy;
 use hmctr_sensor_head::calibration::{self, Targets};
 use hmctr_sensor_head::config::CalibrationConfig;
-use hmctr_sensor_head::Pointing;
+use hmctr_sensor_head::{HeadError, Pointing};
 use hmctr_sim::head::{HeadConfig, HeadModel};
 use hmctr_sim::lrf::LrfModel;
 use hmctr_sim::ptu::PtuModel;
@@ -83,30 +83,40 @@ impl ModelHead {
 }
 
 impl Pointing for ModelHead {
-    fn point(&mut self, pan: f64, tilt: f64) -> Result<(f64, f64), String> {
+    fn point(&mut self, pan: f64, tilt: f64) -> Result<(f64, f64), HeadError> {
         let (p, t) = ((pan / STEP).round() as i32, (tilt / STEP).round() as i32);
         for (axis, n) in [(Axis::Pan, p), (Axis::Tilt, t)] {
             self.model
                 .feed_ptu(PtuCommand::SetPosition(axis, n).wire().as_bytes());
         }
-        for _ in 0..4000 {
+        let target = (f64::from(p) * STEP, f64::from(t) * STEP);
+        const SETTLE_TICKS: u32 = 4000;
+        for _ in 0..SETTLE_TICKS {
             self.advance();
             if self.model.ptu().settled() {
-                return Ok((f64::from(p) * STEP, f64::from(t) * STEP));
+                return Ok(target);
             }
         }
-        Err("the simulated unit did not settle".into())
+        Err(HeadError::NotReached {
+            target,
+            timeout: TICK * SETTLE_TICKS,
+            at: self.model.ptu().true_pan_tilt(),
+        })
     }
 
-    fn range(&mut self) -> Result<Option<f64>, String> {
+    fn range(&mut self) -> Result<Option<f64>, HeadError> {
         let start = self.ranges.len();
-        for _ in 0..200 {
+        const WAIT_TICKS: u32 = 200;
+        for _ in 0..WAIT_TICKS {
             self.advance();
             if self.ranges.len() >= start + 2 {
                 return Ok(*self.ranges.last().unwrap());
             }
         }
-        Err("no sample".into())
+        Err(HeadError::NoSample {
+            device: "the simulated LRF".into(),
+            timeout: TICK * WAIT_TICKS,
+        })
     }
 }
 

@@ -169,7 +169,9 @@ impl TitanConfig {
 
     fn validate(&self) -> Result<(), ConfigError> {
         let bad = |msg: String| Err(ConfigError::Invalid(msg));
-        self.realtime.check().or_else(bad)?;
+        self.realtime
+            .check()
+            .map_err(|e| ConfigError::Invalid(e.to_string()))?;
         if self.joints.len() != JOINTS {
             return bad(format!(
                 "joints: expected {JOINTS} [[joints]] tables, found {}",
