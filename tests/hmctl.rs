@@ -320,17 +320,23 @@ fn pid_of(instance: &str, exe: &str) -> Option<i32> {
     None
 }
 
+/// `hmctl up` in lab `instance`, once it says the lab is up.
+fn hmctl_up(instance: &str) -> hmctr_system_tests::Proc {
+    let mut up = Command::new(bin_path("hmctl"));
+    up.arg("up")
+        .env(hmctr_ipc::INSTANCE_ENV, instance)
+        .env("HMCTR_CONFIG_DIR", hmctr_system_tests::config_dir());
+    let mut up = hmctr_system_tests::Proc::spawn("hmctl-up", up);
+    up.wait_line("[lab] up", Duration::from_secs(90));
+    up
+}
+
 /// `hmctl up` brings the whole simulated lab up; `hmctl status` names every service; a
 /// SIGKILLed service shows as the gap it is, and the supervisor brings it back.
 #[test]
 fn up_restarts_a_killed_service_and_status_shows_the_gap_and_the_recovery() {
     let instance = hmctr_system_tests::unique_instance("up");
-    let mut up = Command::new(bin_path("hmctl"));
-    up.arg("up")
-        .env(hmctr_ipc::INSTANCE_ENV, &instance)
-        .env("HMCTR_CONFIG_DIR", hmctr_system_tests::config_dir());
-    let mut up = hmctr_system_tests::Proc::spawn("hmctl-up", up);
-    up.wait_line("[lab] up", Duration::from_secs(90));
+    let mut up = hmctl_up(&instance);
     let status = |args: &[&str]| {
         let out = Command::new(bin_path("hmctl"))
             .args(args)
@@ -588,12 +594,7 @@ fn the_demo_runs_figure_b14_with_planar_assist_and_reports_the_deviation() {
 #[test]
 fn a_killed_hmctl_up_takes_its_whole_lab_with_it() {
     let instance = hmctr_system_tests::unique_instance("upkill");
-    let mut up = Command::new(bin_path("hmctl"));
-    up.arg("up")
-        .env(hmctr_ipc::INSTANCE_ENV, &instance)
-        .env("HMCTR_CONFIG_DIR", hmctr_system_tests::config_dir());
-    let mut up = hmctr_system_tests::Proc::spawn("hmctl-up", up);
-    up.wait_line("[lab] up", Duration::from_secs(90));
+    let mut up = hmctl_up(&instance);
     let members = hmctr_system_tests::lab_file().members;
     for m in &members {
         assert!(
