@@ -44,12 +44,49 @@ fn true_calibration() -> Calibration {
     }
 }
 
+/// A config file of config/ as a table, for a test to change a few keys of.
+fn shipped_config(name: &str) -> toml::Table {
+    let text = std::fs::read_to_string(config_dir().join(name)).unwrap();
+    toml::from_str(&text).unwrap()
+}
+
+/// The pan/tilt speed of the test lab's head, deg/s: five times the PTU-46-70's 60, so the
+/// calibration's 66 pointings and the modelling sweeps take seconds, not a minute. Nothing
+/// under test depends on the speed: the driver queries the unit's bounds and every wait is
+/// for the unit's own "arrived".
+const FAST_PTU_DEG_S: f64 = 300.0;
+
+/// `sim-head.toml` for a test lab in `dir`: the shipped head on `scene`, its PTU faster
+/// (speed, acceleration, reset) so tests do not wait on a slow motor.
+fn write_fast_sim_config(dir: &Path, scene: &Path) -> PathBuf {
+    let c = config_dir();
+    let mut ptu = shipped_config("sim-ptu.toml");
+    ptu.insert("reset_time_ms".into(), 300.into());
+    for axis in ["pan", "tilt"] {
+        let a = ptu[axis].as_table_mut().unwrap();
+        a.insert("max_speed_deg_s".into(), FAST_PTU_DEG_S.into());
+        a.insert("speed_deg_s".into(), FAST_PTU_DEG_S.into());
+        a.insert("accel_deg_s2".into(), (10.0 * FAST_PTU_DEG_S).into());
+    }
+    std::fs::write(dir.join("sim-ptu.toml"), toml::to_string(&ptu).unwrap()).unwrap();
+    let mut head = shipped_config("sim-head.toml");
+    let path = |p: PathBuf| toml::Value::from(p.display().to_string());
+    head.insert("ptu".into(), path(dir.join("sim-ptu.toml")));
+    head.insert("lrf".into(), path(c.join("sim-lrf.toml")));
+    head.insert("geometry".into(), path(c.join("sensor-head.toml")));
+    head.insert("scene".into(), path(scene.to_path_buf()));
+    let file = dir.join("sim-head.toml");
+    std::fs::write(&file, toml::to_string(&head).unwrap()).unwrap();
+    file
+}
+
 /// A head simulator, the service and a client, in their own instance and directory.
 struct HeadLab {
     _serial: MutexGuard<'static, ()>,
     instance: String,
     dir: PathBuf,
     sim_config: PathBuf,
+    scene: PathBuf,
     sim: Option<Proc>,
     service: Option<Proc>,
     ipc: Ipc,
@@ -58,16 +95,19 @@ struct HeadLab {
 }
 
 impl HeadLab {
-    /// A lab with the shipped sim config; `calibration` is put in the service's state
-    /// directory before it starts.
+    /// A lab on the mock-up; `calibration` is put in the service's state directory before it
+    /// starts.
     fn start(tag: &str, calibration: Option<Calibration>) -> HeadLab {
-        Self::start_with(tag, calibration, config_dir().join("sim-head.toml"), true)
+        Self::start_with(tag, calibration, None, true)
     }
 
+    /// `scene` (a scene file's text) replaces the mock-up for both the simulator and the
+    /// service; without
+    /// `service`, only the simulator runs (a test drives the devices itself).
     fn start_with(
         tag: &str,
         calibration: Option<Calibration>,
-        sim_config: PathBuf,
+        scene: Option<String>,
         service: bool,
     ) -> HeadLab {
         let serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
@@ -77,6 +117,14 @@ impl HeadLab {
         if let Some(c) = calibration {
             c.save(dir.join("state/calibration.toml")).unwrap();
         }
+        let scene = match scene {
+            Some(text) => {
+                std::fs::write(dir.join("scene.toml"), text).unwrap();
+                dir.join("scene.toml")
+            }
+            None => config_dir().join("scene/mockup.toml"),
+        };
+        let sim_config = write_fast_sim_config(&dir, &scene);
         let ipc = Ipc::open_instance("sensor_head_test", &instance).unwrap();
         let client = ipc.client::<SensorHeadControl>().unwrap();
         let state = ipc.subscriber::<SensorHeadState>().unwrap();
@@ -85,6 +133,7 @@ impl HeadLab {
             instance,
             dir,
             sim_config,
+            scene,
             sim: None,
             service: None,
             ipc,
@@ -116,22 +165,20 @@ impl HeadLab {
         self.sim = Some(sim);
     }
 
+    /// The shipped service config with this lab's devices, state directory, scene and speed.
     fn write_service_config(&self) {
         let c = config_dir();
-        let text = format!(
-            "state_dir = {state:?}\ngeometry = {geometry:?}\nscene = {scene:?}\n\
-             [ptu]\ndevice = {ptu:?}\nbaud = 9600\nreply_timeout_ms = 300\npoll_ms = 40\n\
-             speed_deg_s = 50\nmove_timeout_s = 30\n\
-             [lrf]\ndevice = {lrf:?}\nbaud = 9600\nsample_interval_ms = 20\nmax_range_m = 15.24\n\
-             silence_ms = 500\n\
-             [stereo]\nsource = \"sim\"\nframe_rate_hz = 2\nthreads = 1\n\
-             [calibration]\npanel = \"grid-panel\"\nplanes = [\"floor\", \"back-wall\"]\n",
-            state = self.path("state"),
-            geometry = c.join("sensor-head.toml"),
-            scene = c.join("scene/mockup.toml"),
-            ptu = self.path("ptu.tty"),
-            lrf = self.path("lrf.tty"),
-        );
+        let mut cfg = shipped_config("sensor-head-service.toml");
+        let path = |p: PathBuf| toml::Value::from(p.display().to_string());
+        cfg.insert("state_dir".into(), path(self.path("state")));
+        cfg.insert("geometry".into(), path(c.join("sensor-head.toml")));
+        cfg.insert("scene".into(), path(self.scene.clone()));
+        let ptu = cfg["ptu"].as_table_mut().unwrap();
+        ptu.insert("device".into(), path(self.path("ptu.tty")));
+        ptu.insert("speed_deg_s".into(), FAST_PTU_DEG_S.into());
+        let lrf = cfg["lrf"].as_table_mut().unwrap();
+        lrf.insert("device".into(), path(self.path("lrf.tty")));
+        let text = toml::to_string(&cfg).unwrap();
         std::fs::write(self.path("service.toml"), text).unwrap();
     }
 
@@ -684,12 +731,22 @@ fn model_a_pipe_save_and_load_the_part_list() {
     assert_eq!(after.len(), 2);
 }
 
-/// The calibration procedure against the simulator, through the service: the stored file
-/// recovers the simulator's truth within the tolerance stated in BENCHMARKS.md, and aiming
-/// with it puts the true spot on the target.
+/// The calibration procedure against the simulator, through the service, and then Table 4.3's
+/// goal with what it stored — one calibration, the slow part, for both claims:
+/// - the stored file recovers the simulator's truth within the tolerance stated in
+///   BENCHMARKS.md, aiming with it puts the true spot on the target, and the state kept
+///   flowing meanwhile;
+/// - with the service stopped and the real drivers opened here, the workspace pipes (2.3 m)
+///   are modelled within 0.3 in (7.6 mm) with that file.
 #[test]
-fn calibration_recovers_the_simulators_offsets() {
-    let mut lab = HeadLab::start("headcal", None);
+fn calibration_recovers_the_offsets_and_the_pipes_are_modelled_within_the_goal() {
+    use hmctr_sensor_head::{accuracy, config::ServiceConfig, Head};
+    let c = config_dir();
+    let nominal = HeadGeometry::load(c.join("sensor-head.toml")).unwrap();
+    let pipes = accuracy::seed_layout(&nominal);
+    let base = std::fs::read_to_string(c.join("scene/mockup.toml")).unwrap();
+    let scene = accuracy::scene_file(&base, &pipes).unwrap();
+    let mut lab = HeadLab::start_with("headcal", None, Some(scene), true);
     let before = lab
         .wait_state("a sample", Duration::from_secs(5), |_| true)
         .seq;
@@ -718,12 +775,12 @@ fn calibration_recovers_the_simulators_offsets() {
         "{} states in {took:.0} s",
         after - before
     );
-    let c = Calibration::load(lab.path("state/calibration.toml")).unwrap();
+    let stored = Calibration::load(lab.path("state/calibration.toml")).unwrap();
     let t = truth();
-    let d_pan = (c.lrf_pan_offset - t.errors.lrf_pan_offset).to_degrees();
-    let d_tilt = (c.lrf_tilt_offset - t.errors.lrf_tilt_offset).to_degrees();
-    let d_pos = (c.mount.translation.vector - t.mount.translation.vector).norm();
-    let d_rot = c.mount.rotation.angle_to(&t.mount.rotation).to_degrees();
+    let d_pan = (stored.lrf_pan_offset - t.errors.lrf_pan_offset).to_degrees();
+    let d_tilt = (stored.lrf_tilt_offset - t.errors.lrf_tilt_offset).to_degrees();
+    let d_pos = (stored.mount.translation.vector - t.mount.translation.vector).norm();
+    let d_rot = stored.mount.rotation.angle_to(&t.mount.rotation).to_degrees();
     println!(
         "recovered: pan offset {d_pan:+.4} deg, tilt offset {d_tilt:+.4} deg off; mount {:.2} mm, \
          {d_rot:.4} deg off",
@@ -752,37 +809,12 @@ fn calibration_recovers_the_simulators_offsets() {
         "{}",
         text(&r)
     );
-}
 
-/// Table 4.3's goal over the real drivers and the real simulator process: the workspace
-/// pipes (2.3 m) modelled within 0.3 in (7.6 mm) after calibrating.
-#[test]
-fn pipes_at_one_to_three_metres_are_modelled_within_the_goal() {
-    use hmctr_sensor_head::{accuracy, calibration, config::ServiceConfig, Head};
-    let dir = std::env::temp_dir().join(format!("hmctr-test-{}", unique_instance("headacc")));
-    std::fs::create_dir_all(&dir).unwrap();
-    let c = config_dir();
-    let nominal = HeadGeometry::load(c.join("sensor-head.toml")).unwrap();
-    let pipes = accuracy::seed_layout(&nominal);
-    let base = std::fs::read_to_string(c.join("scene/mockup.toml")).unwrap();
-    let scene_path = dir.join("bench-scene.toml");
-    std::fs::write(&scene_path, accuracy::scene_file(&base, &pipes).unwrap()).unwrap();
-    let shipped = std::fs::read_to_string(c.join("sim-head.toml")).unwrap();
-    let mut cfg: toml::Table = toml::from_str(&shipped).unwrap();
-    for (key, file) in [
-        ("ptu", "sim-ptu.toml"),
-        ("lrf", "sim-lrf.toml"),
-        ("geometry", "sensor-head.toml"),
-    ] {
-        cfg.insert(key.into(), c.join(file).display().to_string().into());
-    }
-    cfg.insert("scene".into(), scene_path.display().to_string().into());
-    let sim_config = dir.join("sim-head.toml");
-    std::fs::write(&sim_config, toml::to_string(&cfg).unwrap()).unwrap();
-
-    let lab = HeadLab::start_with("headacc", None, sim_config, false);
+    // The devices are this test's now.
+    lab.service = None;
     let mut svc = ServiceConfig::load(&c.join("sensor-head-service.toml")).unwrap();
     svc.ptu.device = lab.path("ptu.tty");
+    svc.ptu.speed = FAST_PTU_DEG_S.to_radians();
     svc.lrf.device = lab.path("lrf.tty");
     let mut head = Head::new(svc.ptu, svc.lrf, nominal.clone()).unwrap();
     let t0 = Instant::now();
@@ -794,24 +826,19 @@ fn pipes_at_one_to_three_metres_are_modelled_within_the_goal() {
         );
         std::thread::sleep(Duration::from_millis(5));
     }
-    let scene = hmctr_scene::Scene::load(&scene_path).unwrap();
-    let targets = calibration::Targets::from_scene(scene, &svc.calibration).unwrap();
-    let outcome = calibration::run(&mut head, &nominal, &targets).unwrap();
-    println!("{}", outcome.summary(&nominal));
-    let g = nominal.calibrated(&outcome.calibration);
+    let g = nominal.calibrated(&stored);
     let rows: Vec<accuracy::Row> = pipes
         .iter()
         .filter(|p| p.wallpaper == accuracy::Wallpaper::Workspace)
         .map(|p| accuracy::measure(&mut head, &g, p))
         .collect();
     println!("{}", accuracy::table(&rows));
+    assert!(!rows.is_empty());
     for r in &rows {
         assert!((1.0..=3.0).contains(&r.range), "{:?}", r);
         let e = r.error().unwrap_or_else(|| panic!("{:?}", r.modelled));
         assert!(e < 0.3 * 0.0254, "{:.1} mm at {:.2} m", e * 1e3, r.range);
     }
-    drop(lab);
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// Issue #11: a master part list far over one reply (150 parts, about 16 KB) reaches a client
