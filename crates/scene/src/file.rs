@@ -5,7 +5,7 @@
 //!
 //! [[surface]]
 //! name = "floor"
-//! shape = "plane"            # plane | panel | cylinder | box | sphere
+//! shape = "plane"            # plane | panel | cylinder | box | sphere | part
 //! point = [0, 0, 0]          # plane: a point on it, and its outward normal
 //! normal = [0, 0, 1]
 //! texture = { kind = "checker", cell = 250, dark = 0.25, light = 0.55 }
@@ -17,16 +17,30 @@
 //! to = [1200, 300, 700]
 //! diameter = 60.3
 //! texture = { kind = "noise", scale = 8, mean = 0.5, amplitude = 0.35, seed = 1 }
+//!
+//! [[surface]]
+//! name = "tee-3in"
+//! shape = "part"             # a catalogue part (hmctr_parts)
+//! part = "tee"               # pipe | tee | elbow90 | elbow45 | flange
+//! size = 3                   # nominal, inches: 1 | 2 | 2.5 | 3 | 4
+//! schedule = 40              # 40 | 80
+//! position = [1500, 300, 900]  # the part frame's origin
+//! rpy = [0, 0, 90]           # the part frame's orientation
+//! texture = { kind = "noise", scale = 6, mean = 0.5, amplitude = 0.35, seed = 3 }
 //! ```
 //!
 //! A panel has `center`, `normal` (the side it faces), `up` and `size = [width, height]`;
 //! a box `center`, `size = [x, y, z]` and optional `rpy` (degrees, R = Rz·Ry·Rx); a sphere
-//! `center`, `diameter`. Textures: `uniform` (`value`), `checker` (`cell`, `dark`, `light`),
-//! `grid` (`cell = [w, h]`, `line`, `paper`, `ink`), `noise` (`scale`, `mean`, `amplitude`,
-//! `seed`). Errors name the file, the line of the surface and the field.
+//! `center`, `diameter`. A part has `part`, `size`, `schedule`, `position`, optional `rpy`
+//! (as a box's) and, for pipes only, `length`; its frame is `hmctr_parts::Form`'s, and it
+//! becomes the surfaces `<name>/<piece>` (see [`crate::PlacedPart`]). Textures: `uniform`
+//! (`value`), `checker` (`cell`, `dark`, `light`), `grid` (`cell = [w, h]`, `line`, `paper`,
+//! `ink`), `noise` (`scale`, `mean`, `amplitude`, `seed`). Errors name the file, the line of
+//! the surface and the field.
 
 use std::path::Path;
 
+use hmctr_parts::{CatalogueError, NominalSize, Part, PartError, PartKind, Schedule};
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use serde::Deserialize;
 
@@ -65,9 +79,10 @@ pub enum SceneProblem {
 /// What is wrong with one `[[surface]]`.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SurfaceError {
+    /// The name (or, for a part, one of its surfaces' `<name>/<piece>`) is already used.
     #[error("the name is used twice")]
     NameTwice,
-    #[error("unknown shape `{0}` (plane, panel, cylinder, box, sphere)")]
+    #[error("unknown shape `{0}` (plane, panel, cylinder, box, sphere, part)")]
     UnknownShape(String),
     /// A field the shape does not use (almost always a typo'd shape).
     #[error("a {shape} has no `{field}`")]
@@ -86,6 +101,18 @@ pub enum SurfaceError {
         expected: usize,
         found: usize,
     },
+    /// A part's `size` given as a list: it is one nominal size.
+    #[error("`size` of a part is its nominal size in inches, one number, not a list")]
+    NominalSize,
+    /// A `part`, `size` or `schedule` the catalogue does not have: its message.
+    #[error("`{field}`: {problem}")]
+    Catalogue {
+        field: &'static str,
+        problem: CatalogueError,
+    },
+    /// A part that cannot be placed (`hmctr_parts`' message: position, orientation, length).
+    #[error(transparent)]
+    Part(PartError),
     /// The values given do not make the shape.
     #[error(transparent)]
     Shape(#[from] ShapeError),
@@ -119,12 +146,33 @@ struct RawSurface {
     normal: Option<[f64; 3]>,
     up: Option<[f64; 3]>,
     center: Option<[f64; 3]>,
-    size: Option<Vec<f64>>,
+    size: Option<RawSize>,
     from: Option<[f64; 3]>,
     to: Option<[f64; 3]>,
     diameter: Option<f64>,
     rpy: Option<[f64; 3]>,
+    part: Option<String>,
+    schedule: Option<u32>,
+    position: Option<[f64; 3]>,
+    length: Option<f64>,
     texture: Option<RawTexture>,
+}
+
+/// `size`: extents (mm) of a panel or box, the nominal size (inches) of a part.
+#[derive(Deserialize)]
+#[serde(
+    untagged,
+    expecting = "a number (a part's nominal size) or a list of numbers (extents, mm)"
+)]
+enum RawSize {
+    Nominal(f64),
+    Extents(Vec<f64>),
+}
+
+/// What a `[[surface]]` describes.
+enum Described {
+    Shape(Shape),
+    Part(Part),
 }
 
 #[derive(Deserialize)]
@@ -187,19 +235,26 @@ pub(crate) fn parse(text: &str, file: &str) -> Result<Scene, SceneError> {
                 problem,
             },
         };
-        if scene.surface(&s.name).is_some() {
+        if scene.name_taken(&s.name) {
             return Err(fail(SurfaceError::NameTwice));
         }
-        let shape = shape(s).map_err(fail)?;
+        let described = describe(s).map_err(fail)?;
         let texture = match &s.texture {
             None => Texture::Uniform(0.5),
             Some(t) => texture(t).map_err(|e| fail(SurfaceError::Texture(e)))?,
         };
-        scene.push(Surface {
-            name: s.name.clone(),
-            shape,
-            texture,
-        });
+        match described {
+            Described::Shape(shape) => {
+                scene.push(Surface {
+                    name: s.name.clone(),
+                    shape,
+                    texture,
+                });
+            }
+            Described::Part(part) => {
+                scene.place(&s.name, part, texture).map_err(fail)?;
+            }
+        }
     }
     Ok(scene)
 }
@@ -220,7 +275,15 @@ fn mm(p: [f64; 3]) -> Point3<f64> {
     Point3::new(p[0] * MM, p[1] * MM, p[2] * MM)
 }
 
-fn shape(s: &RawSurface) -> Result<Shape, SurfaceError> {
+/// R = Rz(rpy₀)·Ry(rpy₁)·Rx(rpy₂), degrees: the seed's convention (kinematics::Rpy).
+fn rotation(rpy: Option<[f64; 3]>) -> UnitQuaternion<f64> {
+    let rpy = rpy.unwrap_or([0.0; 3]).map(f64::to_radians);
+    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rpy[0])
+        * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), rpy[1])
+        * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), rpy[2])
+}
+
+fn describe(s: &RawSurface) -> Result<Described, SurfaceError> {
     // Fields a shape does not use are refused: they are almost always a typo'd shape.
     let (kind, used): (&'static str, &[&'static str]) = match s.shape.as_str() {
         "plane" => ("plane", &["point", "normal"]),
@@ -228,6 +291,10 @@ fn shape(s: &RawSurface) -> Result<Shape, SurfaceError> {
         "cylinder" => ("cylinder", &["from", "to", "diameter"]),
         "box" => ("box", &["center", "size", "rpy"]),
         "sphere" => ("sphere", &["center", "diameter"]),
+        "part" => (
+            "part",
+            &["part", "size", "schedule", "position", "rpy", "length"],
+        ),
         other => return Err(SurfaceError::UnknownShape(other.into())),
     };
     let present = [
@@ -240,15 +307,63 @@ fn shape(s: &RawSurface) -> Result<Shape, SurfaceError> {
         ("to", s.to.is_some()),
         ("diameter", s.diameter.is_some()),
         ("rpy", s.rpy.is_some()),
+        ("part", s.part.is_some()),
+        ("schedule", s.schedule.is_some()),
+        ("position", s.position.is_some()),
+        ("length", s.length.is_some()),
     ];
     if let Some((field, _)) = present.iter().find(|(f, p)| *p && !used.contains(f)) {
         return Err(SurfaceError::Unused { shape: kind, field });
     }
-    let size = |n: usize| -> Result<Vec<f64>, SurfaceError> {
-        let v = s.size.clone().ok_or(SurfaceError::Missing {
-            shape: kind,
+    if kind == "part" {
+        part(s).map(Described::Part)
+    } else {
+        shape(kind, s).map(Described::Shape)
+    }
+}
+
+/// A catalogue part: the catalogue names kind, size and schedule; [`Part::check`] the rest.
+fn part(s: &RawSurface) -> Result<Part, SurfaceError> {
+    const KIND: &str = "part";
+    let catalogue = |field: &'static str| move |problem| SurfaceError::Catalogue { field, problem };
+    let kind =
+        PartKind::parse(need(s.part.as_deref(), "part", KIND)?).map_err(catalogue("part"))?;
+    let size = match &s.size {
+        None => Err(SurfaceError::Missing {
+            shape: KIND,
             field: "size",
-        })?;
+        }),
+        Some(RawSize::Nominal(inches)) => {
+            NominalSize::from_inches(*inches).map_err(catalogue("size"))
+        }
+        Some(RawSize::Extents(_)) => Err(SurfaceError::NominalSize),
+    }?;
+    let schedule = Schedule::from_number(need(s.schedule, "schedule", KIND)?)
+        .map_err(catalogue("schedule"))?;
+    let part = Part {
+        kind,
+        size,
+        schedule,
+        position: mm(need(s.position, "position", KIND)?),
+        orientation: rotation(s.rpy),
+        length: s.length.map(|l| l * MM),
+    };
+    part.check().map_err(SurfaceError::Part)?;
+    Ok(part)
+}
+
+fn shape(kind: &'static str, s: &RawSurface) -> Result<Shape, SurfaceError> {
+    let size = |n: usize| -> Result<Vec<f64>, SurfaceError> {
+        let v = match &s.size {
+            None => {
+                return Err(SurfaceError::Missing {
+                    shape: kind,
+                    field: "size",
+                })
+            }
+            Some(RawSize::Nominal(x)) => vec![*x],
+            Some(RawSize::Extents(v)) => v.clone(),
+        };
         if v.len() != n {
             return Err(SurfaceError::SizeCount {
                 shape: kind,
@@ -280,14 +395,9 @@ fn shape(s: &RawSurface) -> Result<Shape, SurfaceError> {
         ),
         "box" => {
             let xyz = size(3)?;
-            let rpy = s.rpy.unwrap_or([0.0; 3]).map(f64::to_radians);
-            // R = Rz(roll) Ry(pitch) Rx(yaw), the seed's convention (kinematics::Rpy).
-            let rotation = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rpy[0])
-                * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), rpy[1])
-                * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), rpy[2]);
             Shape::cuboid(
                 mm(need(s.center, "center", kind)?),
-                rotation,
+                rotation(s.rpy),
                 Vector3::new(xyz[0], xyz[1], xyz[2]),
             )
         }
@@ -434,6 +544,137 @@ diameter = 60.3
 
         let e = parse("version = 2", "b").unwrap_err();
         assert!(e.problem.to_string().contains("version 2"), "{e}");
+    }
+
+    const FITTINGS: &str = include_str!("../tests/fittings.toml");
+
+    /// The problem and line of parsing the fittings scene with `from` replaced by `to`.
+    fn fittings_error(from: &str, to: &str) -> SceneError {
+        assert!(FITTINGS.contains(from), "{from}");
+        parse(&FITTINGS.replacen(from, to, 1), "fittings.toml").unwrap_err()
+    }
+
+    #[test]
+    fn part_errors_name_file_line_and_field() {
+        // The tee's [[surface]] is on line 13.
+        let e = fittings_error("part = \"tee\"", "part = \"valve\"");
+        assert_eq!(e.line, Some(13), "{e}");
+        assert_eq!(
+            e.to_string(),
+            "fittings.toml:13: surface \"tee-3in\": `part`: unknown part kind \"valve\", the \
+             library has pipe, tee, elbow90, elbow45, flange"
+        );
+        let e = fittings_error("size = 3\n", "size = 1.5\n");
+        assert!(
+            matches!(&e.problem, SceneProblem::Surface { problem: SurfaceError::Catalogue {
+                field: "size", problem: CatalogueError::UnknownSize(s) }, .. } if *s == 1.5),
+            "{e:?}"
+        );
+        assert!(e.to_string().contains("`size`: no 1.5 in parts"), "{e}");
+        let e = fittings_error("schedule = 40", "schedule = 160");
+        assert!(e.to_string().contains("`schedule`: no schedule 160"), "{e}");
+        let e = fittings_error("size = 3\n", "size = [3]\n");
+        assert!(matches!(
+            e.problem,
+            SceneProblem::Surface {
+                problem: SurfaceError::NominalSize,
+                ..
+            }
+        ));
+        // Fields the parts library checks: its message.
+        let e = fittings_error("rpy = [0, 0, 90]", "rpy = [0, 0, 90]\nlength = 300");
+        assert_eq!(
+            e.to_string(),
+            "fittings.toml:13: surface \"tee-3in\": a tee has the catalogue's size, it takes \
+             no length"
+        );
+        let e = fittings_error("length = 400\n", "");
+        assert!(e.to_string().ends_with("a pipe needs a length"), "{e}");
+        let e = fittings_error("length = 400", "length = -5");
+        assert!(
+            e.to_string().contains("pipe length -5 mm is not positive"),
+            "{e}"
+        );
+        let e = fittings_error("position = [1500, 300, 900]", "position = [1500, nan, 900]");
+        assert!(
+            e.to_string().contains("position is not a finite number"),
+            "{e}"
+        );
+        let e = fittings_error("rpy = [0, 0, 90]", "rpy = [0, inf, 90]");
+        assert!(
+            e.to_string().contains("orientation is not a finite number"),
+            "{e}"
+        );
+        let e = fittings_error("position = [1500, 300, 900]\n", "");
+        assert!(e.to_string().ends_with("a part needs `position`"), "{e}");
+        // Fields of other shapes, and part fields on other shapes.
+        let e = fittings_error(
+            "schedule = 40\nposition = [1500, 300",
+            "schedule = 40\ncenter = [0, 0, 0]\nposition = [1500, 300",
+        );
+        assert!(e.to_string().ends_with("a part has no `center`"), "{e}");
+        let e = fittings_error("normal = [0, 0, 1]", "normal = [0, 0, 1]\nschedule = 40");
+        assert!(e.to_string().ends_with("a plane has no `schedule`"), "{e}");
+        let box_of_size_3 = GOOD.to_string()
+            + "[[surface]]\nname = \"crate\"\nshape = \"box\"\ncenter = [0, 0, 0]\nsize = 3\n";
+        let e = parse(&box_of_size_3, "b").unwrap_err();
+        assert!(
+            e.to_string()
+                .ends_with("`size` of a box has 3 numbers, not 1"),
+            "{e}"
+        );
+        // Names: a part's own, and its surfaces' `<name>/<piece>`.
+        let e = fittings_error("name = \"pipe-2in\"", "name = \"tee-3in\"");
+        assert!(
+            e.to_string()
+                .contains("surface \"tee-3in\": the name is used twice"),
+            "{e}"
+        );
+        let e = fittings_error("name = \"floor\"", "name = \"tee-3in/run\"");
+        assert_eq!(e.line, Some(13), "{e}");
+        assert!(matches!(
+            e.problem,
+            SceneProblem::Surface {
+                problem: SurfaceError::NameTwice,
+                ..
+            }
+        ));
+        let later = FITTINGS.to_string()
+            + "[[surface]]\nname = \"flange-3in\"\nshape = \"sphere\"\ncenter = [0, 0, 0]\ndiameter = 5\n";
+        assert!(parse(&later, "b")
+            .unwrap_err()
+            .to_string()
+            .contains("used twice"));
+    }
+
+    proptest::proptest! {
+        /// Whatever the values of a part's fields, parsing returns a scene or an error, and a
+        /// scene that loads can be ray cast and touched.
+        #[test]
+        fn no_part_field_value_panics(
+            kind in proptest::sample::select(vec!["pipe", "tee", "elbow90", "elbow45", "flange", "valve", ""]),
+            size in proptest::sample::select(vec!["1", "2", "2.5", "3", "4", "1.5", "-1", "nan", "inf", "[1, 2]", "\"3\""]),
+            schedule in proptest::sample::select(vec!["40", "80", "0", "-40", "4e1"]),
+            position in proptest::array::uniform3(proptest::sample::select(vec!["0", "-1e300", "1e300", "nan", "-inf", "1500.5"])),
+            rpy in proptest::array::uniform3(proptest::sample::select(vec!["0", "90", "-720.25", "nan", "inf", "1e308"])),
+            length in proptest::sample::select(vec!["", "length = 400", "length = 0", "length = -1", "length = nan", "length = 1e-9", "length = 1e300"]),
+        ) {
+            let text = format!(
+                "version = 1\n[[surface]]\nname = \"p\"\nshape = \"part\"\npart = \"{kind}\"\n\
+                 size = {size}\nschedule = {schedule}\nposition = [{}]\nrpy = [{}]\n{length}\n",
+                position.join(", "),
+                rpy.join(", "),
+            );
+            if let Ok(scene) = parse(&text, "p.toml") {
+                let o = Point3::new(0.0, 0.0, 0.0);
+                for d in [Vector3::x_axis(), Vector3::y_axis(), Vector3::z_axis()] {
+                    if let Some(hit) = scene.ray_cast(&o, &d, f64::INFINITY) {
+                        scene.brightness(&hit);
+                    }
+                }
+                scene.contact(&o, 0.1);
+            }
+        }
     }
 
     #[test]

@@ -6,19 +6,29 @@
 //! simulator's contact model presses the tool against it ([`Scene::contact`]).
 //!
 //! Shapes are the few the mock-up needs: infinite planes (floor, walls), rectangular panels
-//! (the seed's test grid panel, 4.3.1), capped cylinders (pipes), boxes and spheres. Textures
-//! are procedural, so a camera has something to match and a grid has cells to calibrate on.
+//! (the seed's test grid panel, 4.3.1), capped cylinders (pipes), boxes, spheres and capped
+//! torus segments (elbows). Textures are procedural, so a camera has something to match and
+//! a grid has cells to calibrate on.
+//!
+//! Piping parts of the catalogue (`hmctr_parts`) are placed whole ([`Scene::place`], or a
+//! `part` surface in the file): they expand into the shapes that draw them, surfaces named
+//! `<part>/<piece>`, and the scene keeps each [`PlacedPart`] as ground truth for the stereo
+//! autoscan's recognition (seed 4.2.3).
 //!
 //! Units: SI inside; the file is in millimetres and degrees (see [`file`]).
 
 mod file;
+mod part;
 mod shape;
 mod texture;
+mod torus;
 
 pub use file::{SceneError, SceneProblem, SurfaceError, TextureError};
+pub use part::PlacedPart;
 pub use shape::{Shape, ShapeError};
 pub use texture::Texture;
 
+use hmctr_parts::Part;
 use nalgebra::{Point3, Unit, Vector3};
 
 /// One named surface of the scene.
@@ -59,13 +69,17 @@ pub struct Contact {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Scene {
     surfaces: Vec<Surface>,
+    parts: Vec<PlacedPart>,
 }
 
 impl Scene {
     /// A scene of these surfaces (shapes are assumed valid: build them with [`Shape`]'s
     /// checked constructors).
     pub fn new(surfaces: Vec<Surface>) -> Self {
-        Self { surfaces }
+        Self {
+            surfaces,
+            parts: Vec::new(),
+        }
     }
 
     /// Reads a scene file (format in [`file`]).
@@ -94,6 +108,55 @@ impl Scene {
     pub fn push(&mut self, surface: Surface) -> usize {
         self.surfaces.push(surface);
         self.surfaces.len() - 1
+    }
+
+    /// The catalogue parts placed, in the order placed.
+    pub fn parts(&self) -> &[PlacedPart] {
+        &self.parts
+    }
+
+    /// The part called `name`, if any.
+    pub fn part(&self, name: &str) -> Option<&PlacedPart> {
+        self.parts.iter().find(|p| p.name == name)
+    }
+
+    /// Places a catalogue part, drawn by surfaces `<name>/<piece>` of `texture` (pieces in
+    /// [`PlacedPart`]); returns its index in [`Self::parts`]. Refused, leaving the scene as
+    /// it was: a part that fails [`Part::check`], or a name (or piece name) already used by
+    /// a surface or part.
+    pub fn place(
+        &mut self,
+        name: &str,
+        part: Part,
+        texture: Texture,
+    ) -> Result<usize, SurfaceError> {
+        part.check().map_err(SurfaceError::Part)?;
+        let pieces = part::pieces(&part)?;
+        let named: Vec<_> = pieces
+            .into_iter()
+            .map(|(piece, shape)| (format!("{name}/{piece}"), shape))
+            .collect();
+        if self.name_taken(name) || named.iter().any(|(n, _)| self.name_taken(n)) {
+            return Err(SurfaceError::NameTwice);
+        }
+        let first = self.surfaces.len();
+        self.surfaces
+            .extend(named.into_iter().map(|(name, shape)| Surface {
+                name,
+                shape,
+                texture: texture.clone(),
+            }));
+        self.parts.push(PlacedPart {
+            name: name.into(),
+            part,
+            surfaces: first..self.surfaces.len(),
+        });
+        Ok(self.parts.len() - 1)
+    }
+
+    /// Whether a surface or a part is called `name`.
+    pub(crate) fn name_taken(&self, name: &str) -> bool {
+        self.surface(name).is_some() || self.part(name).is_some()
     }
 
     /// The nearest surface along the ray within `max_distance`, if any.

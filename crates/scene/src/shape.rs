@@ -2,12 +2,14 @@
 
 use nalgebra::{Point3, Unit, UnitQuaternion, Vector3};
 
+use crate::torus::Bend;
+
 /// Hits closer than this to the ray's origin are ignored (a ray leaving a surface must not
 /// find the surface it leaves).
-const EPS: f64 = 1e-9;
+pub(crate) const EPS: f64 = 1e-9;
 
-/// A surface's geometry. Solids (plane = half-space, cylinder, cuboid, sphere) have an inside;
-/// a panel is a thin plate, seen from both sides.
+/// A surface's geometry. Solids (plane = half-space, cylinder, cuboid, sphere, torus segment)
+/// have an inside; a panel is a thin plate, seen from both sides.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Shape {
     /// Infinite plane; the solid lies behind `normal`.
@@ -39,6 +41,18 @@ pub enum Shape {
         center: Point3<f64>,
         radius: f64,
     },
+    /// Part of a torus, capped by a disc at each end (an elbow seen as a solid bent rod): the
+    /// tube of `tube_radius` round the arc of `bend_radius` about `center` that starts at
+    /// `center + bend_radius · start`, heads `toward` (⊥ `start`) and turns through `sweep`
+    /// rad in their plane. Ray hits are on the surface to rounding (see `torus`).
+    TorusSegment {
+        center: Point3<f64>,
+        start: Unit<Vector3<f64>>,
+        toward: Unit<Vector3<f64>>,
+        bend_radius: f64,
+        tube_radius: f64,
+        sweep: f64,
+    },
 }
 
 /// Why a shape cannot be built.
@@ -59,6 +73,14 @@ pub enum ShapeError {
     /// A size with a part that is not a positive number (m).
     #[error("size {} must be positive", join_sizes(.0))]
     Size(Vec<f64>),
+    #[error("the bend plane's axes are zero or parallel")]
+    BendPlane,
+    /// A torus whose tube would cross its axis (m).
+    #[error("tube radius {tube} must be less than the bend radius {bend}")]
+    TubeRadius { tube: f64, bend: f64 },
+    /// A sweep angle, rad, outside (0, 2π).
+    #[error("sweep {0} rad must be in (0, 2π)")]
+    Sweep(f64),
 }
 
 /// `a × b × c`.
@@ -79,6 +101,9 @@ impl Shape {
         if !finite(point.coords.as_slice()) {
             return Err(ShapeError::NotFinite("point"));
         }
+        if !finite(normal.as_slice()) {
+            return Err(ShapeError::NotFinite("normal"));
+        }
         let normal = Unit::try_new(normal, 1e-12).ok_or(ShapeError::ZeroNormal)?;
         Ok(Shape::Plane { point, normal })
     }
@@ -96,6 +121,9 @@ impl Shape {
         }
         if !(width > 0.0 && height > 0.0 && width.is_finite() && height.is_finite()) {
             return Err(ShapeError::Size(vec![width, height]));
+        }
+        if !finite(normal.as_slice()) || !finite(up.as_slice()) {
+            return Err(ShapeError::NotFinite("normal or up"));
         }
         let n = Unit::try_new(normal, 1e-12).ok_or(ShapeError::ZeroNormal)?;
         let up = Unit::try_new(up - n.into_inner() * up.dot(&n), 1e-9)
@@ -149,6 +177,49 @@ impl Shape {
             return Err(ShapeError::Radius(radius));
         }
         Ok(Shape::Sphere { center, radius })
+    }
+
+    /// A torus segment about `center` starting towards `start` and turning towards `toward`
+    /// (made orthogonal to `start`) by `sweep` rad; radii in m, `tube_radius < bend_radius`.
+    pub fn torus_segment(
+        center: Point3<f64>,
+        start: Vector3<f64>,
+        toward: Vector3<f64>,
+        bend_radius: f64,
+        tube_radius: f64,
+        sweep: f64,
+    ) -> Result<Self, ShapeError> {
+        if !finite(center.coords.as_slice()) {
+            return Err(ShapeError::NotFinite("center"));
+        }
+        if !finite(start.as_slice()) || !finite(toward.as_slice()) {
+            return Err(ShapeError::NotFinite("bend plane axis"));
+        }
+        for r in [bend_radius, tube_radius] {
+            if !(r > 0.0 && r.is_finite()) {
+                return Err(ShapeError::Radius(r));
+            }
+        }
+        if tube_radius >= bend_radius {
+            return Err(ShapeError::TubeRadius {
+                tube: tube_radius,
+                bend: bend_radius,
+            });
+        }
+        if !(sweep > 0.0 && sweep < std::f64::consts::TAU) {
+            return Err(ShapeError::Sweep(sweep));
+        }
+        let start = Unit::try_new(start, 1e-12).ok_or(ShapeError::BendPlane)?;
+        let toward = Unit::try_new(toward - start.into_inner() * toward.dot(&start), 1e-9)
+            .ok_or(ShapeError::BendPlane)?;
+        Ok(Shape::TorusSegment {
+            center,
+            start,
+            toward,
+            bend_radius,
+            tube_radius,
+            sweep,
+        })
     }
 
     /// The first intersection at distance in (EPS, limit), with the normal facing the ray.
@@ -252,6 +323,16 @@ impl Shape {
                 n[k] = 1.0;
                 Some((t, facing(rotation * n)))
             }
+            Shape::TorusSegment {
+                center,
+                start,
+                toward,
+                bend_radius,
+                tube_radius,
+                sweep,
+            } => Bend::new(center, start, toward, *bend_radius, *tube_radius, *sweep)
+                .hit(o, &d, limit)
+                .map(|(t, n)| (t, facing(n))),
         }
     }
 
@@ -349,6 +430,14 @@ impl Shape {
                     Unit::new_normalize(rotation * n),
                 )
             }
+            Shape::TorusSegment {
+                center,
+                start,
+                toward,
+                bend_radius,
+                tube_radius,
+                sweep,
+            } => Bend::new(center, start, toward, *bend_radius, *tube_radius, *sweep).nearest(p),
         }
     }
 
@@ -398,6 +487,15 @@ impl Shape {
                 let (i, j) = ((k + 1) % 3, (k + 2) % 3);
                 [l[i] + half[i], l[j] + half[j]]
             }
+            Shape::TorusSegment {
+                center,
+                start,
+                toward,
+                bend_radius,
+                tube_radius,
+                sweep,
+            } => Bend::new(center, start, toward, *bend_radius, *tube_radius, *sweep)
+                .texture_coordinates(p),
         }
     }
 }
@@ -519,6 +617,49 @@ mod tests {
         assert!(Shape::cylinder(Point3::origin(), Point3::new(1.0, 0.0, 0.0), f64::NAN).is_err());
         assert!(Shape::panel(Point3::origin(), Vector3::z(), Vector3::z(), 1.0, 1.0).is_err());
         assert!(Shape::sphere(Point3::new(f64::NAN, 0.0, 0.0), 1.0).is_err());
+        assert_eq!(
+            Shape::plane(Point3::origin(), Vector3::new(f64::NAN, 0.0, 1.0)),
+            Err(ShapeError::NotFinite("normal"))
+        );
+        let torus =
+            |start: Vector3<f64>, toward: Vector3<f64>, big: f64, small: f64, sweep: f64| {
+                Shape::torus_segment(Point3::origin(), start, toward, big, small, sweep)
+            };
+        let (x, y) = (Vector3::x(), Vector3::y());
+        assert!(torus(x, y, 0.2, 0.05, 1.0).is_ok());
+        assert_eq!(
+            torus(x, x * 2.0, 0.2, 0.05, 1.0),
+            Err(ShapeError::BendPlane)
+        );
+        assert_eq!(
+            torus(Vector3::zeros(), y, 0.2, 0.05, 1.0),
+            Err(ShapeError::BendPlane)
+        );
+        assert_eq!(
+            torus(x, y * f64::INFINITY, 0.2, 0.05, 1.0),
+            Err(ShapeError::NotFinite("bend plane axis"))
+        );
+        assert_eq!(
+            torus(x, y, 0.2, 0.2, 1.0),
+            Err(ShapeError::TubeRadius {
+                tube: 0.2,
+                bend: 0.2
+            })
+        );
+        assert_eq!(torus(x, y, 0.2, -0.1, 1.0), Err(ShapeError::Radius(-0.1)));
+        for sweep in [0.0, -1.0, std::f64::consts::TAU, f64::NAN] {
+            assert!(matches!(
+                torus(x, y, 0.2, 0.05, sweep),
+                Err(ShapeError::Sweep(_))
+            ));
+        }
+        // `toward` need only span the plane with `start`.
+        let Ok(Shape::TorusSegment { toward, .. }) =
+            torus(x, Vector3::new(1.0, 1.0, 0.0), 0.2, 0.05, 1.0)
+        else {
+            panic!()
+        };
+        assert!((toward.into_inner() - y).norm() < 1e-12);
     }
 
     fn shapes() -> Vec<Shape> {
@@ -532,21 +673,43 @@ mod tests {
             )
             .unwrap(),
             Shape::plane(Point3::new(0.0, 0.0, -0.5), Vector3::new(0.1, 0.2, 1.0)).unwrap(),
+            // A 3-inch 90° elbow's proportions (R = 78 mm, r = 44 mm), tilted.
+            Shape::torus_segment(
+                Point3::new(-0.1, 0.2, 0.1),
+                Vector3::new(1.0, 0.3, -0.2),
+                Vector3::new(0.0, 1.0, 0.4),
+                0.078,
+                0.044,
+                std::f64::consts::FRAC_PI_2,
+            )
+            .unwrap(),
+            // A long thin sweep, nearly closed.
+            Shape::torus_segment(
+                Point3::new(0.3, -0.2, 0.0),
+                Vector3::z(),
+                Vector3::x(),
+                0.5,
+                0.02,
+                6.0,
+            )
+            .unwrap(),
         ]
     }
 
     proptest! {
         /// A hit point lies on the surface: its signed distance is zero, and the nearest point
-        /// of any point is on the surface too. Ties ray casting and contact together.
+        /// of any point is on the surface too. Ties ray casting and contact together. Rays
+        /// aim near a surface point, as below.
         #[test]
         fn hits_lie_on_the_surface(
-            ox in -2.0..2.0f64, oy in -2.0..2.0f64, oz in -2.0..2.0f64,
-            dx in -1.0..1.0f64, dy in -1.0..1.0f64, dz in -1.0..1.0f64,
+            o in proptest::array::uniform3(-2.0..2.0f64),
+            p in proptest::array::uniform3(-1.0..1.0f64),
+            jitter in proptest::array::uniform3(-0.03..0.03f64),
         ) {
-            let o = Point3::new(ox, oy, oz);
-            prop_assume!(Vector3::new(dx, dy, dz).norm() > 1e-3);
-            let d = Unit::new_normalize(Vector3::new(dx, dy, dz));
+            let o = Point3::from(o);
             for s in shapes() {
+                let aim = s.nearest(&Point3::from(p)).1 + Vector3::from(jitter);
+                let Some(d) = Unit::try_new(aim - o, 1e-3) else { continue };
                 if let Some((t, n)) = s.intersect(&o, &d, 100.0) {
                     let (sd, _, _) = s.nearest(&(o + d.into_inner() * t));
                     prop_assert!(sd.abs() < 1e-9, "{s:?}: hit off the surface by {sd}");
@@ -555,6 +718,41 @@ mod tests {
                 let (sd, q, _) = s.nearest(&o);
                 prop_assert!(s.nearest(&q).0.abs() < 1e-9, "{s:?}");
                 prop_assert!(((o - q).norm() - sd.abs()).abs() < 1e-9);
+            }
+        }
+
+        /// The first hit is the first crossing: sampled every millimetre, the ray stays on its
+        /// origin's side of the surface up to the hit, and on it throughout if there is none.
+        /// Checks intersection against `nearest` (an independent computation); a crossing
+        /// thinner than a millimetre could slip between samples, which only weakens the test.
+        /// Rays aim near a surface point (the nearest to `p`), so small shapes and their
+        /// caps and rims are hit often.
+        #[test]
+        fn no_crossing_before_the_first_hit(
+            o in proptest::array::uniform3(-1.0..1.0f64),
+            p in proptest::array::uniform3(-1.0..1.0f64),
+            jitter in proptest::array::uniform3(-0.03..0.03f64),
+        ) {
+            let o = Point3::from(o);
+            for s in shapes() {
+                let side = s.nearest(&o).0;
+                let aim = s.nearest(&Point3::from(p)).1 + Vector3::from(jitter);
+                let Some(d) = Unit::try_new(aim - o, 1e-3) else { continue };
+                // Origins on the surface have no side to keep.
+                if side.abs() < 1e-6 {
+                    continue;
+                }
+                let end = s.intersect(&o, &d, 3.0).map_or(3.0, |(t, _)| t);
+                let mut t = 1e-3;
+                while t < end - 1e-6 {
+                    let sd = s.nearest(&(o + d.into_inner() * t)).0;
+                    // 1e-9 m: the hit accuracy held above.
+                    prop_assert!(
+                        sd * side.signum() > -1e-9,
+                        "{s:?}: crossed at {t} before the hit at {end} (sd {sd})"
+                    );
+                    t += 1e-3;
+                }
             }
         }
     }
