@@ -10,10 +10,13 @@
 //!   Without it this crate does not depend on `shared_types` (nor on iceoryx2).
 //! * [`model_pipe`], [`model_tee`], [`model_elbow`]: a part from laser spots on the mock-up
 //!   (see [`modeler`]).
+//! * [`Part::collides_with`]: whether two parts occupy the same space (joints excepted);
+//!   [`PartList::add_clear`] refuses a part that collides with one already in the list.
 //!
 //! Units: SI inside (m, rad); the model file is in millimetres, sizes are named in inches.
 
 pub mod catalogue;
+mod collision;
 pub mod file;
 pub mod modeler;
 mod part;

@@ -38,6 +38,11 @@ pub enum PartError {
     LengthOnFitting(PartKind),
     /// A quaternion that is not (close to) unit length.
     NotUnit(f64),
+    /// The part would occupy the space of part `index` of the list.
+    Collides {
+        index: usize,
+        kind: PartKind,
+    },
     /// No part at this index.
     NoSuchPart {
         index: usize,
@@ -62,6 +67,12 @@ impl fmt::Display for PartError {
             }
             PartError::NoSuchPart { index, len } => {
                 write!(f, "no part {index}: the list has {len} parts")
+            }
+            PartError::Collides { index, kind } => {
+                write!(
+                    f,
+                    "it would occupy the space of part {index} (a {kind}) of the list"
+                )
             }
             PartError::Catalogue(e) => e.fmt(f),
         }
@@ -279,6 +290,19 @@ impl PartList {
         part.check()?;
         self.parts.push(part);
         Ok(self.parts.len() - 1)
+    }
+
+    /// Appends a checked part unless it collides with a part already in the list
+    /// ([`Part::collides_with`]); returns its index.
+    pub fn add_clear(&mut self, part: Part) -> Result<usize, PartError> {
+        part.check()?;
+        if let Some(index) = self.parts.iter().position(|p| p.collides_with(&part)) {
+            return Err(PartError::Collides {
+                index,
+                kind: self.parts[index].kind,
+            });
+        }
+        self.add(part)
     }
 
     /// Removes and returns part `index`; later parts move down by one.
