@@ -11,6 +11,7 @@ use shared_types::{topic_table, PlacementDefault, ServoState, Topic, ZeroCopySen
 #[test]
 fn every_topic_crosses_processes_unchanged() {
     let instance = unique_instance("contract");
+    let _files = hmctr_ipc::InstanceFiles::new(&instance);
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_hmctr-contract-peer"));
     cmd.env(hmctr_ipc::INSTANCE_ENV, &instance);
     let mut peer = Proc::spawn("contract-peer", cmd);
@@ -73,6 +74,7 @@ shared_types::impl_topic!(
 #[test]
 fn old_and_new_layouts_refuse_to_meet() {
     let instance = unique_instance("layout");
+    let _files = hmctr_ipc::InstanceFiles::new(&instance);
     let ipc = Ipc::open_instance("layout_test", &instance).unwrap();
     let _current = ipc.publisher::<shared_types::ServoState>().unwrap();
 
@@ -136,6 +138,7 @@ fn assert_qos(got: &[(String, String)], key: &str, want: impl ToString, what: &s
 fn services_carry_the_qos_of_the_contract_table() {
     use shared_types::{request_table, EVENT_QOS};
     let instance = unique_instance("qos");
+    let _files = hmctr_ipc::InstanceFiles::new(&instance);
     let ipc = Ipc::open_instance("qos_test", &instance).unwrap();
     let mut keep: Vec<Box<dyn std::any::Any>> = Vec::new();
     macro_rules! open {

@@ -336,6 +336,7 @@ fn hmctl_up(instance: &str) -> hmctr_system_tests::Proc {
 #[test]
 fn up_restarts_a_killed_service_and_status_shows_the_gap_and_the_recovery() {
     let instance = hmctr_system_tests::unique_instance("up");
+    let _files = hmctr_ipc::InstanceFiles::new(&instance);
     let mut up = hmctl_up(&instance);
     let status = |args: &[&str]| {
         let out = Command::new(bin_path("hmctl"))
@@ -496,6 +497,7 @@ fn estop_reset_stimuli_watch_replay_and_no_lab() {
     assert_eq!(code, 0, "{out} {err}");
     assert!(out.contains("hmctr/servo/state"), "{out}");
     let empty = hmctr_system_tests::unique_instance("replay");
+    let _files = hmctr_ipc::InstanceFiles::new(&empty);
     let mut replay = Command::new(bin_path("hmctl"));
     replay
         .args(["replay", file.to_str().unwrap()])
@@ -526,6 +528,7 @@ fn estop_reset_stimuli_watch_replay_and_no_lab() {
 
     // No lab at all: say so and what to do.
     let nothing = hmctr_system_tests::unique_instance("nolab");
+    let _files = hmctr_ipc::InstanceFiles::new(&nothing);
     let out = Command::new(bin_path("hmctl"))
         .arg("status")
         .env(hmctr_ipc::INSTANCE_ENV, &nothing)
@@ -553,6 +556,7 @@ fn estop_reset_stimuli_watch_replay_and_no_lab() {
 #[test]
 fn the_demo_runs_figure_b14_with_planar_assist_and_reports_the_deviation() {
     let instance = hmctr_system_tests::unique_instance("demo");
+    let _files = hmctr_ipc::InstanceFiles::new(&instance);
     let mut demo = Command::new(bin_path("hmctl"));
     demo.arg("demo")
         .env(hmctr_ipc::INSTANCE_ENV, &instance)
@@ -594,6 +598,7 @@ fn the_demo_runs_figure_b14_with_planar_assist_and_reports_the_deviation() {
 #[test]
 fn a_killed_hmctl_up_takes_its_whole_lab_with_it() {
     let instance = hmctr_system_tests::unique_instance("upkill");
+    let _files = hmctr_ipc::InstanceFiles::new(&instance);
     let mut up = hmctl_up(&instance);
     let members = hmctr_system_tests::lab_file().members;
     for m in &members {

@@ -265,6 +265,8 @@ pub struct ArmLab {
     pub executive: Option<Proc>,
     pub master: Option<MasterLab>,
     pub assist: Option<Proc>,
+    /// Last: the instance's files go after its processes.
+    _files: hmctr_ipc::InstanceFiles,
 }
 
 impl ArmLab {
@@ -276,6 +278,7 @@ impl ArmLab {
             LabMember::new("hmctr-sim titan", &dir, 1.0).spawn(&instance, &dir.join("sim.log"));
         sim.wait_line("TITAN_SIM_READY", Duration::from_secs(10));
         let mut lab = ArmLab {
+            _files: hmctr_ipc::InstanceFiles::new(&instance),
             instance,
             dir,
             sim,
@@ -368,6 +371,8 @@ pub struct MasterLab {
     pub sim: Option<Proc>,
     pub reader: Proc,
     script: Option<std::path::PathBuf>,
+    /// Last: the files of an instance of its own (not of a lab it joined).
+    _files: Option<hmctr_ipc::InstanceFiles>,
 }
 
 impl MasterLab {
@@ -375,7 +380,10 @@ impl MasterLab {
     pub fn start(tag: &str, script: Option<&str>) -> MasterLab {
         let instance = unique_instance(tag);
         let dir = std::env::temp_dir().join(format!("hmctr-test-{instance}"));
-        Self::start_in(instance, dir, script)
+        let files = hmctr_ipc::InstanceFiles::new(&instance);
+        let mut lab = Self::start_in(instance, dir, script);
+        lab._files = Some(files);
+        lab
     }
 
     /// The same, inside an existing lab's instance and directory.
@@ -392,6 +400,7 @@ impl MasterLab {
             dir,
             sim: None,
             script,
+            _files: None,
         };
         lab.start_sim();
         lab.reader = LabMember::new("hmctr-minimaster", &lab.dir, 1.0)

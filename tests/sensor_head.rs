@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use hmctr_head_frames::{Calibration, HeadGeometry};
 use hmctr_ipc::{Ipc, ServiceClient, TopicSubscriber};
-use hmctr_system_tests::{bin_path, config_dir, unique_instance, LabMember, Proc};
+use hmctr_system_tests::{bin_path, config_dir, eventually, unique_instance, LabMember, Proc};
 use nalgebra::Point3;
 use shared_types::{
     monotonic_ns, HeadControlKind, ModelPartKind, SensorHeadControl, SensorHeadReply,
@@ -92,6 +92,8 @@ struct HeadLab {
     ipc: Ipc,
     client: ServiceClient<SensorHeadControl>,
     state: TopicSubscriber<SensorHeadState>,
+    /// Last: the instance's files go after its processes and nodes.
+    _files: hmctr_ipc::InstanceFiles,
 }
 
 impl HeadLab {
@@ -130,6 +132,7 @@ impl HeadLab {
         let state = ipc.subscriber::<SensorHeadState>().unwrap();
         let mut lab = HeadLab {
             _serial: serial,
+            _files: hmctr_ipc::InstanceFiles::new(&instance),
             instance,
             dir,
             sim_config,
@@ -506,6 +509,7 @@ fn point_aim_range_and_clear_refusals() {
 #[test]
 fn hmctl_says_when_the_service_is_not_running() {
     let instance = unique_instance("headnone");
+    let _files = hmctr_ipc::InstanceFiles::new(&instance);
     let out = Command::new(bin_path("hmctl"))
         .args(["head", "range"])
         .env(hmctr_ipc::INSTANCE_ENV, &instance)
@@ -577,10 +581,14 @@ fn device_loss_is_reported_and_recovered_without_a_restart() {
 }
 
 #[test]
-fn stereo_frames_carry_the_pan_and_tilt_at_exposure() {
+fn stereo_frames_are_taken_on_demand_with_the_pan_tilt_and_pose_at_exposure() {
     let mut lab = HeadLab::start("headstereo", Some(true_calibration()));
-    let mut frames = lab.ipc.subscriber::<StereoFrame>().unwrap();
+    let camera_frames = |lab: &HeadLab| lab.sim_status("camera_frames").parse::<u64>().unwrap();
+    // Nobody subscribes: the camera is never triggered (the idle rate is 0).
     assert_eq!(lab.point(-30.0, -15.0).accepted, 1);
+    std::thread::sleep(Duration::from_millis(1500));
+    assert_eq!(camera_frames(&lab), 0, "pairs rendered for nobody");
+    let mut frames = lab.ipc.subscriber::<StereoFrame>().unwrap();
     let deadline = Instant::now() + Duration::from_secs(30);
     let mut seen = 0;
     loop {
@@ -600,6 +608,15 @@ fn stereo_frames_carry_the_pan_and_tilt_at_exposure() {
                     .zip(f.right.iter())
                     .filter(|(a, b)| a != b)
                     .count();
+                // Where the (truly calibrated) head puts the camera at this pan/tilt.
+                let want = truth().camera_pose(f.pan, f.tilt);
+                let at = nalgebra::Vector3::from(f.camera_position);
+                let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::from(
+                    nalgebra::Vector4::from(f.camera_orientation),
+                ));
+                let pose_error = (at - want.translation.vector).norm() + q.angle_to(&want.rotation);
+                assert!(pose_error < 1e-9, "camera pose off by {pose_error}");
+                assert!(f.exposure_ns > 0 && f.exposure_ns <= f.stamp_ns);
                 got = Some((mean(&f.left), var(&f.left), var(&f.right), differ));
             }
         });
@@ -620,6 +637,12 @@ fn stereo_frames_carry_the_pan_and_tilt_at_exposure() {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
+    // The last subscriber gone, the camera rests again.
+    drop(frames);
+    std::thread::sleep(Duration::from_millis(1000));
+    let rested = camera_frames(&lab);
+    std::thread::sleep(Duration::from_millis(1500));
+    assert_eq!(camera_frames(&lab), rested, "pairs rendered after the subscriber left");
 }
 
 fn model_file(dir: &Path, name: &str, text: &str) -> PathBuf {
@@ -877,4 +900,86 @@ fn a_part_list_over_one_reply_reaches_hmctl_whole() {
     assert!(r.reply.body.count() > 1);
     assert_eq!(r.parts, 150);
     assert_eq!(hmctr_parts::PartList::parse(&r.body, "r").unwrap(), want);
+}
+
+/// Issue #12: the operator's accept of autoscan results. The test publishes a temporary part
+/// list as the autoscan does; Accept inserts the named parts into the master part list — all
+/// of them or, when one collides with a part already there or is not in the list, none —
+/// and refuses a list of another scan.
+#[test]
+fn accepted_autoscan_parts_join_the_master_list_all_or_none() {
+    use hmctr_parts::{NominalSize, Part, PartKind, Schedule};
+    use nalgebra::{UnitQuaternion, Vector3};
+    let mut lab = HeadLab::start("headaccept", Some(true_calibration()));
+    let mut autoscan = lab.ipc.publisher::<shared_types::PartList>().unwrap();
+    let across_y = UnitQuaternion::rotation_between(&Vector3::z(), &Vector3::y()).unwrap();
+    let pipe = |x: f64| {
+        Part::pipe(
+            NominalSize::Nps3,
+            Schedule::Sch40,
+            Point3::new(x, -0.7, 1.18),
+            across_y,
+            1.4,
+        )
+        .unwrap()
+    };
+    let tee = Part::fitting(
+        PartKind::Tee,
+        NominalSize::Nps2,
+        Schedule::Sch40,
+        Point3::new(1.65, 0.45, 0.8),
+        UnitQuaternion::identity(),
+    )
+    .unwrap();
+    // Part 2 is part 0 found again 5 mm away: the same pipe.
+    let found = [pipe(1.45), tee, pipe(1.455)];
+    let mut list = shared_types::PartList {
+        scan_id: 7,
+        count: found.len() as u32,
+        ..Default::default()
+    };
+    for (slot, p) in list.parts.iter_mut().zip(&found) {
+        *slot = p.to_sample(0.9);
+    }
+    autoscan.publish(list).unwrap();
+    let accept = |lab: &mut HeadLab, scan_id: u64, part_mask: u32| {
+        lab.ask(
+            SensorHeadRequest {
+                kind: HeadControlKind::Accept as u8,
+                scan_id,
+                part_mask,
+                ..Default::default()
+            },
+            REQUEST,
+        )
+    };
+    // The service sees the list within a loop or two.
+    let r = eventually(Duration::from_secs(10), "the list reaches the service", || {
+        let r = accept(&mut lab, 6, 0b1);
+        (!text(&r).contains("no autoscan part list")).then_some(r)
+    });
+    assert_eq!(r.accepted, 0);
+    assert!(text(&r).contains("scan 6 is not the latest"), "{}", text(&r));
+    // Parts 0 and 2 are the same pipe: nothing is inserted.
+    let r = accept(&mut lab, 7, 0b101);
+    assert_eq!(r.accepted, 0, "{}", text(&r));
+    assert!(text(&r).contains("part 2") && text(&r).contains("nothing inserted"), "{}", text(&r));
+    assert_eq!(r.parts, 0);
+    let r = accept(&mut lab, 7, 0b1000);
+    assert!(text(&r).contains("there is no part 3"), "{}", text(&r));
+    // 0 and 1 are inserted, and read back as the parts found.
+    let r = accept(&mut lab, 7, 0b011);
+    assert_eq!(r.accepted, 1, "{}", text(&r));
+    assert_eq!(r.parts, 2);
+    let listed = hmctr_parts::PartList::parse(&lab.ask_kind(HeadControlKind::Parts).body, "r")
+        .unwrap();
+    for (got, want) in listed.parts().iter().zip(&found[..2]) {
+        assert_eq!((got.kind, got.size), (want.kind, want.size));
+        assert!((got.position - want.position).norm() < 1e-6);
+    }
+    // Accepting the pipe again (as part 2) collides with it now.
+    let r = accept(&mut lab, 7, 0b100);
+    assert_eq!(r.accepted, 0);
+    assert!(text(&r).contains("space of part 0"), "{}", text(&r));
+    assert_eq!(r.parts, 2);
 }

@@ -486,6 +486,7 @@ fn the_servo_runs_two_threads_sharing_only_atomics() {
 fn sd_notify_ready_after_the_link_and_watchdog_only_while_cycling() {
     use std::os::unix::net::UnixDatagram;
     let instance = hmctr_system_tests::unique_instance("notify");
+    let _files = hmctr_ipc::InstanceFiles::new(&instance);
     let dir = std::env::temp_dir().join(format!("hmctr-test-{instance}"));
     std::fs::create_dir_all(&dir).unwrap();
     let sock_path = dir.join("notify.sock");

@@ -113,6 +113,7 @@ fn the_services_send_ready_and_watchdog_while_their_loops_turn() {
     use std::os::unix::net::UnixDatagram;
     use std::time::{Duration, Instant};
     let instance = hmctr_system_tests::unique_instance("notify2");
+    let _files = hmctr_ipc::InstanceFiles::new(&instance);
     let dir = std::env::temp_dir().join(format!("hmctr-test-{instance}"));
     std::fs::create_dir_all(&dir).unwrap();
     // As the lab file runs them, with no devices behind their device paths.
@@ -143,11 +144,15 @@ fn the_services_send_ready_and_watchdog_while_their_loops_turn() {
         cmd.env("NOTIFY_SOCKET", &sock_path)
             .env("WATCHDOG_USEC", "200000");
         let p = hmctr_system_tests::Proc::spawn(exe, cmd);
+        // Start-up may be slow on a loaded machine: READY within a generous bound, then the
+        // pings of the next 2.5 s.
+        hmctr_system_tests::eventually(Duration::from_secs(20), &format!("{exe}: READY=1"), || {
+            recv_all(Duration::from_millis(100))
+                .iter()
+                .any(|m| m.starts_with("READY=1"))
+                .then_some(())
+        });
         let got = recv_all(Duration::from_millis(2500));
-        assert!(
-            got.iter().any(|m| m.starts_with("READY=1")),
-            "{exe}: {got:?}"
-        );
         let pings = got.iter().filter(|m| m.as_str() == "WATCHDOG=1").count();
         assert!(
             pings >= 8,

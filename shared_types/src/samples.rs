@@ -490,8 +490,10 @@ pub const STEREO_WIDTH: usize = 640;
 pub const STEREO_HEIGHT: usize = 480;
 
 /// `hmctr/sensor_head/stereo`: one stereo pair, 8-bit grey. Large: loan it and fill in place.
+/// It carries where the camera was (the head's calibrated frames at the pan/tilt of
+/// exposure), so a consumer needs no head geometry of its own.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, PlacementDefault)]
-#[type_name("hmctr.StereoFrame.v1")]
+#[type_name("hmctr.StereoFrame.v2")]
 #[repr(C)]
 #[derive(FromBytes, IntoBytes, Immutable)]
 pub struct StereoFrame {
@@ -501,6 +503,12 @@ pub struct StereoFrame {
     pub pan: f64,
     /// Tilt at exposure, rad.
     pub tilt: f64,
+    /// The camera frame (on the right lens, seed 4.1.1) in the world frame at exposure:
+    /// position, m, and orientation `[x, y, z, w]`; NaN when pan/tilt are not known.
+    pub camera_position: [f64; 3],
+    pub camera_orientation: [f64; 4],
+    /// CLOCK_MONOTONIC at exposure, ns (the camera's stamp; `stamp_ns` is publication).
+    pub exposure_ns: u64,
     pub left: [u8; STEREO_WIDTH * STEREO_HEIGHT],
     pub right: [u8; STEREO_WIDTH * STEREO_HEIGHT],
 }
@@ -526,18 +534,129 @@ pub struct Part {
     pub _pad: [u8; 4],
 }
 
-/// `hmctr/autoscan/parts`: the temporary part list of one scan.
+/// `hmctr/autoscan/parts`: the temporary part list of one scan (seed 4.2.2's "temporary
+/// C-list"), latched until the next scan's. A part is named by its index here and `scan_id`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
-#[type_name("hmctr.PartList.v1")]
+#[type_name("hmctr.PartList.v2")]
 #[repr(C)]
 #[derive(FromBytes, IntoBytes, Immutable)]
 pub struct PartList {
     pub seq: u64,
     pub stamp_ns: u64,
+    /// The scan that found these parts (0: none yet).
+    pub scan_id: u64,
     pub parts: [Part; MAX_PARTS],
     /// How many of `parts` are filled.
     pub count: u32,
     pub _pad: [u8; 4],
+}
+
+/// Most pan/tilt views one scan request names.
+pub const MAX_SCAN_VIEWS: usize = 32;
+
+wire_enum!(
+    /// What an `hmctr/autoscan/control` request asks for.
+    AutoscanControlKind {
+        /// Scan: the `views` (or the head's current view when `view_count` is 0), looking for
+        /// `part_kind` (or any) inside `roi` of each left image (or all of it).
+        Start = 1,
+        /// Stop the running scan; the temporary list stays as it was.
+        Cancel = 2,
+        /// The state and the last scan's result, in the reply's message.
+        Status = 3,
+    }
+);
+
+wire_enum!(
+    /// Where a scan is (`hmctr/autoscan/state`).
+    ScanStage {
+        /// No scan running.
+        Idle = 0,
+        /// Pointing the head at a view and taking its pair.
+        Capturing = 1,
+        /// Dense stereo and the view's surface mesh.
+        Ranging = 2,
+        /// Fusing the view into the site's surface.
+        Merging = 3,
+        /// Finding catalogue parts in the merged surface.
+        Recognising = 4,
+        /// Finished: the temporary part list is the scan's.
+        Done = 5,
+        /// Stopped by an error (the message says which and why); the list is unchanged.
+        Failed = 6,
+        /// Stopped by a Cancel; the list is unchanged.
+        Cancelled = 7,
+    }
+);
+
+/// Bytes of the autoscan's state message.
+pub const SCAN_MESSAGE_MAX: usize = 256;
+
+/// `hmctr/autoscan/state`: progress of the current (or last) scan, on change and at 2 Hz.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
+#[type_name("hmctr.AutoscanState.v1")]
+#[repr(C)]
+#[derive(FromBytes, IntoBytes, Immutable)]
+pub struct AutoscanState {
+    pub seq: u64,
+    pub stamp_ns: u64,
+    /// The current or last scan (0: none since start).
+    pub scan_id: u64,
+    /// Since the scan started (or how long it took), s.
+    pub elapsed_s: f64,
+    /// Memory the merged surface holds now, bytes, and its configured cap.
+    pub volume_bytes: u64,
+    pub volume_cap_bytes: u64,
+    /// What is happening or, when failed, why.
+    pub message: Text<SCAN_MESSAGE_MAX>,
+    /// View being worked on (1-based) of `views`.
+    pub view: u32,
+    pub views: u32,
+    /// Parts found so far.
+    pub parts_found: u32,
+    /// [`ScanStage`] as u8.
+    pub stage: u8,
+    pub _pad: [u8; 3],
+}
+
+/// A request on `hmctr/autoscan/control`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
+#[type_name("hmctr.AutoscanRequest.v1")]
+#[repr(C)]
+#[derive(FromBytes, IntoBytes, Immutable)]
+pub struct AutoscanRequest {
+    pub seq: u64,
+    pub stamp_ns: u64,
+    /// Start: pan, tilt of each view, rad.
+    pub views: [[f64; 2]; MAX_SCAN_VIEWS],
+    /// Start: the region of interest on the left image, pixels `[x, y, width, height]`
+    /// (width 0: the whole image).
+    pub roi: [u32; 4],
+    /// Start: the catalogue index of the part to find, or `u32::MAX` for any part.
+    pub part_kind: u32,
+    /// Start: how many of `views` are used.
+    pub view_count: u32,
+    /// [`AutoscanControlKind`] as u8.
+    pub kind: u8,
+    /// [`RequestSource`] as u8.
+    pub source: u8,
+    pub _pad: [u8; 6],
+}
+
+/// The autoscan's answer to one [`AutoscanRequest`].
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
+#[type_name("hmctr.AutoscanReply.v1")]
+#[repr(C)]
+#[derive(FromBytes, IntoBytes, Immutable)]
+pub struct AutoscanReply {
+    pub seq: u64,
+    pub stamp_ns: u64,
+    /// Start: the new scan's id; otherwise the current or last one.
+    pub scan_id: u64,
+    pub message: Text<1024>,
+    /// 1 when the request was carried out.
+    pub accepted: u8,
+    pub _pad: [u8; 7],
 }
 
 /// Bytes of text one request or reply carries. A longer text (a plan, a check report, a part
@@ -1040,6 +1159,10 @@ wire_enum!(
         Calibrate = 11,
         /// Part `reply_part` of the long reply `reply_id`.
         ReplyPart = 12,
+        /// Insert the parts `part_mask` (bit k: part k) of scan `scan_id`'s temporary part
+        /// list (`hmctr/autoscan/parts`) into the master part list: all of them, or none if
+        /// one collides with a part already there or another of them.
+        Accept = 13,
     }
 );
 
@@ -1053,7 +1176,7 @@ pub const HEAD_PATH_MAX: usize = 256;
 
 /// A request on `hmctr/sensor_head/control`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
-#[type_name("hmctr.SensorHeadRequest.v2")]
+#[type_name("hmctr.SensorHeadRequest.v3")]
 #[repr(C)]
 #[derive(FromBytes, IntoBytes, Immutable)]
 pub struct SensorHeadRequest {
@@ -1065,10 +1188,14 @@ pub struct SensorHeadRequest {
     pub nominal_size_in: f64,
     /// ReplyPart: the reply whose part is wanted (its `body.transfer_id`).
     pub reply_id: u64,
+    /// Accept: the scan whose temporary part list is meant.
+    pub scan_id: u64,
     /// Save, Load: the model file (as the sensor-head service sees the file system).
     pub path: Text<HEAD_PATH_MAX>,
     /// ReplyPart: which part of reply `reply_id` (0-based).
     pub reply_part: u32,
+    /// Accept: bit k set for part k of the temporary list.
+    pub part_mask: u32,
     /// [`HeadControlKind`] as u8.
     pub kind: u8,
     /// Model: [`ModelPartKind`] as u8.
@@ -1077,6 +1204,7 @@ pub struct SensorHeadRequest {
     pub schedule: u8,
     /// [`RequestSource`] as u8.
     pub source: u8,
+    pub _pad: [u8; 4],
 }
 
 /// The sensor head's answer to one [`SensorHeadRequest`]. A body longer than one part (the

@@ -252,10 +252,13 @@ contract! {
         } pinned("hmctr.SensorHeadState.v1", 72, 8),
         StereoFrame => "hmctr/sensor_head/stereo" {
             history: 0, buffer: 2, max_publishers: 1, event: true,
-        } pinned("hmctr.StereoFrame.v1", 614_432, 8),
+        } pinned("hmctr.StereoFrame.v2", 614_496, 8),
         PartList => "hmctr/autoscan/parts" {
             history: 1, buffer: 2, max_publishers: 1, event: true,
-        } pinned("hmctr.PartList.v1", 3_096, 8),
+        } pinned("hmctr.PartList.v2", 3_104, 8),
+        AutoscanState => "hmctr/autoscan/state" {
+            history: 1, buffer: 4, max_publishers: 1, event: true,
+        } pinned("hmctr.AutoscanState.v1", 320, 8),
     }
     // No event-only service exists: every event service is a topic's notification channel.
     events {
@@ -273,8 +276,17 @@ contract! {
         },
         /// `hmctr/sensor_head/control`: point, range, model parts, the part list, calibrate.
         SensorHeadControl => "hmctr/sensor_head/control" {
-            request: SensorHeadRequest pinned("hmctr.SensorHeadRequest.v2", 320, 8),
+            request: SensorHeadRequest pinned("hmctr.SensorHeadRequest.v3", 336, 8),
             response: SensorHeadReply pinned("hmctr.SensorHeadReply.v2", 8_456, 8),
+            qos: {
+                max_clients: 16, max_servers: 2, max_nodes: 24,
+                max_active_requests_per_client: 4, max_response_buffer_size: 4,
+            },
+        },
+        /// `hmctr/autoscan/control`: start, cancel and query scans.
+        AutoscanControl => "hmctr/autoscan/control" {
+            request: AutoscanRequest pinned("hmctr.AutoscanRequest.v1", 560, 8),
+            response: AutoscanReply pinned("hmctr.AutoscanReply.v1", 1_056, 8),
             qos: {
                 max_clients: 16, max_servers: 2, max_nodes: 24,
                 max_active_requests_per_client: 4, max_response_buffer_size: 4,
@@ -283,13 +295,12 @@ contract! {
     }
 }
 
-/// Names of request services, including those whose payloads later issues define (they join
-/// the table above with their payloads).
+/// Names of the request services.
 pub mod request_service {
     use super::RequestService;
     pub const EXECUTIVE_CONTROL: &str = <super::ExecutiveControl as RequestService>::NAME;
     pub const SENSOR_HEAD_CONTROL: &str = <super::SensorHeadControl as RequestService>::NAME;
-    pub const AUTOSCAN_CONTROL: &str = "hmctr/autoscan/control";
+    pub const AUTOSCAN_CONTROL: &str = <super::AutoscanControl as RequestService>::NAME;
 }
 
 /// One row of the topic table, for tools (`hmctl topics`) and tests.
@@ -375,7 +386,6 @@ mod tests {
     fn names_are_unique_and_namespaced() {
         let mut names: Vec<&str> = topic_table().iter().map(|t| t.name).collect();
         names.extend(request_table().iter().map(|s| s.name));
-        names.push(request_service::AUTOSCAN_CONTROL);
         for (i, a) in names.iter().enumerate() {
             assert!(a.starts_with("hmctr/"), "{a}");
             assert!(!names[i + 1..].contains(a), "{a} twice");

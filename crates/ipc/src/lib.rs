@@ -189,8 +189,8 @@ impl Ipc {
 
     /// A publisher for `T`; it also notifies `T`'s event service if the topic has one.
     pub fn publisher<T: Topic>(&self) -> Result<TopicPublisher<T>, IpcError> {
-        let publisher = self
-            .pubsub::<T>()?
+        let service = self.pubsub::<T>()?;
+        let publisher = service
             .publisher_builder()
             .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()
@@ -206,6 +206,7 @@ impl Ipc {
             None
         };
         Ok(TopicPublisher {
+            service,
             publisher,
             notifier,
             seq: 0,
@@ -312,6 +313,89 @@ pub fn remove_dead_nodes(config: &Config) -> usize {
     removed
 }
 
+/// Where POSIX shared memory lives on Linux (iceoryx2's data segments and management).
+const SHM_DIR: &str = "/dev/shm";
+
+/// Removes every iceoryx2 file of `instance` — its shared memory, service, node and event
+/// files, all named with the instance's prefix — and the node directories left empty. For
+/// an instance none of whose processes is alive (a finished test, a stopped lab): a live
+/// process loses its services. Returns how many files were removed.
+pub fn remove_instance_files(instance: &str) -> usize {
+    let prefix = format!("hmctr{instance}_");
+    let root = instance_config(instance)
+        .map(|c| std::path::PathBuf::from(c.global.root_path().to_string()))
+        .unwrap_or_else(|_| std::path::PathBuf::from("/tmp/iceoryx2"));
+    let mut removed = 0;
+    remove_prefixed(std::path::Path::new(SHM_DIR), &prefix, false, &mut removed);
+    remove_prefixed(&root, &prefix, true, &mut removed);
+    removed
+}
+
+/// Removes an instance's iceoryx2 files when dropped. A test holds one for its instance,
+/// declared before everything that uses the instance (locals drop in reverse order; in a
+/// struct, make it the last field), so the files go once its processes and nodes are gone.
+#[derive(Debug)]
+pub struct InstanceFiles(String);
+
+impl InstanceFiles {
+    pub fn new(instance: &str) -> Self {
+        Self(instance.to_owned())
+    }
+}
+
+impl Drop for InstanceFiles {
+    fn drop(&mut self) {
+        remove_instance_files(&self.0);
+    }
+}
+
+/// Files of `instance` left in shared memory and the iceoryx2 directory.
+pub fn instance_files(instance: &str) -> Vec<std::path::PathBuf> {
+    let prefix = format!("hmctr{instance}_");
+    let mut found = Vec::new();
+    let mut todo = vec![std::path::PathBuf::from(SHM_DIR)];
+    if let Ok(c) = instance_config(instance) {
+        todo.push(c.global.root_path().to_string().into());
+    }
+    while let Some(dir) = todo.pop() {
+        for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
+            if e.file_type().is_ok_and(|t| t.is_dir()) {
+                if !dir.starts_with(SHM_DIR) {
+                    todo.push(e.path());
+                }
+            } else if e.file_name().to_string_lossy().starts_with(&prefix) {
+                found.push(e.path());
+            }
+        }
+    }
+    found
+}
+
+/// Removes files starting with `prefix` in `dir` (and below it with `recurse`, removing
+/// directories that end up empty). Errors are skipped: another process may clean at once.
+fn remove_prefixed(dir: &std::path::Path, prefix: &str, recurse: bool, removed: &mut usize) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let path = e.path();
+        let Ok(kind) = e.file_type() else { continue };
+        if kind.is_dir() {
+            if recurse {
+                remove_prefixed(&path, prefix, true, removed);
+                // Only succeeds when empty; a directory of another instance stays.
+                if e.file_name().to_string_lossy().bytes().all(|b| b.is_ascii_digit()) {
+                    let _ = std::fs::remove_dir(&path);
+                }
+            }
+        } else if e.file_name().to_string_lossy().starts_with(prefix)
+            && std::fs::remove_file(&path).is_ok()
+        {
+            *removed += 1;
+        }
+    }
+}
+
 /// Why a publish failed. Small and allocation-free: it is built inside the servo's cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PublishError {
@@ -323,6 +407,7 @@ pub enum PublishError {
 
 /// A typed publisher that stamps `seq` and `stamp_ns`.
 pub struct TopicPublisher<T: Topic> {
+    service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>,
     publisher: Publisher<Svc, T, ()>,
     notifier: Option<Notifier<Svc>>,
     seq: u64,
@@ -380,6 +465,12 @@ impl<T: Topic> TopicPublisher<T> {
     /// The sequence number of the last sample sent (0 before the first).
     pub fn last_seq(&self) -> u64 {
         self.seq
+    }
+
+    /// How many subscribers the topic has now, in any process: a producer of costly samples
+    /// (stereo pairs) makes them only while someone listens.
+    pub fn subscribers(&self) -> usize {
+        self.service.dynamic_config().number_of_subscribers()
     }
 }
 
@@ -779,6 +870,7 @@ mod version_tests {
     #[test]
     fn the_version_const_is_what_iceoryx2_writes() {
         let instance = format!("ipcverconst{}", std::process::id());
+        let _files = InstanceFiles::new(&instance);
         let ipc = Ipc::open_instance("ver_const", &instance).unwrap();
         let _p = ipc.publisher::<MasterState>().unwrap();
         let (_, text) = service_file(&instance_config(&instance).unwrap(), MasterState::NAME);
@@ -792,6 +884,7 @@ mod version_tests {
     #[test]
     fn services_of_another_iceoryx2_version_are_refused_naming_both_versions() {
         let instance = format!("ipcver{}", std::process::id());
+        let _files = InstanceFiles::new(&instance);
         let config = instance_config(&instance).unwrap();
         let ipc = Ipc::open_instance("ver_a", &instance).unwrap();
         let _p = ipc.publisher::<MasterState>().unwrap();

@@ -9,9 +9,34 @@ fn instance(tag: &str) -> String {
     format!("ipc{tag}{}", std::process::id())
 }
 
+/// A finished instance leaves nothing: every shared-memory, service, node and event file of
+/// it goes with its guard, and another instance's files stay.
+#[test]
+fn an_instance_guard_removes_every_file_of_its_instance_and_no_other() {
+    let (i, other) = (instance("files"), instance("keep"));
+    let kept = Ipc::open_instance("keep", &other).unwrap();
+    let _kept_pub = kept.publisher::<MasterState>().unwrap();
+    {
+        let _files = hmctr_ipc::InstanceFiles::new(&i);
+        let a = Ipc::open_instance("pub", &i).unwrap();
+        let b = Ipc::open_instance("sub", &i).unwrap();
+        let mut p = a.publisher::<MasterState>().unwrap();
+        let _s = b.subscriber::<MasterState>().unwrap();
+        let _w = b.waiter::<MasterState>().unwrap();
+        p.publish(MasterState::default()).unwrap();
+        assert!(hmctr_ipc::instance_files(&i).len() > 5);
+    }
+    assert_eq!(hmctr_ipc::instance_files(&i), Vec::<std::path::PathBuf>::new());
+    assert!(!hmctr_ipc::instance_files(&other).is_empty());
+    drop((_kept_pub, kept));
+    hmctr_ipc::remove_instance_files(&other);
+    assert!(hmctr_ipc::instance_files(&other).is_empty());
+}
+
 #[test]
 fn latest_gives_the_newest_sample_and_its_age_without_waiting() {
     let i = instance("latest");
+    let _files = hmctr_ipc::InstanceFiles::new(&i);
     let a = Ipc::open_instance("pub", &i).unwrap();
     let b = Ipc::open_instance("sub", &i).unwrap();
     let mut p = a.publisher::<MasterState>().unwrap();
@@ -40,6 +65,7 @@ fn latest_gives_the_newest_sample_and_its_age_without_waiting() {
 #[test]
 fn a_waiter_sleeps_until_a_publisher_notifies_or_the_deadline() {
     let i = instance("wait");
+    let _files = hmctr_ipc::InstanceFiles::new(&i);
     let a = Ipc::open_instance("pub", &i).unwrap();
     let b = Ipc::open_instance("sub", &i).unwrap();
     let waiter = b.waiter::<ExecutiveMode>().unwrap();
@@ -68,15 +94,22 @@ fn a_waiter_sleeps_until_a_publisher_notifies_or_the_deadline() {
 #[test]
 fn polled_only_topics_refuse_a_waiter() {
     // servo/state has no event service: the servo never makes a syscall to notify.
-    let b = Ipc::open_instance("sub", &instance("noevent")).unwrap();
+    let i = instance("noevent");
+    let _files = hmctr_ipc::InstanceFiles::new(&i);
+    let b = Ipc::open_instance("sub", &i).unwrap();
     let e = b.waiter::<ServoState>().err().expect("refused");
     assert!(e.reason.contains("poll"), "{e}");
 }
 
 #[test]
 fn instances_never_meet() {
-    let a = Ipc::open_instance("pub", &instance("left")).unwrap();
-    let b = Ipc::open_instance("sub", &instance("right")).unwrap();
+    let (left, right) = (instance("left"), instance("right"));
+    let _files = (
+        hmctr_ipc::InstanceFiles::new(&left),
+        hmctr_ipc::InstanceFiles::new(&right),
+    );
+    let a = Ipc::open_instance("pub", &left).unwrap();
+    let b = Ipc::open_instance("sub", &right).unwrap();
     let mut p = a.publisher::<MasterState>().unwrap();
     let mut s = b.subscriber::<MasterState>().unwrap();
     p.publish(MasterState::default()).unwrap();
@@ -99,6 +132,7 @@ fn instance_names_are_sanitised_for_file_names() {
 fn a_request_gets_its_answer_and_a_missing_server_is_named() {
     use shared_types::{ExecutiveControl, ExecutiveReply, ExecutiveRequest, Stamped, Text};
     let i = instance("rr");
+    let _files = hmctr_ipc::InstanceFiles::new(&i);
     let client_node = Ipc::open_instance("client", &i).unwrap();
     let mut client = client_node.client::<ExecutiveControl>().unwrap();
     let e = client
@@ -121,21 +155,29 @@ fn a_request_gets_its_answer_and_a_missing_server_is_named() {
             std::thread::sleep(Duration::from_millis(1));
         }
     });
-    std::thread::sleep(Duration::from_millis(100));
-    let reply = client
-        .request(
-            ExecutiveRequest {
-                stimulus: 5,
-                ..Default::default()
-            },
-            Duration::from_secs(2),
-        )
-        .unwrap();
+    // Until the server thread is up (bounded; a loaded machine may take a while), each
+    // attempt is a request of its own.
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    let mut attempts = 0;
+    let reply = loop {
+        attempts += 1;
+        let r = ExecutiveRequest {
+            stimulus: 5,
+            ..Default::default()
+        };
+        match client.request(r, Duration::from_secs(2)) {
+            Err(e) if e.to_string().contains("no server") || format!("{e:?}").contains("NoServer") => {
+                assert!(std::time::Instant::now() < deadline, "no server within 20 s");
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            other => break other.unwrap(),
+        }
+    };
     assert_eq!(reply.accepted, 1);
     assert_eq!(reply.message.as_str(), "stimulus 5");
     assert_eq!(
         reply.seq(),
-        2,
+        1 + attempts,
         "the answer carries the request's sequence number"
     );
     stop.store(true, std::sync::atomic::Ordering::Relaxed);

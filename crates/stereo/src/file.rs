@@ -8,7 +8,6 @@ use std::collections::BTreeMap;
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
-use nalgebra::Isometry3;
 use serde::Deserialize;
 
 use crate::source::{check_buffers, now_ns, CaptureError, CaptureInfo, StereoSource};
@@ -434,14 +433,8 @@ fn parse_pair_name(name: &str) -> Option<(u64, usize)> {
 }
 
 impl StereoSource for FileSource {
-    /// The next pair; the pose is not used. A bad file is reported and skipped: the next call
-    /// reads the next pair.
-    fn capture(
-        &mut self,
-        _camera_pose: &Isometry3<f64>,
-        left: &mut [u8],
-        right: &mut [u8],
-    ) -> Result<CaptureInfo, CaptureError> {
+    /// The next pair. A bad file is reported and skipped: the next call reads the next pair.
+    fn capture(&mut self, left: &mut [u8], right: &mut [u8]) -> Result<CaptureInfo, CaptureError> {
         check_buffers(left, right, self.width * self.height)?;
         if self.next == self.pairs.len() {
             match self.playback {
@@ -580,10 +573,9 @@ mod tests {
         let mut src = FileSource::open(&dir, Playback::Loop, w, h).unwrap();
         assert_eq!(src.len(), 3);
         let (mut l, mut r) = (vec![0; w * h], vec![0; w * h]);
-        let pose = Isometry3::identity();
         let mut seen = Vec::new();
         for _ in 0..5 {
-            let info = src.capture(&pose, &mut l, &mut r).unwrap();
+            let info = src.capture(&mut l, &mut r).unwrap();
             assert_eq!(l, pattern(w, h, info.frame as u8));
             assert_eq!(r, pattern(w, h, 100 + info.frame as u8));
             assert!(info.stamp_ns > 0);
@@ -602,20 +594,19 @@ mod tests {
         write_pgm(pair_paths(&dir, 1).1, w + 1, h, &pattern(w + 1, h, 1)).unwrap();
         let mut src = FileSource::open(&dir, Playback::Once, w, h).unwrap();
         let (mut l, mut r) = (vec![0; w * h], vec![0; w * h]);
-        let pose = Isometry3::identity();
-        assert_eq!(src.capture(&pose, &mut l, &mut r).unwrap().frame, 0);
-        let e = src.capture(&pose, &mut l, &mut r).unwrap_err();
+        assert_eq!(src.capture(&mut l, &mut r).unwrap().frame, 0);
+        let e = src.capture(&mut l, &mut r).unwrap_err();
         let text = e.to_string();
         assert!(
             text.contains("0001-right.pgm") && text.contains("image is 5×3, expected 4×3"),
             "{text}"
         );
         assert_eq!(
-            src.capture(&pose, &mut l, &mut r),
+            src.capture(&mut l, &mut r),
             Err(CaptureError::Ended { pairs: 2 })
         );
         // Buffers of the wrong size are refused before any file is read.
-        let e = src.capture(&pose, &mut l[1..], &mut r).unwrap_err();
+        let e = src.capture(&mut l[1..], &mut r).unwrap_err();
         assert_eq!(
             e,
             CaptureError::Buffer {

@@ -19,7 +19,9 @@ use hmctr_scene::Scene;
 use nalgebra::{Isometry3, Point3, Unit};
 
 use crate::camera::StereoRig;
-use crate::source::{check_buffers, now_ns, CaptureError, CaptureInfo, StereoSource};
+use crate::source::{check_buffers, now_ns, CaptureError, CaptureInfo};
+#[cfg(doc)]
+use crate::source::StereoSource;
 
 /// Rows per unit of work.
 const BAND_ROWS: usize = 16;
@@ -67,7 +69,7 @@ impl Default for SimConfig {
     }
 }
 
-/// A [`StereoSource`] that renders the scene.
+/// The simulated camera: renders the scene seen from a pose.
 #[derive(Debug, Clone)]
 pub struct SimCamera {
     scene: Arc<Scene>,
@@ -218,8 +220,11 @@ struct View<'a> {
     noise_key: u64,
 }
 
-impl StereoSource for SimCamera {
-    fn capture(
+impl SimCamera {
+    /// Renders the next frame from `camera_pose` and counts it. (Not a [`StereoSource`]: a
+    /// camera is told nothing of its pose; the simulated head's renderer knows the pose
+    /// from the unit it rides on.)
+    pub fn capture(
         &mut self,
         camera_pose: &Isometry3<f64>,
         left: &mut [u8],

@@ -2,8 +2,6 @@
 
 use std::path::PathBuf;
 
-use nalgebra::Isometry3;
-
 use crate::file::FileProblem;
 
 /// One stereo pair taken.
@@ -32,20 +30,20 @@ pub enum CaptureError {
     /// A file source set to play once has delivered its last pair.
     #[error("the image sequence ended after {pairs} pairs")]
     Ended { pairs: usize },
+    /// A camera behind a socket did not deliver: which socket and why.
+    #[error("camera {}: {problem}", path.display())]
+    Stream {
+        path: PathBuf,
+        problem: crate::stream::StreamProblem,
+    },
 }
 
 /// A stereo camera. `capture` writes the left and right images (row-major, 8-bit grey, top
 /// row first) into the caller's buffers of exactly width × height bytes — the service hands
 /// it a loaned shared-memory sample, so nothing is copied or allocated per frame.
 pub trait StereoSource {
-    /// Takes one pair with the camera frame at `camera_pose` in the world frame. Sources
-    /// that do not render (files, a real camera) ignore the pose.
-    fn capture(
-        &mut self,
-        camera_pose: &Isometry3<f64>,
-        left: &mut [u8],
-        right: &mut [u8],
-    ) -> Result<CaptureInfo, CaptureError>;
+    /// Takes one pair.
+    fn capture(&mut self, left: &mut [u8], right: &mut [u8]) -> Result<CaptureInfo, CaptureError>;
 }
 
 pub(crate) fn check_buffers(
@@ -66,7 +64,7 @@ pub(crate) fn check_buffers(
 }
 
 /// CLOCK_MONOTONIC now, ns (the system's time base for every stamp).
-pub(crate) fn now_ns() -> u64 {
+pub fn now_ns() -> u64 {
     // Cannot fail on Linux; 0 would read as "very old", never as fresh.
     nix::time::clock_gettime(nix::time::ClockId::CLOCK_MONOTONIC)
         .map(|t| t.tv_sec() as u64 * 1_000_000_000 + t.tv_nsec() as u64)

@@ -7,7 +7,7 @@ use hmctr_runtime::alloc_count::{allocations, CountingAlloc};
 
 use hmctr_scene::Scene;
 use hmctr_stereo::camera::IMAGE_BYTES;
-use hmctr_stereo::{camera_looking_at, SimCamera, SimConfig, StereoSource};
+use hmctr_stereo::{camera_looking_at, SimCamera, SimConfig};
 use nalgebra::{Point3, Vector3};
 
 /// Counts allocations made by the thread that asks for counting.

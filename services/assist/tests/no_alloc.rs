@@ -20,6 +20,7 @@ static GLOBAL: RtAllocator<CountingAlloc<System>> = RtAllocator(CountingAlloc(Sy
 #[test]
 fn a_sample_never_allocates() {
     let instance = format!("assistalloc{}", std::process::id());
+    let _files = hmctr_ipc::InstanceFiles::new(&instance);
     let ipc = hmctr_ipc::Ipc::open_instance("test_assist", &instance).unwrap();
     let mut master = ipc.publisher::<MasterState>().unwrap();
     let mut servo = ipc.publisher::<ServoState>().unwrap();

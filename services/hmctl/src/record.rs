@@ -230,13 +230,17 @@ pub fn replay(ipc: &Ipc, path: &Path, speed: f64) -> anyhow::Result<()> {
 mod tests {
     use super::*;
 
-    fn lab(tag: &str) -> Ipc {
-        Ipc::open_instance("hmctl_test", &format!("hmctl{tag}{}", std::process::id())).unwrap()
+    /// A node in an instance of the test's own, and the guard that removes its files (drop
+    /// order: the node first).
+    fn lab(tag: &str) -> (Ipc, hmctr_ipc::InstanceFiles) {
+        let instance = format!("hmctl{tag}{}", std::process::id());
+        let files = hmctr_ipc::InstanceFiles::new(&instance);
+        (Ipc::open_instance("hmctl_test", &instance).unwrap(), files)
     }
 
     #[test]
     fn record_taps_every_topic_of_the_table() {
-        let ipc = lab("rectaps");
+        let (ipc, _files) = lab("rectaps");
         let table = topic_table();
         let taps = taps(&ipc, &table).unwrap();
         let names: Vec<&str> = taps.iter().map(|t| t.name()).collect();
@@ -247,7 +251,7 @@ mod tests {
 
     #[test]
     fn replay_plays_every_topic_of_the_table() {
-        let ipc = lab("replaytapes");
+        let (ipc, _files) = lab("replaytapes");
         let path = std::env::temp_dir().join(format!("hmctl-replay-{}.rec", std::process::id()));
         let table = topic_table();
         let mut w = Writer::create(&path, "test", &table).unwrap();

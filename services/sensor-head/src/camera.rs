@@ -1,17 +1,19 @@
-//! The stereo stream (seed 4.1.5): a thread that captures a pair at the configured rate
-//! straight into a loaned `hmctr/sensor_head/stereo` sample, with the pan/tilt at exposure
-//! and the camera pose from the (calibrated) geometry.
+//! The stereo stream (seed 4.1.5): a thread that takes a pair straight into a loaned
+//! `hmctr/sensor_head/stereo` sample, with the pan/tilt and camera pose at exposure — at the configured rate
+//! while anyone subscribes, at the idle rate (by default none) while nobody does.
 
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use hmctr_head_frames::HeadGeometry;
-use hmctr_ipc::PublishError;
-use hmctr_scene::Scene;
-use hmctr_stereo::{CaptureError, FileSource, Playback, SimCamera, SimConfig, StereoSource};
+use hmctr_ipc::{PublishError, TopicPublisher};
+use hmctr_stereo::{CaptureError, FileSource, Playback, StereoSource, StreamCamera};
 use shared_types::{StereoFrame, STEREO_HEIGHT, STEREO_WIDTH};
 
-use crate::config::StereoBackend;
+use crate::config::{CaptureRate, StereoBackend};
+
+/// How often a stream with nobody to send to looks again.
+const IDLE_POLL: Duration = Duration::from_millis(50);
 
 /// What the capture needs from the rest of the service, updated as it changes.
 #[derive(Debug, Clone)]
@@ -32,18 +34,14 @@ pub type SharedInput = Arc<Mutex<CameraInput>>;
 #[error("stereo files: {0}")]
 pub struct SourceError(pub CaptureError);
 
-/// The stereo source the config names: the scene rendered, or PGM pairs played back.
-pub fn open_source(
-    backend: &StereoBackend,
-    scene: Scene,
-) -> Result<Box<dyn StereoSource + Send>, SourceError> {
+/// The stereo source the config names: a camera process's socket, or PGM pairs played back.
+pub fn open_source(backend: &StereoBackend) -> Result<Box<dyn StereoSource + Send>, SourceError> {
     Ok(match backend {
-        StereoBackend::Sim { threads } => Box::new(SimCamera::new(
-            scene,
-            SimConfig {
-                threads: *threads,
-                ..SimConfig::default()
-            },
+        StereoBackend::Stream { device, timeout } => Box::new(StreamCamera::new(
+            device,
+            STEREO_WIDTH,
+            STEREO_HEIGHT,
+            *timeout,
         )),
         StereoBackend::Files(dir) => Box::new(
             FileSource::open(dir, Playback::Loop, STEREO_WIDTH, STEREO_HEIGHT)
@@ -52,12 +50,29 @@ pub fn open_source(
     })
 }
 
+/// Where pairs go: the topic, or a test's buffer.
+pub trait PairSink {
+    /// How many subscribers want pairs now.
+    fn listeners(&self) -> usize;
+    /// Fills and sends one pair.
+    fn publish(&mut self, fill: &mut dyn FnMut(&mut StereoFrame)) -> Result<u64, PublishError>;
+}
+
+impl PairSink for TopicPublisher<StereoFrame> {
+    fn listeners(&self) -> usize {
+        self.subscribers()
+    }
+    fn publish(&mut self, fill: &mut dyn FnMut(&mut StereoFrame)) -> Result<u64, PublishError> {
+        self.publish_in_place(|f| fill(f))
+    }
+}
+
 /// Starts the stream's thread: its own iceoryx2 node publishing `hmctr/sensor_head/stereo`
-/// from `source` every `interval` until the process is asked to stop.
+/// from `source` at `rate` until the process is asked to stop.
 pub fn spawn(
     source: Box<dyn StereoSource + Send>,
     input: SharedInput,
-    interval: Duration,
+    rate: CaptureRate,
 ) -> std::io::Result<std::thread::JoinHandle<()>> {
     std::thread::Builder::new()
         .name("stereo".into())
@@ -74,33 +89,44 @@ pub fn spawn(
             run(
                 source,
                 input,
-                interval,
-                |fill| publisher.publish_in_place(|f| fill(f)),
+                rate,
+                &mut publisher,
                 hmctr_runtime::signals::stop_requested,
             );
         })
 }
 
-/// Captures and publishes pairs every `interval` until `stop()` says so. A pair whose pan/tilt
-/// is not known (PTU not answering) or whose capture failed goes out with NaN pan and tilt:
-/// a loaned sample cannot be taken back. A file source that ended stops the stream.
+/// Takes and publishes pairs at `rate` until `stop()` says so. A pair whose pan/tilt is not
+/// known (PTU not answering) or whose capture failed goes out with NaN pan and tilt: a
+/// loaned sample cannot be taken back. A file source that ended stops the stream.
 pub fn run(
     mut source: Box<dyn StereoSource>,
     input: SharedInput,
-    interval: Duration,
-    mut publish: impl FnMut(&mut dyn FnMut(&mut StereoFrame)) -> Result<u64, PublishError>,
+    rate: CaptureRate,
+    sink: &mut dyn PairSink,
     stop: impl Fn() -> bool,
 ) {
     let mut next = Instant::now();
     let mut frames = 0u64;
     let mut last_error: Option<String> = None;
     while !stop() {
+        let interval = if sink.listeners() > 0 {
+            Some(rate.interval)
+        } else {
+            rate.idle_interval
+        };
         let now = Instant::now();
+        let Some(interval) = interval else {
+            // The first subscriber gets a pair at once.
+            next = now;
+            std::thread::sleep(IDLE_POLL);
+            continue;
+        };
         if now < next {
-            std::thread::sleep((next - now).min(Duration::from_millis(50)));
+            std::thread::sleep((next - now).min(IDLE_POLL));
             continue;
         }
-        // A slow render drops frames rather than bunching them.
+        // A slow camera drops frames rather than bunching them.
         next = (next + interval).max(now);
         let CameraInput {
             pan,
@@ -110,14 +136,26 @@ pub fn run(
         } = input.lock().unwrap_or_else(|e| e.into_inner()).clone();
         let pose = geometry.camera_pose(pan, tilt);
         let mut failure: Option<CaptureError> = None;
-        let sent = publish(&mut |frame: &mut StereoFrame| {
-            let known = ptu_healthy;
-            frame.pan = if known { pan } else { f64::NAN };
-            frame.tilt = if known { tilt } else { f64::NAN };
-            if let Err(e) = source.capture(&pose, &mut frame.left, &mut frame.right) {
+        let sent = sink.publish(&mut |frame: &mut StereoFrame| {
+            let unknown = |frame: &mut StereoFrame| {
                 frame.pan = f64::NAN;
                 frame.tilt = f64::NAN;
-                failure = Some(e);
+                frame.camera_position = [f64::NAN; 3];
+                frame.camera_orientation = [f64::NAN; 4];
+            };
+            frame.pan = pan;
+            frame.tilt = tilt;
+            frame.camera_position = pose.translation.vector.into();
+            frame.camera_orientation = pose.rotation.coords.into();
+            if !ptu_healthy {
+                unknown(frame);
+            }
+            match source.capture(&mut frame.left, &mut frame.right) {
+                Ok(info) => frame.exposure_ns = info.stamp_ns,
+                Err(e) => {
+                    unknown(frame);
+                    failure = Some(e);
+                }
             }
         });
         match (sent, failure) {
@@ -134,8 +172,10 @@ pub fn run(
             }
             (Err(e), None) => tracing::warn!("stereo pair not published: {e:?}"),
             (Ok(_), None) => {
+                if last_error.take().is_some() {
+                    tracing::info!("stereo capture recovered");
+                }
                 frames += 1;
-                last_error = None;
             }
         }
     }
@@ -155,64 +195,94 @@ mod tests {
         .unwrap()
     }
 
-    /// The file backend through the stream: each pair lands in the sample as it is on disk,
-    /// with the pan/tilt given; unknown pan/tilt goes out as NaN; a played-out source stops
-    /// the stream.
-    #[test]
-    fn file_pairs_stream_with_their_pan_tilt_and_stop_at_the_end() {
-        let dir = std::env::temp_dir().join(format!("hmctr-camera-{}", std::process::id()));
+    /// A sink that keeps what each pair carried; `listeners` says who wants pairs.
+    struct Recorder {
+        frame: Box<StereoFrame>,
+        sent: Vec<(f64, f64, u8, u8)>,
+        listeners: usize,
+        input: SharedInput,
+    }
+
+    impl PairSink for Recorder {
+        fn listeners(&self) -> usize {
+            self.listeners
+        }
+        fn publish(&mut self, fill: &mut dyn FnMut(&mut StereoFrame)) -> Result<u64, PublishError> {
+            fill(&mut self.frame);
+            let f = &self.frame;
+            self.sent.push((f.pan, f.tilt, f.left[1], f.right[1]));
+            if f.pan.is_finite() {
+                // The camera where the geometry puts it at the pair's pan/tilt.
+                let g = geometry().camera_pose(f.pan, f.tilt);
+                let p = nalgebra::Vector3::from(f.camera_position);
+                assert!((p - g.translation.vector).norm() < 1e-12);
+                assert!(f.exposure_ns > 0);
+            } else {
+                assert!(f.camera_position[0].is_nan() && f.camera_orientation[3].is_nan());
+            }
+            // The PTU stops answering after the first pair.
+            self.input.lock().unwrap().ptu_healthy = false;
+            Ok(self.sent.len() as u64)
+        }
+    }
+
+    fn pairs_on_disk(tag: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("hmctr-camera-{tag}-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let n = STEREO_WIDTH * STEREO_HEIGHT;
         for k in 0..2u8 {
             let left: Vec<u8> = (0..n).map(|i| (i as u8).wrapping_add(k)).collect();
             let right: Vec<u8> = (0..n).map(|i| (i as u8).wrapping_mul(3) ^ k).collect();
-            write_pair(
-                &dir,
-                u64::from(k),
-                STEREO_WIDTH,
-                STEREO_HEIGHT,
-                &left,
-                &right,
-            )
-            .unwrap();
+            write_pair(&dir, u64::from(k), STEREO_WIDTH, STEREO_HEIGHT, &left, &right).unwrap();
         }
-        let source = FileSource::open(&dir, Playback::Once, STEREO_WIDTH, STEREO_HEIGHT).unwrap();
-        let input = Arc::new(Mutex::new(CameraInput {
-            pan: 0.25,
-            tilt: -0.5,
-            ptu_healthy: true,
-            geometry: geometry(),
-        }));
-        let mut sent: Vec<(f64, f64, u8, u8)> = Vec::new();
-        let mut frame: Box<StereoFrame> = {
-            // 600 KiB: built in place on the heap, as a loaned sample would be.
-            let mut b = Box::<StereoFrame>::new_uninit();
-            // SAFETY: placement_default initialises every byte of the allocation.
-            unsafe {
-                StereoFrame::placement_default(b.as_mut_ptr());
-                b.assume_init()
-            }
+        dir
+    }
+
+    fn recorder(listeners: usize) -> Recorder {
+        // 600 KiB: built in place on the heap, as a loaned sample would be.
+        let mut b = Box::<StereoFrame>::new_uninit();
+        // SAFETY: placement_default initialises every byte of the allocation.
+        let frame = unsafe {
+            StereoFrame::placement_default(b.as_mut_ptr());
+            b.assume_init()
         };
-        let flip = input.clone();
+        Recorder {
+            frame,
+            sent: Vec::new(),
+            listeners,
+            input: Arc::new(Mutex::new(CameraInput {
+                pan: 0.25,
+                tilt: -0.5,
+                ptu_healthy: true,
+                geometry: geometry(),
+            })),
+        }
+    }
+
+    const RATE: CaptureRate = CaptureRate {
+        interval: Duration::from_millis(10),
+        idle_interval: None,
+    };
+
+    /// The file backend through the stream: each pair lands in the sample as it is on disk,
+    /// with the pan/tilt given; unknown pan/tilt goes out as NaN; a played-out source stops
+    /// the stream.
+    #[test]
+    fn file_pairs_stream_with_their_pan_tilt_and_stop_at_the_end() {
+        let dir = pairs_on_disk("stream");
+        let source = FileSource::open(&dir, Playback::Once, STEREO_WIDTH, STEREO_HEIGHT).unwrap();
+        let mut sink = recorder(1);
+        let input = sink.input.clone();
         let t0 = Instant::now();
-        run(
-            Box::new(source),
-            input,
-            Duration::from_millis(10),
-            |fill| {
-                fill(&mut frame);
-                sent.push((frame.pan, frame.tilt, frame.left[1], frame.right[1]));
-                // The PTU stops answering after the first pair.
-                flip.lock().unwrap().ptu_healthy = false;
-                Ok(sent.len() as u64)
-            },
-            || t0.elapsed() > Duration::from_secs(10),
-        );
+        run(Box::new(source), input, RATE, &mut sink, || {
+            t0.elapsed() > Duration::from_secs(10)
+        });
         let _ = std::fs::remove_dir_all(&dir);
         assert!(
             t0.elapsed() < Duration::from_secs(5),
             "the ended source did not stop it"
         );
+        let sent = sink.sent;
         // Two pairs, then the Ended capture (NaN, sent because a loan cannot be undone).
         assert_eq!(sent.len(), 3, "{sent:?}");
         assert_eq!(
@@ -222,5 +292,33 @@ mod tests {
         assert!(sent[1].0.is_nan() && sent[1].1.is_nan(), "{:?}", sent[1]);
         assert_eq!((sent[1].2, sent[1].3), (2, 2));
         assert!(sent[2].0.is_nan());
+    }
+
+    /// Nobody subscribed and no idle rate: no pair is taken (the camera is never
+    /// triggered); at an idle rate, pairs come at that rate.
+    #[test]
+    fn no_subscriber_no_pairs_unless_an_idle_rate_is_set() {
+        let dir = pairs_on_disk("idle");
+        let open = || FileSource::open(&dir, Playback::Loop, STEREO_WIDTH, STEREO_HEIGHT).unwrap();
+        let mut sink = recorder(0);
+        let t0 = Instant::now();
+        let input = sink.input.clone();
+        run(Box::new(open()), input, RATE, &mut sink, || {
+            t0.elapsed() > Duration::from_millis(300)
+        });
+        assert!(sink.sent.is_empty(), "{} pairs", sink.sent.len());
+
+        let idle = CaptureRate {
+            idle_interval: Some(Duration::from_millis(100)),
+            ..RATE
+        };
+        let t0 = Instant::now();
+        let input = sink.input.clone();
+        run(Box::new(open()), input, idle, &mut sink, || {
+            t0.elapsed() > Duration::from_millis(350)
+        });
+        let _ = std::fs::remove_dir_all(&dir);
+        // 0, 100, 200, 300 ms; a loaded machine may take fewer, never more.
+        assert!((1..=4).contains(&sink.sent.len()), "{} pairs", sink.sent.len());
     }
 }

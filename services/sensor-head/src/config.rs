@@ -18,9 +18,13 @@ pub enum CheckError {
     ZeroBaud(&'static str),
     #[error("stereo.directory is needed with source = \"files\"")]
     NoStereoDirectory,
-    /// `stereo.source` is neither "sim" nor "files": what it is.
-    #[error("stereo.source must be \"sim\" or \"files\", got {0:?}")]
+    #[error("stereo.device is needed with source = \"stream\"")]
+    NoStereoDevice,
+    /// `stereo.source` is neither "stream" nor "files": what it is.
+    #[error("stereo.source must be \"stream\" or \"files\", got {0:?}")]
     StereoSource(String),
+    #[error("stereo.idle_rate_hz must be between 0 and frame_rate_hz, got {0}")]
+    IdleRate(f64),
 }
 
 #[derive(Debug, Deserialize)]
@@ -60,14 +64,24 @@ struct RawLrf {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawStereo {
-    /// "sim" (render the scene) or "files" (PGM pairs in `directory`).
+    /// "stream" (a camera process's socket at `device`) or "files" (PGM pairs in
+    /// `directory`).
     source: String,
+    #[serde(default)]
+    device: Option<PathBuf>,
     #[serde(default)]
     directory: Option<PathBuf>,
     frame_rate_hz: f64,
-    /// Render threads for the simulated camera (0: one per core).
+    /// Pairs per second while nobody subscribes (0: none).
     #[serde(default)]
-    threads: usize,
+    idle_rate_hz: f64,
+    /// Longest wait for one pair, ms.
+    #[serde(default = "default_capture_timeout_ms")]
+    capture_timeout_ms: f64,
+}
+
+fn default_capture_timeout_ms() -> f64 {
+    2000.0
 }
 
 /// Which surfaces of the scene the calibration procedure may use.
@@ -83,10 +97,20 @@ pub struct CalibrationConfig {
 /// Where the stereo pairs come from.
 #[derive(Debug, Clone, PartialEq)]
 pub enum StereoBackend {
-    /// Render the scene ([`hmctr_stereo::SimCamera`]) with this many threads (0: one per core).
-    Sim { threads: usize },
+    /// A camera process behind a socket ([`hmctr_stereo::StreamCamera`]): the simulated
+    /// head's, or a site's frame-grabber adapter.
+    Stream { device: PathBuf, timeout: Duration },
     /// Play back the PGM pairs of a directory ([`hmctr_stereo::FileSource`]), looping.
     Files(PathBuf),
+}
+
+/// When pairs are taken.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CaptureRate {
+    /// Between pairs while someone subscribes.
+    pub interval: Duration,
+    /// Between pairs while nobody does; `None`: no pairs.
+    pub idle_interval: Option<Duration>,
 }
 
 /// The PTU link.
@@ -120,12 +144,12 @@ pub struct ServiceConfig {
     pub state_dir: PathBuf,
     /// The nominal head geometry (`config/sensor-head.toml`).
     pub geometry: PathBuf,
-    /// The scene: what the simulated camera renders, and the calibration's known surfaces.
+    /// The scene: the calibration's known surfaces.
     pub scene: PathBuf,
     pub ptu: PtuConfig,
     pub lrf: LrfConfig,
     pub stereo: StereoBackend,
-    pub frame_interval: Duration,
+    pub capture: CaptureRate,
     pub calibration: CalibrationConfig,
 }
 
@@ -215,8 +239,14 @@ impl ServiceConfig {
             }
         }
         let stereo = match raw.stereo.source.as_str() {
-            "sim" => StereoBackend::Sim {
-                threads: raw.stereo.threads,
+            "stream" => StereoBackend::Stream {
+                device: resolve(
+                    raw.stereo
+                        .device
+                        .as_deref()
+                        .ok_or_else(|| invalid(CheckError::NoStereoDevice))?,
+                ),
+                timeout: ms("stereo.capture_timeout_ms", raw.stereo.capture_timeout_ms)?,
             },
             "files" => StereoBackend::Files(resolve(
                 raw.stereo
@@ -226,6 +256,11 @@ impl ServiceConfig {
             )),
             other => return Err(invalid(CheckError::StereoSource(other.to_string()))),
         };
+        let frame_rate = positive("stereo.frame_rate_hz", raw.stereo.frame_rate_hz)?;
+        let idle = raw.stereo.idle_rate_hz;
+        if !(idle.is_finite() && (0.0..=frame_rate).contains(&idle)) {
+            return Err(invalid(CheckError::IdleRate(idle)));
+        }
         Ok(Self {
             state_dir: resolve(&raw.state_dir),
             geometry: resolve(&raw.geometry),
@@ -249,9 +284,10 @@ impl ServiceConfig {
                 silence: ms("lrf.silence_ms", raw.lrf.silence_ms)?,
             },
             stereo,
-            frame_interval: Duration::from_secs_f64(
-                1.0 / positive("stereo.frame_rate_hz", raw.stereo.frame_rate_hz)?,
-            ),
+            capture: CaptureRate {
+                interval: Duration::from_secs_f64(1.0 / frame_rate),
+                idle_interval: (idle > 0.0).then(|| Duration::from_secs_f64(1.0 / idle)),
+            },
             calibration: raw.calibration,
         })
     }
@@ -270,7 +306,9 @@ mod tests {
         let c = ServiceConfig::load(&shipped()).unwrap();
         assert!(c.geometry.ends_with("sensor-head.toml") && c.geometry.exists());
         assert!(c.scene.exists());
-        assert!(c.frame_interval >= Duration::from_millis(200));
+        assert!(c.capture.interval >= Duration::from_millis(200));
+        // An idle lab takes no pairs.
+        assert_eq!(c.capture.idle_interval, None);
         assert_eq!(c.calibration.panel, "grid-panel");
     }
 
@@ -285,12 +323,19 @@ mod tests {
             "{e}"
         );
         let e = ServiceConfig::parse(
-            &text.replace("source = \"sim\"", "source = \"cam\""),
+            &text.replace("source = \"stream\"", "source = \"cam\""),
             &shipped(),
         )
         .unwrap_err()
         .to_string();
         assert!(e.contains("stereo.source"), "{e}");
+        let e = ServiceConfig::parse(
+            &text.replace("idle_rate_hz = 0", "idle_rate_hz = 9"),
+            &shipped(),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("stereo.idle_rate_hz"), "{e}");
         let e = ServiceConfig::parse(&format!("{text}\nbogus = 1\n"), &shipped())
             .unwrap_err()
             .to_string();

@@ -11,10 +11,10 @@ use clap::Parser;
 use hmctr_scene::Scene;
 use hmctr_sensor_head::calibration::Targets;
 use hmctr_sensor_head::camera::{self, CameraInput};
-use hmctr_sensor_head::config::ServiceConfig;
+use hmctr_sensor_head::config::{ServiceConfig, StereoBackend};
 use hmctr_sensor_head::service::Service;
 use hmctr_sensor_head::Head;
-use shared_types::{SensorHeadControl, SensorHeadState};
+use shared_types::{PartList, SensorHeadControl, SensorHeadState};
 
 /// Loop pause: LRF samples come every 20 ms, requests are answered within a few ms.
 const LOOP: Duration = Duration::from_millis(2);
@@ -35,6 +35,9 @@ struct Args {
     /// The LRF's serial device instead of the config's `lrf.device`.
     #[arg(long, value_name = "PATH")]
     lrf_device: Option<PathBuf>,
+    /// The stereo camera's socket instead of the config's `stereo.device` (source "stream").
+    #[arg(long, value_name = "PATH")]
+    camera_device: Option<PathBuf>,
 }
 
 fn main() -> ExitCode {
@@ -46,12 +49,17 @@ fn run(args: Args) -> anyhow::Result<()> {
     cfg.state_dir = args.state_dir.unwrap_or(cfg.state_dir);
     cfg.ptu.device = args.ptu_device.unwrap_or(cfg.ptu.device);
     cfg.lrf.device = args.lrf_device.unwrap_or(cfg.lrf.device);
+    if let (Some(path), StereoBackend::Stream { device, .. }) =
+        (args.camera_device, &mut cfg.stereo)
+    {
+        *device = path;
+    }
     std::fs::create_dir_all(&cfg.state_dir)
         .with_context(|| format!("state_dir {}", cfg.state_dir.display()))?;
     let start = cfg.start_geometry()?;
     let geometry = start.current();
     let scene = Scene::load(&cfg.scene)?;
-    let targets = Targets::from_scene(scene.clone(), &cfg.calibration);
+    let targets = Targets::from_scene(scene, &cfg.calibration);
     if let Err(e) = &targets {
         tracing::warn!("calibration will be refused: {e}");
     }
@@ -59,15 +67,16 @@ fn run(args: Args) -> anyhow::Result<()> {
     let ipc = hmctr_ipc::Ipc::open("hmctr_sensor_head")?;
     let mut state_pub = ipc.publisher::<SensorHeadState>()?;
     let server = ipc.server::<SensorHeadControl>()?;
+    // The autoscan's temporary part list, for Accept (latched: the current one at once).
+    let mut temporary = ipc.subscriber::<PartList>()?;
     let camera_input = Arc::new(Mutex::new(CameraInput {
         pan: 0.0,
         tilt: 0.0,
         ptu_healthy: false,
         geometry: geometry.clone(),
     }));
-    let source = camera::open_source(&cfg.stereo, scene)?;
-    let camera =
-        camera::spawn(source, camera_input.clone(), cfg.frame_interval).context("stereo thread")?;
+    let source = camera::open_source(&cfg.stereo)?;
+    let camera = camera::spawn(source, camera_input.clone(), cfg.capture).context("stereo thread")?;
 
     let mut head = Head::new(cfg.ptu.clone(), cfg.lrf.clone(), geometry)?;
     let input = camera_input.clone();
@@ -105,6 +114,7 @@ fn run(args: Args) -> anyhow::Result<()> {
     );
     while !hmctr_runtime::signals::stop_requested() {
         service.head.tick();
+        temporary.drain(|list| service.set_temporary_parts(*list));
         server.serve(|r| service.handle(r));
         std::thread::sleep(LOOP);
     }

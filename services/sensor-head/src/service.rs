@@ -14,8 +14,8 @@ use std::path::{Path, PathBuf};
 
 use hmctr_head_frames::{Calibration, HeadGeometry};
 use hmctr_parts::{
-    model_elbow, model_pipe, model_tee, ModelerConfig, NominalSize, PartKind, PartList, Schedule,
-    Spot,
+    model_elbow, model_pipe, model_tee, ModelerConfig, NominalSize, Part, PartKind, PartList,
+    Schedule, Spot,
 };
 use nalgebra::Point3;
 use shared_types::{
@@ -88,6 +88,8 @@ pub struct Service {
     geometry_sink: Option<GeometrySink>,
     kept: VecDeque<Kept>,
     next_reply_id: u64,
+    /// The autoscan's latest temporary part list (`hmctr/autoscan/parts`), for Accept.
+    temporary: Option<shared_types::PartList>,
 }
 
 impl Service {
@@ -116,7 +118,13 @@ impl Service {
             kept: VecDeque::new(),
             // From the clock, so a restarted service never hands out an old reply's id.
             next_reply_id: monotonic_ns() | 1,
+            temporary: None,
         }
+    }
+
+    /// The autoscan's temporary part list as last published.
+    pub fn set_temporary_parts(&mut self, list: shared_types::PartList) {
+        self.temporary = Some(list);
     }
 
     pub fn set_geometry_sink(&mut self, sink: GeometrySink) {
@@ -308,8 +316,56 @@ impl Service {
                 Err(e) => Answer::refused(e.to_string()),
             },
             HeadControlKind::Calibrate => self.calibrate(),
+            HeadControlKind::Accept => self.accept(r.scan_id, r.part_mask),
             HeadControlKind::ReplyPart => Answer::refused("a reply part is answered by handle"),
         }
+    }
+
+    /// Inserts parts of the autoscan's temporary list: all the ones named, or none.
+    fn accept(&mut self, scan_id: u64, mask: u32) -> Answer {
+        let Some(list) = self.temporary.as_ref().filter(|l| l.scan_id != 0) else {
+            return Answer::refused("no autoscan part list has been published (run a scan)");
+        };
+        if list.scan_id != scan_id {
+            return Answer::refused(format!(
+                "scan {scan_id} is not the latest: the temporary part list is scan {}'s",
+                list.scan_id
+            ));
+        }
+        let count = (list.count as usize).min(list.parts.len());
+        if mask == 0 {
+            return Answer::refused("no part named");
+        }
+        let mut merged = self.parts.clone();
+        let mut added = Vec::new();
+        for id in (0..32).filter(|k| mask & (1 << k) != 0) {
+            if id >= count {
+                return Answer::refused(format!(
+                    "scan {scan_id} found {count} parts, there is no part {id}; nothing inserted"
+                ));
+            }
+            let part = match Part::from_sample(&list.parts[id]) {
+                Ok(p) => p,
+                Err(e) => return Answer::refused(format!("part {id}: {e}; nothing inserted")),
+            };
+            match merged.add_clear(part) {
+                Ok(index) => added.push(format!("{id} → part {index}: {}", describe_part(&part))),
+                Err(e) => {
+                    return Answer::refused(format!(
+                        "part {id} ({}): {e}; nothing inserted",
+                        describe_part(&part)
+                    ))
+                }
+            }
+        }
+        self.parts = merged;
+        let mut a = Answer::ok(format!(
+            "{} parts of scan {scan_id} inserted; the master part list has {}",
+            added.len(),
+            self.parts.len()
+        ));
+        a.body = added.join("\n");
+        a
     }
 
     fn aim(&mut self, target: Point3<f64>) -> Answer {
@@ -383,18 +439,7 @@ impl Service {
         match self.parts.add(part) {
             Ok(index) => {
                 self.marks.clear();
-                let p = part.position * 1e3;
-                let length = part
-                    .length
-                    .map_or(String::new(), |l| format!(", length {:.1} mm", l * 1e3));
-                Answer::ok(format!(
-                    "{size} schedule {} {} added as part {index}: at ({:.1}, {:.1}, {:.1}) mm{length}",
-                    schedule.number(),
-                    part.kind,
-                    p.x,
-                    p.y,
-                    p.z
-                ))
+                Answer::ok(format!("part {index} added: {}", describe_part(&part)))
             }
             Err(e) => Answer::refused(e.to_string()),
         }
@@ -483,6 +528,23 @@ impl Service {
         );
         out
     }
+}
+
+/// A part as the operator reads it: "3 in schedule 40 tee at (1450.0, -20.0, 1180.0) mm".
+fn describe_part(part: &Part) -> String {
+    let p = part.position * 1e3;
+    let length = part
+        .length
+        .map_or(String::new(), |l| format!(", length {:.1} mm", l * 1e3));
+    format!(
+        "{} schedule {} {} at ({:.1}, {:.1}, {:.1}) mm{length}",
+        part.size,
+        part.schedule.number(),
+        part.kind,
+        p.x,
+        p.y,
+        p.z
+    )
 }
 
 fn describe(r: &Reading) -> String {

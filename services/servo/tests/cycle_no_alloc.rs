@@ -51,6 +51,7 @@ fn a_cycle_never_allocates() {
     nix::fcntl::fcntl(master.as_raw_fd(), nix::fcntl::FcntlArg::F_SETFL(flags)).unwrap();
 
     let instance = format!("alloc{}", std::process::id());
+    let _files = hmctr_ipc::InstanceFiles::new(&instance);
     let ipc = hmctr_ipc::Ipc::open_instance("alloc_test", &instance).unwrap();
     let model = Titan2::nominal();
     let q0 = common::home(&model);

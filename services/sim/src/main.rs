@@ -84,6 +84,9 @@ struct HeadArgs {
     /// Unix datagram socket: status (true pan/tilt and spot), faults, unplug/plug.
     #[arg(long)]
     control: Option<PathBuf>,
+    /// Stream socket of the stereo camera on the head, rendering on trigger.
+    #[arg(long)]
+    camera_link: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -180,6 +183,7 @@ fn run_head(args: HeadArgs) -> anyhow::Result<()> {
         ptu_link: args.ptu_link,
         lrf_link: args.lrf_link,
         control: args.control,
+        camera_link: args.camera_link,
     })
     .map_err(anyhow::Error::from_boxed)?;
     Ok(())

@@ -30,6 +30,38 @@ struct RawConfig {
     #[serde(default)]
     scene: Option<PathBuf>,
     truth: TruthConfig,
+    #[serde(default)]
+    camera: CameraConfig,
+}
+
+/// The simulated Bumblebee's rendering (`[camera]`; every key optional).
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraConfig {
+    /// Render threads (0: one per core). One leaves the other core to the servo.
+    pub threads: usize,
+    /// Sensor noise, grey levels (standard deviation).
+    pub noise_sd: f64,
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        Self {
+            threads: 1,
+            noise_sd: hmctr_stereo::SimConfig::default().noise_sd,
+        }
+    }
+}
+
+impl CameraConfig {
+    /// The renderer's settings: the calibrated Bumblebee with these.
+    pub fn sim_config(&self) -> hmctr_stereo::SimConfig {
+        hmctr_stereo::SimConfig {
+            threads: self.threads,
+            noise_sd: self.noise_sd,
+            ..Default::default()
+        }
+    }
 }
 
 /// How the simulated head differs from the nominal geometry.
@@ -54,6 +86,7 @@ pub struct HeadConfig {
     /// The scene the beam is cast into (the LRF config's, unless `scene` replaces it).
     pub scene_path: PathBuf,
     pub truth: TruthConfig,
+    pub camera: CameraConfig,
 }
 
 /// Why the config could not be used; the message names the file and the field (or the
@@ -79,6 +112,8 @@ pub enum HeadConfigError {
         max: f64,
         value: f64,
     },
+    #[error("{}: [camera] noise_sd must be a non-negative number of grey levels, got {value}", path.display())]
+    Camera { path: PathBuf, value: f64 },
     /// The PTU config the file names (boxed: a config error holds a parser error).
     #[error("{}: ptu: {error}", path.display())]
     Ptu {
@@ -125,6 +160,12 @@ impl HeadConfig {
                 p.to_owned()
             }
         };
+        if !(raw.camera.noise_sd.is_finite() && raw.camera.noise_sd >= 0.0) {
+            return Err(HeadConfigError::Camera {
+                path: at(),
+                value: raw.camera.noise_sd,
+            });
+        }
         let t = &raw.truth;
         for (field, v) in [
             ("lrf_pan_offset_deg", t.lrf_pan_offset_deg),
@@ -173,6 +214,7 @@ impl HeadConfig {
             nominal,
             scene_path,
             truth: raw.truth,
+            camera: raw.camera,
         })
     }
 

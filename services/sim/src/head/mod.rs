@@ -9,7 +9,9 @@
 //! * [`model`] — [`HeadModel`], pure: both device models sharing one state.
 //! * [`control`] — the `--control` socket's commands (status, per-device faults, unplug).
 //! * [`server`] — one process serving both pseudo-terminals ([`run`]).
+//! * [`camera`] — the stereo camera riding on the unit, rendering on trigger for its socket.
 
+pub mod camera;
 pub mod config;
 pub mod control;
 pub mod model;

@@ -1,5 +1,6 @@
 //! The simulated sensor head's I/O loop: two pseudo-terminals (PTU, LRF) and an optional
-//! control socket, one thread, one [`HeadModel`].
+//! control socket, one thread, one [`HeadModel`]; the optional camera renders in a thread
+//! of its own ([`super::camera`]) from the pose this loop keeps current.
 //!
 //! One `poll()` with a 2 ms timeout over both masters and the control socket. Each round
 //! feeds each device what the host sent, advances the head to now (the unit moves, the beam
@@ -11,6 +12,8 @@
 use std::io::Write;
 use std::os::fd::AsFd;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use hmctr_scene::Scene;
@@ -18,6 +21,7 @@ use nix::errno::Errno;
 use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
 use tracing::{info, warn};
 
+use super::camera::{self, CameraShared};
 use super::control::{self, Command, Device};
 use super::{HeadConfig, HeadModel};
 use crate::control_socket::ControlSocket;
@@ -47,6 +51,8 @@ pub struct HeadOptions {
     pub lrf_link: PathBuf,
     /// Optional unix datagram socket: status, faults, unplug/plug.
     pub control: Option<PathBuf>,
+    /// Optional stream socket of the stereo camera (without it, no camera).
+    pub camera_link: Option<PathBuf>,
 }
 
 /// A plugged device: its pty and the link to its slave.
@@ -157,6 +163,16 @@ pub fn run(opts: &HeadOptions) -> Result<(), BoxError> {
         Line::new(Device::Lrf, &opts.lrf_link)?,
     ];
     let control = opts.control.as_deref().map(bind_control).transpose()?;
+    let camera = Arc::new(CameraShared::default());
+    let camera_thread = match &opts.camera_link {
+        Some(link) => Some(camera::spawn(
+            link,
+            opts.scene.clone(),
+            opts.config.camera.sim_config(),
+            camera.clone(),
+        )?),
+        None => None,
+    };
     info!(ptu = %lines[0].slave(), lrf = %lines[1].slave(), "HEAD_SIM_READY");
     {
         let mut out = std::io::stdout().lock();
@@ -174,9 +190,17 @@ pub fn run(opts: &HeadOptions) -> Result<(), BoxError> {
         lines,
         rng: Rng::seeded(),
         last: Instant::now(),
+        camera,
     };
+    server.aim_camera();
     let result = server.run_loop(control.as_ref());
     info!(status = %server.status_line(), "head sim exiting");
+    // The camera thread sees the same stop flag (or is stopped by the error's exit).
+    if result.is_ok() {
+        if let Some(t) = camera_thread {
+            let _ = t.join();
+        }
+    }
     result
 }
 
@@ -185,9 +209,17 @@ struct Server {
     lines: [Line; 2],
     rng: Rng,
     last: Instant,
+    camera: Arc<CameraShared>,
 }
 
 impl Server {
+    /// Where the camera truly looks now (the unit's true angles, the true geometry).
+    fn aim_camera(&self) {
+        let (pan, tilt) = self.model.true_pan_tilt();
+        let pose = self.model.geometry().camera_pose(pan, tilt);
+        *self.camera.pose.lock().unwrap_or_else(|e| e.into_inner()) = pose;
+    }
+
     fn run_loop(&mut self, control: Option<&ControlSocket>) -> Result<(), BoxError> {
         let mut buf = [0u8; READ_CHUNK];
         while !signals::stop_requested() {
@@ -247,6 +279,7 @@ impl Server {
             let now = Instant::now();
             let (ptu_out, lrf_out) = self.model.advance(now - self.last);
             self.last = now;
+            self.aim_camera();
             let [ptu, lrf] = &mut self.lines;
             ptu.send(&ptu_out, stalled[0], &mut self.rng);
             lrf.send(&lrf_out, stalled[1], &mut self.rng);
@@ -355,7 +388,8 @@ impl Server {
              beam={:.3},{:.3},{:.3},{:.6},{:.6},{:.6} ptu={} lrf={} ptu_slave={} lrf_slave={} \
              ptu_busy={} ptu_commands={} ptu_refused={} lrf_samples={} lrf_commands={} \
              lrf_interval_us={} lrf_max_range_in={} lrf_output={} bytes_in={},{} \
-             bytes_out={},{} bytes_lost={},{} garbage_sent={},{}",
+             bytes_out={},{} bytes_lost={},{} garbage_sent={},{} camera_frames={} \
+             camera_clients={}",
             pan.to_degrees(),
             tilt.to_degrees(),
             o.x,
@@ -384,6 +418,8 @@ impl Server {
             self.lines[1].bytes_lost,
             self.lines[0].garbage_sent,
             self.lines[1].garbage_sent,
+            self.camera.frames.load(Ordering::Relaxed),
+            self.camera.clients.load(Ordering::Relaxed),
         )
     }
 }
