@@ -982,4 +982,46 @@ fn accepted_autoscan_parts_join_the_master_list_all_or_none() {
     assert_eq!(r.accepted, 0);
     assert!(text(&r).contains("space of part 0"), "{}", text(&r));
     assert_eq!(r.parts, 2);
+
+    // The operator's side: the next scan's list, read and accepted with hmctl.
+    let far = pipe(2.2);
+    let mut next = shared_types::PartList {
+        scan_id: 8,
+        count: 1,
+        ..Default::default()
+    };
+    next.parts[0] = far.to_sample(0.75);
+    autoscan.publish(next).unwrap();
+    // hmctl subscribes late: the publisher hands it the latched list while it waits, as
+    // the autoscan's loop does.
+    let hmctl = |args: &[&str]| {
+        let child = Command::new(bin_path("hmctl"))
+            .args(args)
+            .env(hmctr_ipc::INSTANCE_ENV, &lab.instance)
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let out = std::thread::scope(|s| {
+            let waiting = s.spawn(|| child.wait_with_output().unwrap());
+            while !waiting.is_finished() {
+                autoscan.deliver_history();
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            waiting.join().unwrap()
+        });
+        (out.status.success(), String::from_utf8_lossy(&out.stdout).into_owned())
+    };
+    let (ok, out) = hmctl(&["scan", "parts"]);
+    assert!(ok, "{out}");
+    assert!(out.contains("scan 8: 1 parts found"), "{out}");
+    assert!(out.contains(&format!("0  {far}  score 0.75")), "{out}");
+    let (ok, out) = eventually(Duration::from_secs(10), "scan 8 reaches the service", || {
+        let (ok, out) = hmctl(&["model", "accept", "0"]);
+        (!out.contains("is not the latest")).then_some((ok, out))
+    });
+    assert!(ok && out.contains("1 parts of scan 8 inserted"), "{out}");
+    let (ok, out) = hmctl(&["model", "accept", "0"]);
+    assert!(!ok && out.contains("refused") && out.contains("space of part 2"), "{out}");
+    let (ok, out) = hmctl(&["model", "accept", "40"]);
+    assert!(!ok, "{out}");
 }

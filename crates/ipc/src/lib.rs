@@ -467,6 +467,15 @@ impl<T: Topic> TopicPublisher<T> {
         self.seq
     }
 
+    /// Hands the topic's history (its last samples) to subscribers that arrived since the last
+    /// send: iceoryx2 connects new subscribers only when the publisher sends or updates its
+    /// connections, so a latched topic's publisher calls this in its loop.
+    pub fn deliver_history(&self) {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        // A failed update only delays a late subscriber until the next call.
+        let _ = self.publisher.update_connections();
+    }
+
     /// How many subscribers the topic has now, in any process: a producer of costly samples
     /// (stereo pairs) makes them only while someone listens.
     pub fn subscribers(&self) -> usize {

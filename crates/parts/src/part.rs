@@ -268,6 +268,28 @@ impl Part {
     }
 }
 
+/// As an operator reads it: "3 in schedule 40 tee at (1450.0, -20.0, 1180.0) mm" (a pipe
+/// adds its length).
+impl fmt::Display for Part {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let p = self.position * 1e3;
+        write!(
+            f,
+            "{} schedule {} {} at ({:.1}, {:.1}, {:.1}) mm",
+            self.size,
+            self.schedule.number(),
+            self.kind,
+            p.x,
+            p.y,
+            p.z
+        )?;
+        match self.length {
+            Some(l) => write!(f, ", length {:.1} mm", l * 1e3),
+            None => Ok(()),
+        }
+    }
+}
+
 /// The master part list: the model, in the order parts were added.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct PartList {

@@ -61,7 +61,7 @@ pub enum HeadCmd {
 
 /// Sends `r` and returns the reply with its whole body (a long one, such as a big part list,
 /// is fetched part by part).
-fn ask(
+pub(crate) fn ask(
     ipc: &Ipc,
     mut r: SensorHeadRequest,
     timeout: Duration,

@@ -1,5 +1,6 @@
 //! hmctl: the operator's command-line tool.
 
+mod autoscan;
 mod demo;
 mod executive;
 mod head;
@@ -148,6 +149,16 @@ enum Cmd {
     Head {
         #[command(subcommand)]
         command: head::HeadCmd,
+    },
+    /// Stereo autoscan (seed 4.2.3): the temporary part list of the latest scan.
+    Scan {
+        #[command(subcommand)]
+        command: autoscan::ScanCmd,
+    },
+    /// The model: accept parts the autoscan found into the master part list.
+    Model {
+        #[command(subcommand)]
+        command: autoscan::ModelCmd,
     },
 }
 
@@ -496,6 +507,16 @@ fn run(cmd: Cmd) -> anyhow::Result<ExitCode> {
             })
         }
         Cmd::Head { command } => Ok(if head::run(&open()?, command)? {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::FAILURE
+        }),
+        Cmd::Scan { command } => Ok(if autoscan::scan(&open()?, command)? {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::FAILURE
+        }),
+        Cmd::Model { command } => Ok(if autoscan::model(&open()?, command)? {
             ExitCode::SUCCESS
         } else {
             ExitCode::FAILURE

@@ -349,11 +349,11 @@ impl Service {
                 Err(e) => return Answer::refused(format!("part {id}: {e}; nothing inserted")),
             };
             match merged.add_clear(part) {
-                Ok(index) => added.push(format!("{id} → part {index}: {}", describe_part(&part))),
+                Ok(index) => added.push(format!("{id} → part {index}: {part}")),
                 Err(e) => {
                     return Answer::refused(format!(
                         "part {id} ({}): {e}; nothing inserted",
-                        describe_part(&part)
+                        part
                     ))
                 }
             }
@@ -439,7 +439,7 @@ impl Service {
         match self.parts.add(part) {
             Ok(index) => {
                 self.marks.clear();
-                Answer::ok(format!("part {index} added: {}", describe_part(&part)))
+                Answer::ok(format!("part {index} added: {part}"))
             }
             Err(e) => Answer::refused(e.to_string()),
         }
@@ -528,23 +528,6 @@ impl Service {
         );
         out
     }
-}
-
-/// A part as the operator reads it: "3 in schedule 40 tee at (1450.0, -20.0, 1180.0) mm".
-fn describe_part(part: &Part) -> String {
-    let p = part.position * 1e3;
-    let length = part
-        .length
-        .map_or(String::new(), |l| format!(", length {:.1} mm", l * 1e3));
-    format!(
-        "{} schedule {} {} at ({:.1}, {:.1}, {:.1}) mm{length}",
-        part.size,
-        part.schedule.number(),
-        part.kind,
-        p.x,
-        p.y,
-        p.z
-    )
 }
 
 fn describe(r: &Reading) -> String {
