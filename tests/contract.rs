@@ -156,9 +156,12 @@ fn services_carry_the_qos_of_the_contract_table() {
     keep.push(Box::new(
         ipc.client::<shared_types::SensorHeadControl>().unwrap(),
     ));
+    keep.push(Box::new(
+        ipc.client::<shared_types::AutoscanControl>().unwrap(),
+    ));
     assert_eq!(
         request_table().len(),
-        2,
+        3,
         "a new request service: open it above"
     );
 

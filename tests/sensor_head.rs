@@ -642,7 +642,11 @@ fn stereo_frames_are_taken_on_demand_with_the_pan_tilt_and_pose_at_exposure() {
     std::thread::sleep(Duration::from_millis(1000));
     let rested = camera_frames(&lab);
     std::thread::sleep(Duration::from_millis(1500));
-    assert_eq!(camera_frames(&lab), rested, "pairs rendered after the subscriber left");
+    assert_eq!(
+        camera_frames(&lab),
+        rested,
+        "pairs rendered after the subscriber left"
+    );
 }
 
 fn model_file(dir: &Path, name: &str, text: &str) -> PathBuf {
@@ -803,7 +807,11 @@ fn calibration_recovers_the_offsets_and_the_pipes_are_modelled_within_the_goal()
     let d_pan = (stored.lrf_pan_offset - t.errors.lrf_pan_offset).to_degrees();
     let d_tilt = (stored.lrf_tilt_offset - t.errors.lrf_tilt_offset).to_degrees();
     let d_pos = (stored.mount.translation.vector - t.mount.translation.vector).norm();
-    let d_rot = stored.mount.rotation.angle_to(&t.mount.rotation).to_degrees();
+    let d_rot = stored
+        .mount
+        .rotation
+        .angle_to(&t.mount.rotation)
+        .to_degrees();
     println!(
         "recovered: pan offset {d_pan:+.4} deg, tilt offset {d_tilt:+.4} deg off; mount {:.2} mm, \
          {d_rot:.4} deg off",
@@ -954,16 +962,28 @@ fn accepted_autoscan_parts_join_the_master_list_all_or_none() {
         )
     };
     // The service sees the list within a loop or two.
-    let r = eventually(Duration::from_secs(10), "the list reaches the service", || {
-        let r = accept(&mut lab, 6, 0b1);
-        (!text(&r).contains("no autoscan part list")).then_some(r)
-    });
+    let r = eventually(
+        Duration::from_secs(10),
+        "the list reaches the service",
+        || {
+            let r = accept(&mut lab, 6, 0b1);
+            (!text(&r).contains("no autoscan part list")).then_some(r)
+        },
+    );
     assert_eq!(r.accepted, 0);
-    assert!(text(&r).contains("scan 6 is not the latest"), "{}", text(&r));
+    assert!(
+        text(&r).contains("scan 6 is not the latest"),
+        "{}",
+        text(&r)
+    );
     // Parts 0 and 2 are the same pipe: nothing is inserted.
     let r = accept(&mut lab, 7, 0b101);
     assert_eq!(r.accepted, 0, "{}", text(&r));
-    assert!(text(&r).contains("part 2") && text(&r).contains("nothing inserted"), "{}", text(&r));
+    assert!(
+        text(&r).contains("part 2") && text(&r).contains("nothing inserted"),
+        "{}",
+        text(&r)
+    );
     assert_eq!(r.parts, 0);
     let r = accept(&mut lab, 7, 0b1000);
     assert!(text(&r).contains("there is no part 3"), "{}", text(&r));
@@ -971,8 +991,8 @@ fn accepted_autoscan_parts_join_the_master_list_all_or_none() {
     let r = accept(&mut lab, 7, 0b011);
     assert_eq!(r.accepted, 1, "{}", text(&r));
     assert_eq!(r.parts, 2);
-    let listed = hmctr_parts::PartList::parse(&lab.ask_kind(HeadControlKind::Parts).body, "r")
-        .unwrap();
+    let listed =
+        hmctr_parts::PartList::parse(&lab.ask_kind(HeadControlKind::Parts).body, "r").unwrap();
     for (got, want) in listed.parts().iter().zip(&found[..2]) {
         assert_eq!((got.kind, got.size), (want.kind, want.size));
         assert!((got.position - want.position).norm() < 1e-6);
@@ -1009,19 +1029,29 @@ fn accepted_autoscan_parts_join_the_master_list_all_or_none() {
             }
             waiting.join().unwrap()
         });
-        (out.status.success(), String::from_utf8_lossy(&out.stdout).into_owned())
+        (
+            out.status.success(),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+        )
     };
     let (ok, out) = hmctl(&["scan", "parts"]);
     assert!(ok, "{out}");
     assert!(out.contains("scan 8: 1 parts found"), "{out}");
     assert!(out.contains(&format!("0  {far}  score 0.75")), "{out}");
-    let (ok, out) = eventually(Duration::from_secs(10), "scan 8 reaches the service", || {
-        let (ok, out) = hmctl(&["model", "accept", "0"]);
-        (!out.contains("is not the latest")).then_some((ok, out))
-    });
+    let (ok, out) = eventually(
+        Duration::from_secs(10),
+        "scan 8 reaches the service",
+        || {
+            let (ok, out) = hmctl(&["model", "accept", "0"]);
+            (!out.contains("is not the latest")).then_some((ok, out))
+        },
+    );
     assert!(ok && out.contains("1 parts of scan 8 inserted"), "{out}");
     let (ok, out) = hmctl(&["model", "accept", "0"]);
-    assert!(!ok && out.contains("refused") && out.contains("space of part 2"), "{out}");
+    assert!(
+        !ok && out.contains("refused") && out.contains("space of part 2"),
+        "{out}"
+    );
     let (ok, out) = hmctl(&["model", "accept", "40"]);
     assert!(!ok, "{out}");
 }

@@ -384,7 +384,11 @@ fn remove_prefixed(dir: &std::path::Path, prefix: &str, recurse: bool, removed: 
             if recurse {
                 remove_prefixed(&path, prefix, true, removed);
                 // Only succeeds when empty; a directory of another instance stays.
-                if e.file_name().to_string_lossy().bytes().all(|b| b.is_ascii_digit()) {
+                if e.file_name()
+                    .to_string_lossy()
+                    .bytes()
+                    .all(|b| b.is_ascii_digit())
+                {
                     let _ = std::fs::remove_dir(&path);
                 }
             }

@@ -26,7 +26,10 @@ fn an_instance_guard_removes_every_file_of_its_instance_and_no_other() {
         p.publish(MasterState::default()).unwrap();
         assert!(hmctr_ipc::instance_files(&i).len() > 5);
     }
-    assert_eq!(hmctr_ipc::instance_files(&i), Vec::<std::path::PathBuf>::new());
+    assert_eq!(
+        hmctr_ipc::instance_files(&i),
+        Vec::<std::path::PathBuf>::new()
+    );
     assert!(!hmctr_ipc::instance_files(&other).is_empty());
     drop((_kept_pub, kept));
     hmctr_ipc::remove_instance_files(&other);
@@ -166,8 +169,13 @@ fn a_request_gets_its_answer_and_a_missing_server_is_named() {
             ..Default::default()
         };
         match client.request(r, Duration::from_secs(2)) {
-            Err(e) if e.to_string().contains("no server") || format!("{e:?}").contains("NoServer") => {
-                assert!(std::time::Instant::now() < deadline, "no server within 20 s");
+            Err(e)
+                if e.to_string().contains("no server") || format!("{e:?}").contains("NoServer") =>
+            {
+                assert!(
+                    std::time::Instant::now() < deadline,
+                    "no server within 20 s"
+                );
                 std::thread::sleep(Duration::from_millis(10));
             }
             other => break other.unwrap(),

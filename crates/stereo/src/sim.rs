@@ -19,9 +19,9 @@ use hmctr_scene::Scene;
 use nalgebra::{Isometry3, Point3, Unit};
 
 use crate::camera::StereoRig;
-use crate::source::{check_buffers, now_ns, CaptureError, CaptureInfo};
 #[cfg(doc)]
 use crate::source::StereoSource;
+use crate::source::{check_buffers, now_ns, CaptureError, CaptureInfo};
 
 /// Rows per unit of work.
 const BAND_ROWS: usize = 16;

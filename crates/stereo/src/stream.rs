@@ -300,7 +300,10 @@ mod tests {
         drop(listener);
         let _ = std::fs::remove_file(&path);
         let e = cam.capture(&mut l, &mut r).unwrap_err().to_string();
-        assert!(e.contains("cannot connect") && e.contains("hmctr-stream-silent"), "{e}");
+        assert!(
+            e.contains("cannot connect") && e.contains("hmctr-stream-silent"),
+            "{e}"
+        );
     }
 
     #[test]

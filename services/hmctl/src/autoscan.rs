@@ -85,7 +85,9 @@ pub fn model(ipc: &Ipc, cmd: ModelCmd) -> anyhow::Result<bool> {
             let mut mask = 0u32;
             for id in ids {
                 if id as usize >= MAX_PARTS {
-                    return Err(anyhow!("part id {id}: a scan lists at most {MAX_PARTS} parts"));
+                    return Err(anyhow!(
+                        "part id {id}: a scan lists at most {MAX_PARTS} parts"
+                    ));
                 }
                 mask |= 1 << id;
             }

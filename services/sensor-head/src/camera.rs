@@ -233,7 +233,15 @@ mod tests {
         for k in 0..2u8 {
             let left: Vec<u8> = (0..n).map(|i| (i as u8).wrapping_add(k)).collect();
             let right: Vec<u8> = (0..n).map(|i| (i as u8).wrapping_mul(3) ^ k).collect();
-            write_pair(&dir, u64::from(k), STEREO_WIDTH, STEREO_HEIGHT, &left, &right).unwrap();
+            write_pair(
+                &dir,
+                u64::from(k),
+                STEREO_WIDTH,
+                STEREO_HEIGHT,
+                &left,
+                &right,
+            )
+            .unwrap();
         }
         dir
     }
@@ -319,6 +327,10 @@ mod tests {
         });
         let _ = std::fs::remove_dir_all(&dir);
         // 0, 100, 200, 300 ms; a loaded machine may take fewer, never more.
-        assert!((1..=4).contains(&sink.sent.len()), "{} pairs", sink.sent.len());
+        assert!(
+            (1..=4).contains(&sink.sent.len()),
+            "{} pairs",
+            sink.sent.len()
+        );
     }
 }

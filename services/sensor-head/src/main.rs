@@ -76,7 +76,8 @@ fn run(args: Args) -> anyhow::Result<()> {
         geometry: geometry.clone(),
     }));
     let source = camera::open_source(&cfg.stereo)?;
-    let camera = camera::spawn(source, camera_input.clone(), cfg.capture).context("stereo thread")?;
+    let camera =
+        camera::spawn(source, camera_input.clone(), cfg.capture).context("stereo thread")?;
 
     let mut head = Head::new(cfg.ptu.clone(), cfg.lrf.clone(), geometry)?;
     let input = camera_input.clone();

@@ -351,10 +351,7 @@ impl Service {
             match merged.add_clear(part) {
                 Ok(index) => added.push(format!("{id} → part {index}: {part}")),
                 Err(e) => {
-                    return Answer::refused(format!(
-                        "part {id} ({}): {e}; nothing inserted",
-                        part
-                    ))
+                    return Answer::refused(format!("part {id} ({}): {e}; nothing inserted", part))
                 }
             }
         }
