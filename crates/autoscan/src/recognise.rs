@@ -1,0 +1,306 @@
+//! Finding the catalogue's parts in the merged surface (seed 4.2.3: "a more general form of
+//! the spin image-matching algorithm … can efficiently find multiple known objects within a
+//! given scene mesh").
+//!
+//! One model and one compressed spin-image library per wanted catalogue entry, built once
+//! ([`Recogniser::new`]) or taken from the caller's cache (a library whose bytes are corrupt
+//! or were built for another model is rebuilt, and the note says so). Each entry is searched
+//! for in the scene; matches that `hmctr-spin-images` verifies (ICP residual and overlap
+//! bounds) become parts in the world frame — if they are parts at all: a patch of a larger
+//! surface fits a part's face as well as the part does (a flange's disc, a tee's side, in a
+//! table's plane), so a match whose surface carries on smoothly past the model's edge is
+//! refused ([`continuation`]). Where several entries claim the same place (a 3 in tee also
+//! fits, less well, as a 2½ in one), the best score keeps it.
+
+use hmctr_parts::{NominalSize, Part, PartKind, Schedule};
+use hmctr_spin_images::{find, LibraryConfig, MatchConfig, SpinLibrary};
+use hmctr_surface::{ply, FusionConfig, Mesh};
+use nalgebra::Point3;
+
+use crate::fusion::ScanError;
+use crate::model::model_mesh;
+
+/// A catalogue entry to look for. The schedule does not change the outside surface, so one
+/// library serves both; results are reported as schedule 40.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Entry {
+    pub kind: PartKind,
+    pub size: NominalSize,
+}
+
+impl Entry {
+    /// Every kind and size of the catalogue.
+    pub fn all() -> Vec<Entry> {
+        PartKind::ALL
+            .iter()
+            .flat_map(|&kind| {
+                NominalSize::ALL
+                    .iter()
+                    .map(move |&size| Entry { kind, size })
+            })
+            .collect()
+    }
+
+    /// The name the cache files under, with what the library depends on.
+    pub fn key(&self, config: &RecogniserConfig) -> String {
+        let s = &config.library.spin;
+        format!(
+            "{}-{}in-v{:.1}mm-w{}-a{:.0}",
+            self.kind,
+            self.size.inches(),
+            config.fusion.voxel_m * 1e3,
+            s.width,
+            s.support_angle_rad.to_degrees()
+        )
+        .replace(' ', "")
+    }
+
+    fn template(&self) -> Part {
+        Part {
+            kind: self.kind,
+            size: self.size,
+            schedule: Schedule::Sch40,
+            position: Point3::origin(),
+            orientation: Default::default(),
+            length: (self.kind == PartKind::Pipe).then_some(crate::MODEL_PIPE_LENGTH),
+        }
+    }
+}
+
+/// How models are built and matched.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecogniserConfig {
+    /// The scan's fusion settings: models are fused the same way.
+    pub fusion: FusionConfig,
+    pub library: LibraryConfig,
+    pub matching: MatchConfig,
+    /// Most of a match's supported points whose surface carries on past the model (see
+    /// [`continuation`]); above it the match is a patch of something larger.
+    pub max_continuation: f64,
+}
+
+impl RecogniserConfig {
+    /// The libraries' and matcher's defaults, on `threads` threads.
+    pub fn with_threads(fusion: FusionConfig, threads: usize) -> Self {
+        Self {
+            fusion,
+            library: LibraryConfig {
+                threads,
+                ..Default::default()
+            },
+            matching: MatchConfig {
+                threads,
+                ..Default::default()
+            },
+            max_continuation: 0.1,
+        }
+    }
+}
+
+/// One part found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Recognised {
+    /// In the world frame (the scene mesh's), schedule 40.
+    pub part: Part,
+    /// The match's score and its verification: ICP rms, m; fraction of the model seen.
+    pub score: f64,
+    pub rms_m: f64,
+    pub overlap: f64,
+}
+
+struct Model {
+    entry: Entry,
+    key: String,
+    mesh: Mesh,
+    library: SpinLibrary,
+}
+
+/// The wanted entries' models and libraries.
+pub struct Recogniser {
+    config: RecogniserConfig,
+    models: Vec<Model>,
+}
+
+/// A cached model: its mesh (PLY bytes) and library bytes.
+pub type Cached = (Vec<u8>, Vec<u8>);
+
+impl Recogniser {
+    /// Models and libraries for `entries`, from `cached(key)` where it has them and they are
+    /// good, built otherwise. Returns the recogniser and one note per entry ("built",
+    /// "cached", or why the cached one was rebuilt).
+    pub fn new(
+        entries: &[Entry],
+        config: RecogniserConfig,
+        cached: &dyn Fn(&str) -> Option<Cached>,
+    ) -> Result<(Self, Vec<String>), ScanError> {
+        let mut models = Vec::with_capacity(entries.len());
+        let mut notes = Vec::with_capacity(entries.len());
+        for &entry in entries {
+            let key = entry.key(&config);
+            let from_cache = cached(&key).map(|(mesh, lib)| {
+                let mesh = ply::read_mesh(&mut mesh.as_slice()).map_err(|e| e.to_string())?;
+                let library = SpinLibrary::from_bytes(&lib).map_err(|e| e.to_string())?;
+                if library.fits(&mesh) {
+                    Ok((mesh, library))
+                } else {
+                    Err("its library was built for another model".to_string())
+                }
+            });
+            let (mesh, library, note) = match from_cache {
+                Some(Ok((mesh, library))) => (mesh, library, format!("{key}: cached")),
+                other => {
+                    let mesh = model_mesh(&entry.template(), &config.fusion)?;
+                    let library = SpinLibrary::build(&mesh, &config.library)?;
+                    let note = match other {
+                        Some(Err(why)) => format!("{key}: cached copy unusable ({why}), rebuilt"),
+                        _ => format!("{key}: built"),
+                    };
+                    (mesh, library, note)
+                }
+            };
+            notes.push(note);
+            models.push(Model {
+                entry,
+                key,
+                mesh,
+                library,
+            });
+        }
+        Ok((Self { config, models }, notes))
+    }
+
+    /// Each model's cache key and bytes, for the caller to keep.
+    pub fn cache_entries(&self) -> Vec<(String, Cached)> {
+        self.models
+            .iter()
+            .map(|m| {
+                let mut mesh = Vec::new();
+                // Writing into a Vec cannot fail.
+                let _ = ply::write_mesh(&m.mesh, &mut mesh);
+                (m.key.clone(), (mesh, m.library.to_bytes()))
+            })
+            .collect()
+    }
+
+    pub fn entries(&self) -> Vec<Entry> {
+        self.models.iter().map(|m| m.entry).collect()
+    }
+
+    /// The parts of `wanted` entries (all when `None`) found in `scene`, best first, none of
+    /// two in one place. `cancelled` is asked between entries.
+    pub fn find(
+        &self,
+        scene: &Mesh,
+        wanted: Option<&[Entry]>,
+        cancelled: &dyn Fn() -> bool,
+    ) -> Result<Vec<Recognised>, ScanError> {
+        let mut found: Vec<Recognised> = Vec::new();
+        for m in &self.models {
+            if wanted.is_some_and(|w| !w.contains(&m.entry)) {
+                continue;
+            }
+            if cancelled() {
+                break;
+            }
+            for hit in find(&m.library, &m.mesh, scene, &self.config.matching)? {
+                if continuation(&m.mesh.transformed(&hit.pose), scene)
+                    > self.config.max_continuation
+                {
+                    continue;
+                }
+                let mut part = m.entry.template();
+                part.position = Point3::from(hit.pose.translation.vector);
+                part.orientation = hit.pose.rotation;
+                found.push(Recognised {
+                    part,
+                    score: hit.score,
+                    rms_m: hit.rms_m,
+                    overlap: hit.overlap,
+                });
+            }
+        }
+        found.sort_by(|a, b| b.score.total_cmp(&a.score));
+        let mut kept: Vec<Recognised> = Vec::new();
+        for r in found {
+            if !kept.iter().any(|k| k.part.collides_with(&r.part)) {
+                kept.push(r);
+            }
+        }
+        Ok(kept)
+    }
+}
+
+/// A supported point: a scene vertex this close to the placed model.
+const SUPPORT_M: f32 = 0.003;
+/// Where the surface just past the model is looked at, m from a supported point.
+const RING_M: (f32, f32) = (0.008, 0.02);
+/// A scene vertex this close to the model is the model's own.
+const OWN_M: f32 = 0.005;
+/// Carrying on: off the supported point's tangent plane by at most this, m, with a normal
+/// within this angle of its.
+const TANGENT_M: f32 = 0.002;
+const TANGENT_COS: f32 = 0.966; // 15°
+
+/// The fraction of the placed model's supported vertices (a scene vertex within 3 mm) next to
+/// which the scene surface carries on past the model: a scene vertex 8–20 mm away, not on the
+/// model, on the vertex's tangent plane with the same normal. A real part ends where the
+/// model does — its edges are edges in the scene too — while a plane matched by a disc goes
+/// on all round it.
+pub fn continuation(placed: &Mesh, scene: &Mesh) -> f64 {
+    if placed.is_empty() || scene.is_empty() {
+        return 0.0;
+    }
+    // Only scene vertices near the model matter: its bounding sphere, grown by the ring.
+    let n = placed.vertices.len() as f32;
+    let centre = placed
+        .vertices
+        .iter()
+        .fold(nalgebra::Vector3::zeros(), |s, p| s + p.coords)
+        / n;
+    let radius = placed
+        .vertices
+        .iter()
+        .map(|p| (p.coords - centre).norm())
+        .fold(0.0f32, f32::max)
+        + RING_M.1;
+    let near: Vec<usize> = (0..scene.vertices.len())
+        .filter(|&i| (scene.vertices[i].coords - centre).norm() < radius)
+        .collect();
+    let nearest_model = |q: &nalgebra::Point3<f32>| {
+        placed
+            .vertices
+            .iter()
+            .map(|p| (p - q).norm_squared())
+            .fold(f32::INFINITY, f32::min)
+            .sqrt()
+    };
+    // Scene vertices off the model, and the model's supported vertices (every 4th: the
+    // fraction, not the count, is wanted).
+    let off: Vec<usize> = near
+        .iter()
+        .copied()
+        .filter(|&i| nearest_model(&scene.vertices[i]) > OWN_M)
+        .collect();
+    let (mut supported, mut carried_on) = (0usize, 0usize);
+    for (p, np) in placed.vertices.iter().zip(&placed.normals).step_by(4) {
+        let on_scene = near
+            .iter()
+            .any(|&i| (scene.vertices[i] - p).norm() < SUPPORT_M);
+        if !on_scene {
+            continue;
+        }
+        supported += 1;
+        let goes_on = off.iter().any(|&i| {
+            let d = scene.vertices[i] - p;
+            let r = d.norm();
+            (RING_M.0..RING_M.1).contains(&r)
+                && d.dot(np).abs() < TANGENT_M
+                && scene.normals[i].dot(np) > TANGENT_COS
+        });
+        carried_on += usize::from(goes_on);
+    }
+    if supported == 0 {
+        return 0.0;
+    }
+    carried_on as f64 / supported as f64
+}

@@ -1,0 +1,382 @@
+//! The two uses of surface matching in stereo autoscan (seed 4.2.3): registering two
+//! overlapping views, and finding the instances of a modelled part in a scene.
+//!
+//! Both run the same chain: oriented points sampled from one surface, their spin images
+//! matched against the other's, correspondences filtered and turned into a pose by RANSAC
+//! (see `correspond`), the pose refined by ICP, then verified: a pose whose ICP residual is
+//! over a bound, or that brings too few model points onto the scene, is refused rather than
+//! returned as a guess.
+//!
+//! Each sampled point's correspondences are J&H's extreme outliers of its similarities to
+//! every image of the other surface, at most `candidates_per_point` of them, best first:
+//! a point on a plain stretch of pipe looks like a whole run of model points and stands out
+//! from none, so it gives none, while a point at the branch or an end gives a few.
+//! Registration compares full spin images by J&H's similarity C; recognition compares in
+//! the compressed space of a [`SpinLibrary`].
+//!
+//! **Symmetric parts.** A straight pipe looks the same after any turn about its axis and,
+//! away from its ends, any slide along it: those pose parameters are not determined by the
+//! data, and a match may return any pose in the symmetry. Compare poses of such parts by
+//! [`add_s`], not by their rotations and translations.
+
+use hmctr_surface::Mesh;
+use nalgebra::{Isometry3, Point3};
+
+use crate::correspond::{Correspondence, Graph, Hypothesis, Search};
+use crate::icp::{self, IcpConfig};
+use crate::kdtree::KdTree;
+use crate::library::SpinLibrary;
+use crate::rigid::XorShift;
+use crate::similarity::{upper_outliers, Sparse};
+use crate::spin::{SpinConfig, SpinParams};
+use crate::surface::Surface;
+use crate::{parallel, MatchError};
+
+/// How surfaces are matched. Distances are metres; the defaults suit parts of a few inches
+/// meshed at about 5 mm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MatchConfig {
+    /// Spin images for [`register`] (for [`find`] the library's own are used).
+    pub spin: SpinConfig,
+    /// `find`: oriented points of the scene whose spin images are matched, a seeded random
+    /// subset (J&H use a fraction of the scene). In clutter only some fall on the part: with
+    /// the part a tenth of the scene, 2000 find it in nearly every scene we tried, 1000 in
+    /// five of six. The graph of correspondences grows with the square of their number.
+    pub scene_samples: usize,
+    /// `register`: oriented points of the source view whose spin images are compared with
+    /// every image of the target (a view overlaps another far more than a part fills a
+    /// scene, and each sample costs a full pass over the target).
+    pub source_samples: usize,
+    /// Correspondences kept per sampled point, best first.
+    pub candidates_per_point: usize,
+    /// λ of the similarity C = atanh(R)² − λ / (N − 3).
+    pub lambda: f32,
+    /// D_gc below which two correspondences are geometrically consistent (J&H: 0.25).
+    pub consistency_threshold: f32,
+    /// A RANSAC seed must be consistent with this fraction of the links of the
+    /// best-connected correspondence (J&H: a quarter, of the whole list).
+    pub consistent_fraction: f32,
+    /// RANSAC samples of three correspondences.
+    pub ransac_iterations: usize,
+    /// A correspondence agrees with a pose that maps its model point this close, m.
+    pub inlier_distance_m: f32,
+    pub icp: IcpConfig,
+    /// A model point is on the scene with a scene point this close, m (the overlap).
+    pub overlap_distance_m: f32,
+    /// Verification: largest ICP RMS point-to-plane distance, m.
+    pub max_rms_m: f32,
+    /// Verification: smallest overlap, the fraction of model points on the scene.
+    pub min_overlap: f32,
+    /// `find`: instances returned at most.
+    pub max_instances: usize,
+    /// Distinct RANSAC hypotheses refined and verified per search, the best-scoring kept.
+    pub hypotheses: usize,
+    pub seed: u64,
+    /// Threads for spin images and their comparison (0 is taken as 1).
+    pub threads: usize,
+}
+
+impl Default for MatchConfig {
+    fn default() -> Self {
+        Self {
+            spin: SpinConfig::default(),
+            scene_samples: 2000,
+            source_samples: 500,
+            candidates_per_point: 3,
+            lambda: 3.0,
+            consistency_threshold: 0.25,
+            consistent_fraction: 0.25,
+            ransac_iterations: 1000,
+            inlier_distance_m: 0.01,
+            icp: IcpConfig::default(),
+            overlap_distance_m: 0.006,
+            max_rms_m: 0.0025,
+            min_overlap: 0.3,
+            max_instances: 4,
+            hypotheses: 5,
+            seed: 1,
+            threads: 1,
+        }
+    }
+}
+
+impl MatchConfig {
+    fn check(&self) -> Result<(), MatchError> {
+        let fraction = |f: f32| f > 0.0 && f <= 1.0;
+        let distance = |d: f32| d.is_finite() && d > 0.0;
+        if !(fraction(self.icp.trim_fraction)
+            && fraction(self.consistent_fraction)
+            && (0.0..=1.0).contains(&self.min_overlap))
+        {
+            return Err(MatchError::Config("fractions must be in (0, 1]"));
+        }
+        if !(distance(self.inlier_distance_m)
+            && distance(self.overlap_distance_m)
+            && distance(self.max_rms_m)
+            && distance(self.icp.max_distance_m)
+            && distance(self.consistency_threshold))
+        {
+            return Err(MatchError::Config(
+                "distances and thresholds must be finite and positive",
+            ));
+        }
+        if !(self.lambda.is_finite() && self.icp.max_normal_angle_rad.is_finite()) {
+            return Err(MatchError::Config(
+                "λ and the ICP normal angle must be finite",
+            ));
+        }
+        if self.scene_samples == 0
+            || self.source_samples == 0
+            || self.candidates_per_point == 0
+            || self.icp.points < 3
+        {
+            return Err(MatchError::Config(
+                "sample points, candidates and ICP points must be positive",
+            ));
+        }
+        Ok(())
+    }
+
+    fn search(&self) -> Search {
+        Search {
+            consistent_fraction: self.consistent_fraction,
+            iterations: self.ransac_iterations,
+            inlier_distance_m: self.inlier_distance_m,
+            hypotheses: self.hypotheses.max(1),
+            cos_normal: self.icp.max_normal_angle_rad.cos(),
+        }
+    }
+}
+
+/// A verified match.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Match {
+    /// Model → scene (for [`register`], source → target).
+    pub pose: Isometry3<f64>,
+    /// RMS point-to-plane distance of the final ICP pairs, m.
+    pub rms_m: f64,
+    /// Fraction of model points with a scene point within `overlap_distance_m`.
+    pub overlap: f64,
+    /// Spin-image correspondences that agreed with the hypothesis ICP started from (0 when
+    /// registration started from a given pose).
+    pub correspondences: usize,
+    /// overlap × (1 − rms / max_rms), in [0, 1]: ranks matches, higher better.
+    pub score: f64,
+}
+
+/// The pose that brings `source` onto `target`, two views that overlap. From `initial`, a
+/// guess of the source → target pose (as the head's frames give), ICP alone refines it;
+/// without one spin images find it. `None` when no pose passes verification (the overlap
+/// counts source points).
+pub fn register(
+    source: &Mesh,
+    target: &Mesh,
+    initial: Option<Isometry3<f64>>,
+    config: &MatchConfig,
+) -> Result<Option<Match>, MatchError> {
+    config.check()?;
+    let (source, target) = (Surface::from_mesh(source)?, Surface::from_mesh(target)?);
+    if source.len() < 3 || target.len() < 3 {
+        return Ok(None);
+    }
+    let mut rng = XorShift::new(config.seed);
+    let icp_sample = rng.sample(source.len(), config.icp.points);
+    if let Some(pose) = initial {
+        return Ok(verify(&source, &icp_sample, &target, pose, 0, config));
+    }
+    let params = SpinParams::new(&config.spin, target.resolution)?;
+    let all: Vec<u32> = (0..target.len() as u32).collect();
+    let target_images = params.images(&target, &all, config.threads);
+    let samples = rng.sample(source.len(), config.source_samples);
+    let source_images: Vec<Sparse> = params
+        .images(&source, &samples, config.threads)
+        .iter()
+        .map(|bins| Sparse::new(bins))
+        .collect();
+    let per_sample = parallel::map(&source_images, config.threads, |image| {
+        let confidences: Vec<f32> = target_images
+            .iter()
+            .map(|t| {
+                image
+                    .similarity(t, config.lambda)
+                    .map_or(f32::NEG_INFINITY, |s| s.confidence)
+            })
+            .collect();
+        upper_outliers(&confidences, config.candidates_per_point)
+    });
+    let list: Vec<Correspondence> = samples
+        .iter()
+        .zip(per_sample)
+        .flat_map(|(&s, found)| {
+            found.into_iter().map(move |t| Correspondence {
+                model: s,
+                scene: t as u32,
+            })
+        })
+        .collect();
+    let graph = Graph::new(
+        &source,
+        &target,
+        list,
+        config.consistency_threshold,
+        config.threads,
+    );
+    let hypotheses = graph.search(&source, &target, &config.search(), &mut rng);
+    Ok(best_verified(
+        &source,
+        &icp_sample,
+        &target,
+        hypotheses,
+        config,
+    ))
+}
+
+/// The instances of the library's model in `scene`, best first. After each accepted
+/// instance its scene points are taken out and the search repeats, until `max_instances`
+/// are found or no hypothesis passes verification. `model` must be the mesh
+/// the library was built from.
+pub fn find(
+    library: &SpinLibrary,
+    model: &Mesh,
+    scene: &Mesh,
+    config: &MatchConfig,
+) -> Result<Vec<Match>, MatchError> {
+    config.check()?;
+    if !library.fits(model) {
+        return Err(MatchError::ModelMismatch);
+    }
+    let (model_mesh, model) = (model, Surface::from_mesh(model)?);
+    let scene = Surface::from_mesh(scene)?;
+    if scene.len() < 3 || model.len() < 3 {
+        return Ok(Vec::new());
+    }
+    // Library image → model point.
+    let mut point_of = vec![u32::MAX; model_mesh.vertices.len()];
+    for (i, &v) in model.vertices.iter().enumerate() {
+        point_of[v as usize] = i as u32;
+    }
+    let mut rng = XorShift::new(config.seed);
+    let icp_sample = rng.sample(model.len(), config.icp.points);
+    let samples = rng.sample(scene.len(), config.scene_samples);
+    let images = library.params().images(&scene, &samples, config.threads);
+    let k = config.candidates_per_point;
+    let per_sample = parallel::map(&images, config.threads, |bins| {
+        library.project(bins).map_or_else(Vec::new, |projection| {
+            library.correspondences(&projection, k)
+        })
+    });
+    let mut list: Vec<Correspondence> = Vec::new();
+    for (&s, nearest) in samples.iter().zip(per_sample) {
+        for image in nearest {
+            let model_point = library
+                .vertices()
+                .get(image)
+                .and_then(|&v| point_of.get(v as usize).copied())
+                .filter(|&p| p != u32::MAX);
+            if let Some(m) = model_point {
+                list.push(Correspondence { model: m, scene: s });
+            }
+        }
+    }
+    let mut graph = Graph::new(
+        &model,
+        &scene,
+        list,
+        config.consistency_threshold,
+        config.threads,
+    );
+    let mut live = vec![true; scene.len()];
+    let mut found = Vec::new();
+    while found.len() < config.max_instances {
+        let remaining = scene.subset(|i| live[i]);
+        let hypotheses = graph.search(&model, &scene, &config.search(), &mut rng);
+        let Some(m) = best_verified(&model, &icp_sample, &remaining, hypotheses, config) else {
+            break;
+        };
+        // The instance's scene points are explained: none of them seeds another.
+        let placed: Vec<Point3<f32>> = model
+            .points
+            .iter()
+            .map(|p| (m.pose * p.cast::<f64>()).cast())
+            .collect();
+        let placed = KdTree::new(&placed);
+        for (i, alive) in live.iter_mut().enumerate() {
+            *alive &= placed
+                .nearest(&scene.points[i], config.overlap_distance_m)
+                .is_none();
+        }
+        graph.remove(|_, c| !live[c.scene as usize]);
+        found.push(m);
+    }
+    found.sort_by(|a: &Match, b: &Match| b.score.total_cmp(&a.score));
+    Ok(found)
+}
+
+/// Of the hypotheses, the one that scores best after ICP and passes verification.
+fn best_verified(
+    model: &Surface,
+    icp_sample: &[u32],
+    scene: &Surface,
+    hypotheses: Vec<Hypothesis>,
+    config: &MatchConfig,
+) -> Option<Match> {
+    hypotheses
+        .into_iter()
+        .filter_map(|h| verify(model, icp_sample, scene, h.pose, h.inliers.len(), config))
+        .max_by(|a, b| a.score.total_cmp(&b.score))
+}
+
+/// ICP from `initial`, then the verification bounds.
+fn verify(
+    model: &Surface,
+    icp_sample: &[u32],
+    scene: &Surface,
+    initial: Isometry3<f64>,
+    correspondences: usize,
+    config: &MatchConfig,
+) -> Option<Match> {
+    let refined = icp::refine(model, icp_sample, scene, initial, &config.icp)?;
+    let on_scene = model
+        .points
+        .iter()
+        .filter(|p| {
+            let placed = (refined.pose * p.cast::<f64>()).cast::<f32>();
+            scene.nearest(&placed, config.overlap_distance_m).is_some()
+        })
+        .count();
+    let overlap = on_scene as f64 / model.len() as f64;
+    let max_rms = config.max_rms_m as f64;
+    (refined.rms_m <= max_rms && overlap >= config.min_overlap as f64).then(|| Match {
+        pose: refined.pose,
+        rms_m: refined.rms_m,
+        overlap,
+        correspondences,
+        score: overlap * (1.0 - refined.rms_m / max_rms),
+    })
+}
+
+/// ADD-S (Hinterstoisser et al. 2012), m: the mean, over the model's finite vertices, of the
+/// distance from the vertex placed by `estimate` to the closest vertex placed by `truth`.
+/// Poses that differ only by a symmetry of the shape score about 0 (a sampling offset of
+/// up to half the mesh resolution remains), so it compares poses of pipes and other
+/// symmetric parts. `None` for a model without finite vertices.
+pub fn add_s(model: &Mesh, truth: &Isometry3<f64>, estimate: &Isometry3<f64>) -> Option<f64> {
+    let points: Vec<Point3<f32>> = model
+        .vertices
+        .iter()
+        .filter(|p| p.coords.iter().all(|c| c.is_finite()))
+        .copied()
+        .collect();
+    if points.is_empty() {
+        return None;
+    }
+    let place = |pose: &Isometry3<f64>, p: &Point3<f32>| (pose * p.cast::<f64>()).cast::<f32>();
+    let truth_points: Vec<Point3<f32>> = points.iter().map(|p| place(truth, p)).collect();
+    let reference = KdTree::new(&truth_points);
+    let total: f64 = points
+        .iter()
+        .filter_map(|p| reference.nearest(&place(estimate, p), f32::INFINITY))
+        .map(|(_, d)| d as f64)
+        .sum();
+    Some(total / points.len() as f64)
+}
