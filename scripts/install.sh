@@ -16,7 +16,7 @@ while [ $# -gt 0 ]; do
 done
 [ "$(id -u)" = 0 ] || { echo "install.sh: run as root (it creates a user and writes /etc)" >&2; exit 1; }
 [ "$build" = 1 ] && cargo build --release --workspace --bins
-bins=(hmctr-servo hmctr-minimaster hmctr-executive hmctr-assist hmctr-sensor-head hmctr-sim hmctl)
+bins=(hmctr-servo hmctr-minimaster hmctr-executive hmctr-assist hmctr-sensor-head hmctr-autoscan hmctr-sim hmctl)
 for b in "${bins[@]}"; do install -D -m 0755 "target/release/$b" "$prefix/bin/$b"; done
 id hmctr >/dev/null 2>&1 || useradd --system --home-dir /var/lib/hmctr --shell /usr/sbin/nologin --groups dialout hmctr
 # State (the executive's journal): the lab's user writes, the hmctr group reads, others nothing.

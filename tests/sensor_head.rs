@@ -1055,3 +1055,204 @@ fn accepted_autoscan_parts_join_the_master_list_all_or_none() {
     let (ok, out) = hmctl(&["model", "accept", "40"]);
     assert!(!ok, "{out}");
 }
+
+/// Vertices of a PLY mesh file (its header's count; the file is hmctr-surface's binary PLY).
+fn hmctr_surface_ply(path: &Path) -> usize {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let header = String::from_utf8_lossy(&bytes[..bytes.len().min(512)]).into_owned();
+    assert!(
+        header.starts_with("ply\nformat binary_little_endian 1.0"),
+        "{header}"
+    );
+    header
+        .lines()
+        .find_map(|l| l.strip_prefix("element vertex "))
+        .and_then(|n| n.trim().parse().ok())
+        .unwrap_or(0)
+}
+
+/// Issue #12, the whole loop in processes: the simulated head renders a site with a 3 in tee
+/// on the table, `hmctr-autoscan` points the head at two views, takes their pairs from the
+/// sensor head, finds the tee at its pose and publishes it; the operator accepts it into the
+/// master part list. A second scan cancelled mid-way leaves the temporary list as it was.
+#[test]
+fn autoscan_finds_the_tee_on_the_table_and_the_operator_accepts_it() {
+    use hmctr_parts::{NominalSize, PartKind, Schedule};
+    use shared_types::{
+        AutoscanControl, AutoscanControlKind, AutoscanRequest, AutoscanState, ScanStage,
+    };
+    let c = config_dir();
+    // The tee stands on a stand over the table, in front of the 3 in pipe (which would hide
+    // it from the head): its run up, its branch along −y (scene rpy: R = Rz·Ry·Rx, listed z
+    // first). Known limit: lying flat on the table, seen from above only, it is not found yet.
+    let tee_at = Point3::new(1.35, 0.45, 0.855);
+    let mut scene = std::fs::read_to_string(c.join("scene/mockup.toml")).unwrap();
+    scene += &format!(
+        "\n[[surface]]\nname = \"tee-3in\"\nshape = \"part\"\npart = \"tee\"\nsize = 3\n\
+         schedule = 40\nposition = [{}, {}, {}]\nrpy = [-90, 0, 0]\n\
+         texture = {{ kind = \"noise\", scale = 6, mean = 0.5, amplitude = 0.35, seed = 9 }}\n",
+        tee_at.x * 1e3,
+        tee_at.y * 1e3,
+        tee_at.z * 1e3
+    );
+    let mut lab = HeadLab::start_with("autoscan", Some(true_calibration()), Some(scene), true);
+    let mut cfg = shipped_config("autoscan.toml");
+    let recognition = cfg["recognition"].as_table_mut().unwrap();
+    recognition.insert("kinds".into(), toml::Value::Array(vec!["tee".into()]));
+    recognition.insert("sizes".into(), toml::Value::Array(vec![3.into()]));
+    cfg.insert("threads".into(), 2.into());
+    std::fs::write(lab.path("autoscan.toml"), toml::to_string(&cfg).unwrap()).unwrap();
+    let mut cmd = LabMember::new("hmctr-autoscan", &lab.dir, 1.0)
+        .set("--config", lab.path("autoscan.toml"))
+        .command(&lab.instance, &lab.path("autoscan.log"));
+    cmd.env("HMCTR_LOG", "info");
+    let _autoscan = Proc::spawn("hmctr-autoscan", cmd);
+    let log = |lab: &HeadLab| std::fs::read_to_string(lab.path("autoscan.log")).unwrap_or_default();
+    let mut control = lab.ipc.client::<AutoscanControl>().unwrap();
+    let mut state = lab.ipc.subscriber::<AutoscanState>().unwrap();
+    let mut parts = lab.ipc.subscriber::<shared_types::PartList>().unwrap();
+
+    // Two views either side of the tee, as the LRF would aim at it.
+    let aim = |x: f64, y: f64| {
+        let a = truth().aim_at(&Point3::new(x, y, tee_at.z)).unwrap();
+        [a.pan, a.tilt]
+    };
+    // One view at the tee, and the operator's region around it on the left image (seed
+    // 4.2.2: "an image fragment"): where the tee's middle lands, ±120 × ±100 px.
+    let view = aim(tee_at.x, tee_at.y - 0.04);
+    let rig = hmctr_stereo::StereoRig::bumblebee();
+    let left_lens = truth().camera_pose(view[0], view[1]) * rig.left_lens();
+    let middle = Point3::new(tee_at.x, tee_at.y - 0.04, tee_at.z + 0.078);
+    let (u, v) = rig
+        .intrinsics
+        .project(&left_lens.inverse_transform_point(&middle))
+        .expect("the tee is in view");
+    let mut start = AutoscanRequest {
+        kind: AutoscanControlKind::Start as u8,
+        view_count: 1,
+        part_kind: u32::MAX,
+        roi: [
+            (u as u32).saturating_sub(120),
+            (v as u32).saturating_sub(100),
+            240,
+            200,
+        ],
+        ..Default::default()
+    };
+    start.views[0] = view;
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let reply = loop {
+        match control.request(start, Duration::from_secs(1)) {
+            Ok(r) => break r,
+            Err(e) => assert!(
+                Instant::now() < deadline,
+                "the autoscan: {e}\n{}",
+                log(&lab)
+            ),
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert_eq!(reply.accepted, 1, "{}", reply.message.as_str());
+    let scan_id = reply.scan_id;
+    let t0 = Instant::now();
+    let done = eventually(Duration::from_secs(300), "the scan to end", || {
+        state
+            .latest(monotonic_ns())
+            .map(|l| l.sample)
+            .filter(|s| s.scan_id == scan_id && s.stage >= ScanStage::Done as u8)
+    });
+    println!(
+        "scan {scan_id}: {} in {:.1} s ({:.0} s here): {}",
+        ScanStage::from_u8(done.stage).map_or("?", |s| s.name()),
+        done.elapsed_s,
+        t0.elapsed().as_secs_f64(),
+        done.message.as_str()
+    );
+    assert_eq!(
+        done.stage,
+        ScanStage::Done as u8,
+        "{}\n{}",
+        done.message.as_str(),
+        log(&lab)
+    );
+    // The merged surface is there as a standard file.
+    let ply = lab.path(&format!("autoscan/scan-{scan_id}.ply"));
+    let surface = hmctr_surface_ply(&ply);
+    assert!(surface > 10_000, "{} has {surface} vertices", ply.display());
+    let list = eventually(Duration::from_secs(10), "the part list", || {
+        parts
+            .latest(monotonic_ns())
+            .map(|l| l.sample)
+            .filter(|l| l.scan_id == scan_id)
+    });
+    assert_eq!(list.count, 1, "{list:?}");
+    let found = hmctr_parts::Part::from_sample(&list.parts[0]).unwrap();
+    println!("found {found}, score {:.2}", list.parts[0].score);
+    assert_eq!((found.kind, found.size), (PartKind::Tee, NominalSize::Nps3));
+    let truth_part = hmctr_parts::Part::fitting(
+        PartKind::Tee,
+        NominalSize::Nps3,
+        Schedule::Sch40,
+        tee_at,
+        nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, -std::f64::consts::FRAC_PI_2),
+    )
+    .unwrap();
+    // The same tee (the parts library's own test: same space), its branch end within 1 cm
+    // (a tee turned end for end about its branch is the same tee: its origin, a run end,
+    // may be either).
+    assert!(found.collides_with(&truth_part));
+    let off = (found.ends()[2].0 - truth_part.ends()[2].0).norm();
+    assert!(off < 0.01, "branch end {:.1} mm off", off * 1e3);
+
+    // The operator accepts it.
+    let r = lab.ask(
+        SensorHeadRequest {
+            kind: HeadControlKind::Accept as u8,
+            scan_id,
+            part_mask: 1,
+            ..Default::default()
+        },
+        REQUEST,
+    );
+    assert_eq!((r.accepted, r.parts), (1, 1), "{}", text(&r));
+
+    // The operator's side: a scan started with hmctl and cancelled while it points leaves
+    // scan 1's list.
+    let hmctl = |args: &[String]| {
+        let mut c = Command::new(bin_path("hmctl"));
+        c.args(args)
+            .env(hmctr_ipc::INSTANCE_ENV, &lab.instance)
+            .stdout(std::process::Stdio::piped());
+        c
+    };
+    let mut args: Vec<String> = vec!["scan".into(), "start".into()];
+    for (x, y) in [(0.0, -0.3), (-0.3, 0.0), (0.3, 0.0), (0.0, 0.3)] {
+        let [pan, tilt] = aim(tee_at.x + x, tee_at.y + y);
+        args.extend([
+            "--view".into(),
+            pan.to_degrees().to_string(),
+            tilt.to_degrees().to_string(),
+        ]);
+    }
+    let follower = hmctl(&args).spawn().unwrap();
+    let second = eventually(Duration::from_secs(30), "the second scan to start", || {
+        state
+            .latest(monotonic_ns())
+            .map(|l| l.sample)
+            .filter(|s| s.scan_id != scan_id && s.stage < ScanStage::Done as u8)
+    });
+    let out = hmctl(&["scan".into(), "cancel".into()]).output().unwrap();
+    assert!(out.status.success(), "{out:?}");
+    let followed = follower.wait_with_output().unwrap();
+    let text_out = String::from_utf8_lossy(&followed.stdout);
+    assert!(!followed.status.success(), "{text_out}");
+    assert!(text_out.contains("Cancelled"), "{text_out}");
+    let out = hmctl(&["scan".into(), "status".into()]).output().unwrap();
+    let status = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        status.contains(&format!("scan {}: Cancelled", second.scan_id)),
+        "{status}"
+    );
+    let still = parts.latest(monotonic_ns()).map(|l| l.sample.scan_id);
+    assert_eq!(still, Some(scan_id));
+}

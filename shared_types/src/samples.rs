@@ -116,7 +116,7 @@ wire_enum!(
 
 wire_enum!(
     /// Who sent a control request.
-    RequestSource { Master = 1, Hmctl = 2, Test = 3 }
+    RequestSource { Master = 1, Hmctl = 2, Test = 3, Autoscan = 4 }
 );
 
 wire_enum!(

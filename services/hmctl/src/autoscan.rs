@@ -1,18 +1,97 @@
-//! `hmctl scan parts` and `hmctl model accept`: the autoscan's temporary part list (the
-//! latched `hmctr/autoscan/parts`, seed 4.2.2's temporary C-list) and the operator's accept of
-//! its parts into the master part list (Accept on `hmctr/sensor_head/control`).
+//! `hmctl scan …` and `hmctl model accept`: scans over `hmctr/autoscan/control`, followed on
+//! `hmctr/autoscan/state`; the temporary part list (the latched `hmctr/autoscan/parts`, seed
+//! 4.2.2's temporary C-list) and the operator's accept of its parts into the master part list
+//! (Accept on `hmctr/sensor_head/control`).
 
 use std::time::{Duration, Instant};
 
 use anyhow::anyhow;
 use clap::Subcommand;
 use hmctr_ipc::Ipc;
-use shared_types::{monotonic_ns, HeadControlKind, PartList, SensorHeadRequest, MAX_PARTS};
+use shared_types::{
+    monotonic_ns, AutoscanControl, AutoscanControlKind, AutoscanReply, AutoscanRequest,
+    AutoscanState, HeadControlKind, PartList, ScanStage, SensorHeadRequest, MAX_PARTS,
+    MAX_SCAN_VIEWS,
+};
 
 #[derive(Subcommand)]
 pub enum ScanCmd {
+    /// Start a scan and follow it to its end: the head is pointed at each view (degrees;
+    /// none: where it looks now), the pairs fused, the parts found.
+    Start {
+        /// A view: pan and tilt, degrees (repeat for more views).
+        #[arg(long = "view", num_args = 2, value_names = ["PAN", "TILT"], allow_negative_numbers = true)]
+        views: Vec<f64>,
+        /// Only what is seen in this region of the left image, pixels.
+        #[arg(long, num_args = 4, value_names = ["X", "Y", "W", "H"])]
+        roi: Vec<u32>,
+        /// Look only for this part: KIND SIZE (e.g. `tee 3`).
+        #[arg(long, num_args = 2, value_names = ["KIND", "SIZE"])]
+        part: Vec<String>,
+        /// Return once started instead of following the scan.
+        #[arg(long)]
+        no_wait: bool,
+    },
+    /// Where the current (or last) scan is.
+    Status,
+    /// Stop the running scan; the temporary part list stays as it was.
+    Cancel,
     /// The temporary part list of the latest scan: id, part, score.
     Parts,
+}
+
+/// Sends one request to the autoscan.
+fn ask(ipc: &Ipc, mut r: AutoscanRequest) -> anyhow::Result<AutoscanReply> {
+    r.source = shared_types::RequestSource::Hmctl as u8;
+    let mut client = ipc.client::<AutoscanControl>()?;
+    client
+        .request(r, Duration::from_secs(5))
+        .map_err(|e| anyhow!("{e}. Is hmctr-autoscan running?"))
+}
+
+/// Follows `scan_id` on `hmctr/autoscan/state` until it ends; whether it found its parts.
+fn follow(ipc: &Ipc, scan_id: u64) -> anyhow::Result<bool> {
+    let mut state = ipc.subscriber::<AutoscanState>()?;
+    let mut last = String::new();
+    let mut heard = Instant::now();
+    loop {
+        if let Some(l) = state.latest(monotonic_ns()).filter(|l| l.fresh) {
+            heard = Instant::now();
+            let s = l.sample;
+            if s.scan_id == scan_id {
+                let stage = ScanStage::from_u8(s.stage).unwrap_or(ScanStage::Idle);
+                let line = format!(
+                    "{:>6.1} s  {} view {}/{}  {}",
+                    s.elapsed_s,
+                    stage.name(),
+                    s.view,
+                    s.views,
+                    s.message.as_str()
+                );
+                if line != last {
+                    println!("{line}");
+                    last = line;
+                }
+                match stage {
+                    ScanStage::Done => {
+                        if let Some(list) = latest(ipc)?.filter(|l| l.scan_id == scan_id) {
+                            print!("{}", describe(&list));
+                        }
+                        return Ok(true);
+                    }
+                    ScanStage::Failed | ScanStage::Cancelled => return Ok(false),
+                    _ => {}
+                }
+            }
+        }
+        // The state comes at 2 Hz: five silent seconds mean the autoscan went away.
+        if heard.elapsed() > Duration::from_secs(5) {
+            return Err(anyhow!(
+                "hmctr-autoscan stopped publishing its state during scan {scan_id} (did it crash?)"
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
 }
 
 #[derive(Subcommand)]
@@ -59,7 +138,68 @@ pub fn describe(list: &PartList) -> String {
 }
 
 pub fn scan(ipc: &Ipc, cmd: ScanCmd) -> anyhow::Result<bool> {
+    let simple = |kind: AutoscanControlKind| AutoscanRequest {
+        kind: kind as u8,
+        ..Default::default()
+    };
     match cmd {
+        ScanCmd::Start {
+            views,
+            roi,
+            part,
+            no_wait,
+        } => {
+            let mut r = simple(AutoscanControlKind::Start);
+            if views.len() / 2 > MAX_SCAN_VIEWS {
+                return Err(anyhow!("at most {MAX_SCAN_VIEWS} views"));
+            }
+            for (slot, v) in r.views.iter_mut().zip(views.chunks(2)) {
+                *slot = [v[0].to_radians(), v[1].to_radians()];
+            }
+            r.view_count = (views.len() / 2) as u32;
+            if let [x, y, w, h] = roi[..] {
+                r.roi = [x, y, w, h];
+            }
+            r.part_kind = match &part[..] {
+                [kind, size] => {
+                    let kind = hmctr_parts::PartKind::parse(kind)?;
+                    let inches: f64 = size
+                        .trim_end_matches("in")
+                        .parse()
+                        .map_err(|_| anyhow!("part size {size:?}: nominal inches"))?;
+                    let size = hmctr_parts::NominalSize::from_inches(inches)?;
+                    hmctr_parts::Catalogue::index(kind, size, hmctr_parts::Schedule::Sch40)
+                }
+                _ => u32::MAX,
+            };
+            let a = ask(ipc, r)?;
+            println!(
+                "{}{}",
+                if a.accepted == 1 { "" } else { "refused: " },
+                a.message.as_str()
+            );
+            if a.accepted != 1 {
+                return Ok(false);
+            }
+            if no_wait {
+                return Ok(true);
+            }
+            follow(ipc, a.scan_id)
+        }
+        ScanCmd::Status => {
+            let a = ask(ipc, simple(AutoscanControlKind::Status))?;
+            println!("{}", a.message.as_str());
+            Ok(a.accepted == 1)
+        }
+        ScanCmd::Cancel => {
+            let a = ask(ipc, simple(AutoscanControlKind::Cancel))?;
+            println!(
+                "{}{}",
+                if a.accepted == 1 { "" } else { "refused: " },
+                a.message.as_str()
+            );
+            Ok(a.accepted == 1)
+        }
         ScanCmd::Parts => match latest(ipc)? {
             Some(list) => {
                 print!("{}", describe(&list));
