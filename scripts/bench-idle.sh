@@ -10,7 +10,7 @@ set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 SECONDS_PER_RUN=${1:-30}
 cd "$ROOT"
-cargo build --release -q -p hmctl -p hmctr-servo -p hmctr-sim -p hmctr-executive \
+cargo build --release -q -p hmctl -p hmctr-servo -p hmctr-sim -p hmctr-executive -p hmctr-autoscan-service \
     -p hmctr-assist-service -p hmctr-sensor-head -p hmctr-minimaster
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
