@@ -1057,7 +1057,7 @@ fn accepted_autoscan_parts_join_the_master_list_all_or_none() {
 }
 
 /// Vertices of a PLY mesh file (its header's count; the file is hmctr-surface's binary PLY).
-fn hmctr_surface_ply(path: &Path) -> usize {
+fn ply_vertices(path: &Path) -> usize {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let header = String::from_utf8_lossy(&bytes[..bytes.len().min(512)]).into_owned();
     assert!(
@@ -1177,7 +1177,7 @@ fn autoscan_finds_the_tee_on_the_table_and_the_operator_accepts_it() {
     );
     // The merged surface is there as a standard file.
     let ply = lab.path(&format!("autoscan/scan-{scan_id}.ply"));
-    let surface = hmctr_surface_ply(&ply);
+    let surface = ply_vertices(&ply);
     assert!(surface > 10_000, "{} has {surface} vertices", ply.display());
     let list = eventually(Duration::from_secs(10), "the part list", || {
         parts

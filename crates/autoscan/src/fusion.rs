@@ -77,11 +77,17 @@ impl ViewFusion {
         camera_pose: &Isometry3<f64>,
         roi: Option<Roi>,
     ) -> Result<ViewReport, ScanError> {
-        let finite = camera_pose.translation.vector.iter().all(|v| v.is_finite())
-            && camera_pose.rotation.coords.iter().all(|v| v.is_finite());
-        if !finite {
-            return Err(ScanError::NoPose);
-        }
+        let range = self.range(left, right, roi)?;
+        self.fuse(&range, camera_pose)
+    }
+
+    /// The pair's range image in the camera frame (the first half of [`Self::add_view`]).
+    pub fn range(
+        &mut self,
+        left: &[u8],
+        right: &[u8],
+        roi: Option<Roi>,
+    ) -> Result<RangeImage, ScanError> {
         let k = self.rig.intrinsics;
         if let Some(r) = roi {
             if r.width == 0 || r.height == 0 || r.x >= k.width || r.y >= k.height {
@@ -93,11 +99,24 @@ impl ViewFusion {
         if let Some(roi) = roi {
             cut_to_roi(&mut range, disparity.values.as_slice(), roi);
         }
-        let ranged = range.valid();
-        let stats = self.volume.integrate(&range, camera_pose)?;
+        Ok(range)
+    }
+
+    /// Fuses a range image taken with the camera frame at `camera_pose` (the second half).
+    pub fn fuse(
+        &mut self,
+        range: &RangeImage,
+        camera_pose: &Isometry3<f64>,
+    ) -> Result<ViewReport, ScanError> {
+        let finite = camera_pose.translation.vector.iter().all(|v| v.is_finite())
+            && camera_pose.rotation.coords.iter().all(|v| v.is_finite());
+        if !finite {
+            return Err(ScanError::NoPose);
+        }
+        let stats = self.volume.integrate(range, camera_pose)?;
         self.views += 1;
         Ok(ViewReport {
-            ranged,
+            ranged: range.valid(),
             fused: stats.points_integrated,
             memory_capped: stats.memory_capped(),
         })

@@ -19,4 +19,6 @@ mod recognise;
 
 pub use fusion::{Roi, ScanError, ViewFusion, ViewReport};
 pub use model::{model_mesh, MODEL_PIPE_LENGTH};
-pub use recognise::{continuation, Entry, Recognised, Recogniser, RecogniserConfig};
+pub use recognise::{
+    continuation, Entry, LibraryNote, LibrarySource, Recognised, Recogniser, RecogniserConfig,
+};

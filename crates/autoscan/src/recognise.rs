@@ -124,15 +124,42 @@ pub struct Recogniser {
 /// A cached model: its mesh (PLY bytes) and library bytes.
 pub type Cached = (Vec<u8>, Vec<u8>);
 
+/// Where one entry's model and library came from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LibrarySource {
+    Cached,
+    Built,
+    /// The cached copy could not be used (why); built again.
+    Rebuilt(String),
+}
+
+/// One entry's library and where it came from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LibraryNote {
+    pub key: String,
+    pub source: LibrarySource,
+}
+
+impl std::fmt::Display for LibraryNote {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match &self.source {
+            LibrarySource::Cached => write!(f, "{}: cached", self.key),
+            LibrarySource::Built => write!(f, "{}: built", self.key),
+            LibrarySource::Rebuilt(why) => {
+                write!(f, "{}: cached copy unusable ({why}), rebuilt", self.key)
+            }
+        }
+    }
+}
+
 impl Recogniser {
     /// Models and libraries for `entries`, from `cached(key)` where it has them and they are
-    /// good, built otherwise. Returns the recogniser and one note per entry ("built",
-    /// "cached", or why the cached one was rebuilt).
+    /// good, built otherwise. Returns the recogniser and one note per entry.
     pub fn new(
         entries: &[Entry],
         config: RecogniserConfig,
         cached: &dyn Fn(&str) -> Option<Cached>,
-    ) -> Result<(Self, Vec<String>), ScanError> {
+    ) -> Result<(Self, Vec<LibraryNote>), ScanError> {
         let mut models = Vec::with_capacity(entries.len());
         let mut notes = Vec::with_capacity(entries.len());
         for &entry in entries {
@@ -146,19 +173,22 @@ impl Recogniser {
                     Err("its library was built for another model".to_string())
                 }
             });
-            let (mesh, library, note) = match from_cache {
-                Some(Ok((mesh, library))) => (mesh, library, format!("{key}: cached")),
+            let (mesh, library, source) = match from_cache {
+                Some(Ok((mesh, library))) => (mesh, library, LibrarySource::Cached),
                 other => {
                     let mesh = model_mesh(&entry.template(), &config.fusion)?;
                     let library = SpinLibrary::build(&mesh, &config.library)?;
-                    let note = match other {
-                        Some(Err(why)) => format!("{key}: cached copy unusable ({why}), rebuilt"),
-                        _ => format!("{key}: built"),
+                    let source = match other {
+                        Some(Err(why)) => LibrarySource::Rebuilt(why),
+                        _ => LibrarySource::Built,
                     };
-                    (mesh, library, note)
+                    (mesh, library, source)
                 }
             };
-            notes.push(note);
+            notes.push(LibraryNote {
+                key: key.clone(),
+                source,
+            });
             models.push(Model {
                 entry,
                 key,
@@ -169,17 +199,13 @@ impl Recogniser {
         Ok((Self { config, models }, notes))
     }
 
-    /// Each model's cache key and bytes, for the caller to keep.
-    pub fn cache_entries(&self) -> Vec<(String, Cached)> {
-        self.models
-            .iter()
-            .map(|m| {
-                let mut mesh = Vec::new();
-                // Writing into a Vec cannot fail.
-                let _ = ply::write_mesh(&m.mesh, &mut mesh);
-                (m.key.clone(), (mesh, m.library.to_bytes()))
-            })
-            .collect()
+    /// The bytes of the model cached under `key`, for the caller to keep.
+    pub fn cache_entry(&self, key: &str) -> Option<Cached> {
+        let m = self.models.iter().find(|m| m.key == key)?;
+        let mut mesh = Vec::new();
+        // Writing into a Vec cannot fail.
+        let _ = ply::write_mesh(&m.mesh, &mut mesh);
+        Some((mesh, m.library.to_bytes()))
     }
 
     pub fn entries(&self) -> Vec<Entry> {

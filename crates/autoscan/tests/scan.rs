@@ -110,7 +110,12 @@ fn scan(entries: &[Entry]) -> (Vec<hmctr_autoscan::Recognised>, Vec<Part>) {
     }
     let surface = views.surface();
     let (rec, notes) = Recogniser::new(entries, recogniser, &|_| None).unwrap();
-    assert!(notes.iter().all(|n| n.ends_with("built")), "{notes:?}");
+    assert!(
+        notes
+            .iter()
+            .all(|n| n.source == hmctr_autoscan::LibrarySource::Built),
+        "{notes:?}"
+    );
     let found = rec.find(&surface, None, &|| false).unwrap();
     println!("{} parts found", found.len());
     for f in &found {

@@ -9,7 +9,7 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use hmctr_autoscan::{Entry, Recognised, Recogniser, Roi, ViewFusion};
+use hmctr_autoscan::{Entry, LibrarySource, Recognised, Recogniser, Roi, ViewFusion};
 use hmctr_ipc::{Ipc, TopicPublisher};
 use hmctr_stereo::StereoRig;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
@@ -210,11 +210,12 @@ impl Worker {
             }
             let after = monotonic_ns() + c.settle.as_nanos() as u64;
             let pose = self.next_pair(&mut pairs, after, c.pair_timeout, &mut pair)?;
+            let failed =
+                |e: hmctr_autoscan::ScanError| Stop::Failed(format!("view {}: {e}", k + 1));
             update(&self.progress, |p| p.stage = ScanStage::Ranging);
+            let range = fusion.range(&pair.0, &pair.1, job.roi).map_err(failed)?;
             update(&self.progress, |p| p.stage = ScanStage::Merging);
-            let report = fusion
-                .add_view(&pair.0, &pair.1, &pose, job.roi)
-                .map_err(|e| Stop::Failed(format!("view {}: {e}", k + 1)))?;
+            let report = fusion.fuse(&range, &pose).map_err(failed)?;
             if report.memory_capped {
                 tracing::warn!(
                     "view {}: the surface reached its memory cap ({} MB); part of it was not fused",
@@ -317,28 +318,25 @@ impl Worker {
             let dir = self.config.state_dir.join("libraries");
             let (rec, notes) =
                 Recogniser::new(&all, self.config.recogniser, &|key| read_cached(&dir, key))?;
-            for n in &notes {
-                if n.contains("unusable") {
-                    tracing::warn!("library {n}");
-                } else {
-                    tracing::info!("library {n}");
-                }
-            }
             if let Err(e) = std::fs::create_dir_all(&dir) {
                 tracing::warn!("library cache {}: {e}", dir.display());
             }
-            for (key, (mesh, lib)) in rec.cache_entries() {
-                let (m, l) = cache_paths(&dir, &key);
-                if !m.exists()
-                    || !l.exists()
-                    || notes
-                        .iter()
-                        .any(|n| n.starts_with(&key) && !n.ends_with("cached"))
-                {
-                    for (path, bytes) in [(m, mesh), (l, lib)] {
-                        if let Err(e) = hmctr_runtime::fs::write_atomic(&path, &bytes) {
-                            tracing::warn!("library cache {}: {e}", path.display());
-                        }
+            for note in &notes {
+                match note.source {
+                    LibrarySource::Cached => {
+                        tracing::info!("library {note}");
+                        continue;
+                    }
+                    LibrarySource::Built => tracing::info!("library {note}"),
+                    LibrarySource::Rebuilt(_) => tracing::warn!("library {note}"),
+                }
+                let (m, l) = cache_paths(&dir, &note.key);
+                let Some((mesh, lib)) = rec.cache_entry(&note.key) else {
+                    continue;
+                };
+                for (path, bytes) in [(m, mesh), (l, lib)] {
+                    if let Err(e) = hmctr_runtime::fs::write_atomic(&path, &bytes) {
+                        tracing::warn!("library cache {}: {e}", path.display());
                     }
                 }
             }
