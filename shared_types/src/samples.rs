@@ -840,6 +840,59 @@ impl core::fmt::Display for PartError {
 
 impl std::error::Error for PartError {}
 
+/// Long replies a server keeps for their later parts.
+pub const KEPT_REPLIES: usize = 8;
+
+/// The server's side of a reply sent in [`TextPart`]s: a reply whose text needs several
+/// parts is kept under its transfer id until the client has fetched the rest; past
+/// [`KEPT_REPLIES`] the oldest goes. Ids start from the clock, so a restarted server never
+/// hands out an id a client still holds.
+#[derive(Debug, Clone)]
+pub struct KeptReplies<T> {
+    kept: std::collections::VecDeque<(u64, T)>,
+    last_id: u64,
+}
+
+impl<T> Default for KeptReplies<T> {
+    fn default() -> Self {
+        Self {
+            kept: Default::default(),
+            last_id: crate::monotonic_ns() | 1,
+        }
+    }
+}
+
+impl<T> KeptReplies<T> {
+    /// The transfer id of a text in `parts` parts: 0 for one part, a fresh one otherwise.
+    pub fn transfer_id(&mut self, parts: u32) -> u64 {
+        if parts > 1 {
+            self.last_id += 1;
+            self.last_id
+        } else {
+            0
+        }
+    }
+
+    /// Keeps `reply` under `id` (a reply in one part, id 0, is not kept).
+    pub fn keep(&mut self, id: u64, reply: T) {
+        if id == 0 {
+            return;
+        }
+        if self.kept.len() == KEPT_REPLIES {
+            self.kept.pop_front();
+        }
+        self.kept.push_back((id, reply));
+    }
+
+    /// The reply kept under `id`.
+    pub fn get(&self, id: u64) -> Option<&T> {
+        self.kept
+            .iter()
+            .find(|(k, _)| id != 0 && *k == id)
+            .map(|(_, r)| r)
+    }
+}
+
 /// Puts a text sent in [`TextPart`]s back together, in order, refusing gaps, repeats and
 /// parts of another transfer.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]

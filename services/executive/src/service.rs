@@ -8,8 +8,9 @@ use std::time::{Duration, Instant};
 use hmctr_ipc::{Ipc, IpcError, ServiceServer, TopicPublisher, TopicSubscriber};
 use shared_types::{
     fit_message, monotonic_ns, AssistConfig, ControlKind, EstopAction, EstopRequest, EstopSource,
-    ExecutiveControl, ExecutiveMode, ExecutiveReply, ExecutiveRequest, MasterState, RequestFlags,
-    Segment, ServoState, StepStatus, Stimulus, Text, TextAssembly, TextPart, STEP_PAGE,
+    ExecutiveControl, ExecutiveMode, ExecutiveReply, ExecutiveRequest, KeptReplies, MasterState,
+    RequestFlags, Segment, ServoState, StepStatus, Stimulus, Text, TextAssembly, TextPart,
+    KEPT_REPLIES, STEP_PAGE,
 };
 
 use crate::executor::{Answer, Executor, Outputs};
@@ -119,8 +120,6 @@ impl Service {
 /// Texts arriving in parts that are not whole yet, at most this many at once (the oldest is
 /// dropped).
 const MAX_UPLOADS: usize = 4;
-/// Long replies kept for their remaining parts (the oldest is dropped).
-const MAX_KEPT_REPLIES: usize = 8;
 
 /// A text arriving in parts, and the request it belongs to.
 struct Upload {
@@ -156,8 +155,7 @@ struct Kept {
 /// and handing out long replies part by part (the protocol is `shared_types::TextPart`'s).
 pub struct Conversation {
     uploads: VecDeque<Upload>,
-    kept: VecDeque<Kept>,
-    next_reply_id: u64,
+    kept: KeptReplies<Kept>,
 }
 
 impl Default for Conversation {
@@ -170,9 +168,7 @@ impl Conversation {
     pub fn new() -> Self {
         Self {
             uploads: VecDeque::new(),
-            kept: VecDeque::new(),
-            // From the clock, so a restarted executive never hands out an old reply's id.
-            next_reply_id: monotonic_ns() | 1,
+            kept: KeptReplies::default(),
         }
     }
 
@@ -321,12 +317,7 @@ impl Conversation {
             .len()
             .max(steps.len().div_ceil(STEP_PAGE))
             .max(1) as u32;
-        let id = if parts > 1 {
-            self.next_reply_id += 1;
-            self.next_reply_id
-        } else {
-            0
-        };
+        let id = self.kept.transfer_id(parts);
         let kept = Kept {
             id,
             head,
@@ -335,22 +326,17 @@ impl Conversation {
             parts,
         };
         let first = page(&kept, 0);
-        if parts > 1 {
-            if self.kept.len() == MAX_KEPT_REPLIES {
-                self.kept.pop_front();
-            }
-            self.kept.push_back(kept);
-        }
+        self.kept.keep(id, kept);
         first
     }
 
     /// Part `k` of the kept reply `id`.
     fn reply_part(&self, executor: &Executor, id: u64, k: u32) -> ExecutiveReply {
-        let Some(kept) = self.kept.iter().find(|kept| id != 0 && kept.id == id) else {
+        let Some(kept) = self.kept.get(id) else {
             let mut r = ExecutiveReply {
                 message: fit_message(
                     &format!(
-                        "reply {id} is not kept (only the last {MAX_KEPT_REPLIES} long replies \
+                        "reply {id} is not kept (only the last {KEPT_REPLIES} long replies \
                          are, and not across a restart): ask again"
                     ),
                     "",

@@ -9,7 +9,6 @@
 //! and the marks are cleared; one that does not is refused with the modeler's reason and the
 //! marks stay (mark again, or clear them).
 
-use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 
 use hmctr_head_frames::{Calibration, HeadGeometry};
@@ -19,8 +18,8 @@ use hmctr_parts::{
 };
 use nalgebra::Point3;
 use shared_types::{
-    fit_message, monotonic_ns, HeadControlKind, ModelPartKind, SensorHeadReply, SensorHeadRequest,
-    TextPart,
+    fit_message, HeadControlKind, KeptReplies, ModelPartKind, SensorHeadReply, SensorHeadRequest,
+    TextPart, KEPT_REPLIES,
 };
 
 use crate::calibration::{self, Targets, TargetsError};
@@ -28,8 +27,6 @@ use crate::head::{Head, Reading};
 
 /// Most marks kept: the oldest go first.
 const MAX_MARKS: usize = 8;
-/// Long replies kept for their remaining parts (the oldest is dropped).
-const MAX_KEPT_REPLIES: usize = 8;
 
 /// A reply whose body does not fit in one part, kept until its parts are fetched.
 struct Kept {
@@ -86,8 +83,7 @@ pub struct Service {
     state_dir: PathBuf,
     modeler: ModelerConfig,
     geometry_sink: Option<GeometrySink>,
-    kept: VecDeque<Kept>,
-    next_reply_id: u64,
+    kept: KeptReplies<Kept>,
     /// The autoscan's latest temporary part list (`hmctr/autoscan/parts`), for Accept.
     temporary: Option<shared_types::PartList>,
 }
@@ -115,9 +111,7 @@ impl Service {
             state_dir,
             modeler: ModelerConfig::default(),
             geometry_sink: None,
-            kept: VecDeque::new(),
-            // From the clock, so a restarted service never hands out an old reply's id.
-            next_reply_id: monotonic_ns() | 1,
+            kept: KeptReplies::default(),
             temporary: None,
         }
     }
@@ -180,12 +174,7 @@ impl Service {
             }
         }
         let parts = TextPart::split(&body, 0).len() as u32;
-        let id = if parts > 1 {
-            self.next_reply_id += 1;
-            self.next_reply_id
-        } else {
-            0
-        };
+        let id = self.kept.transfer_id(parts);
         let kept = Kept {
             id,
             head: reply,
@@ -193,12 +182,7 @@ impl Service {
             parts,
         };
         let first = page(&kept, 0);
-        if parts > 1 {
-            if self.kept.len() == MAX_KEPT_REPLIES {
-                self.kept.pop_front();
-            }
-            self.kept.push_back(kept);
-        }
+        self.kept.keep(id, kept);
         first
     }
 
@@ -208,9 +192,9 @@ impl Service {
             message: fit_message(&m, "").0,
             ..Default::default()
         };
-        match self.kept.iter().find(|kept| id != 0 && kept.id == id) {
+        match self.kept.get(id) {
             None => refused(format!(
-                "reply {id} is not kept (only the last {MAX_KEPT_REPLIES} long replies are, and \
+                "reply {id} is not kept (only the last {KEPT_REPLIES} long replies are, and \
                  not across a restart): ask again"
             )),
             Some(kept) if k >= kept.parts => refused(format!(
