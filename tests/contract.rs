@@ -42,7 +42,7 @@ fn every_topic_crosses_processes_unchanged() {
 
 /// A process built with another layout of ServoState under the same version name.
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend, PlacementDefault)]
-#[type_name("hmctr.ServoState.v1")]
+#[type_name("hmctr.ServoState.v2")]
 #[repr(C)]
 struct ServoStateDrifted {
     seq: u64,
@@ -52,9 +52,9 @@ struct ServoStateDrifted {
 
 /// A process built with the next version of ServoState.
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend, PlacementDefault)]
-#[type_name("hmctr.ServoState.v2")]
+#[type_name("hmctr.ServoState.v3")]
 #[repr(C)]
-struct ServoStateV2 {
+struct ServoStateNext {
     seq: u64,
     stamp_ns: u64,
     q: [f64; 6],
@@ -66,7 +66,7 @@ shared_types::impl_topic!(
     <ServoState as Topic>::QOS
 );
 shared_types::impl_topic!(
-    ServoStateV2,
+    ServoStateNext,
     <ServoState as Topic>::NAME,
     <ServoState as Topic>::QOS
 );
@@ -86,7 +86,7 @@ fn old_and_new_layouts_refuse_to_meet() {
     assert!(drifted.context.contains("hmctr/servo/state"), "{drifted}");
 
     let v2 = ipc
-        .subscriber::<ServoStateV2>()
+        .subscriber::<ServoStateNext>()
         .err()
         .expect("a new version must be refused");
     assert!(v2.reason.contains("IncompatibleTypes"), "{v2}");

@@ -13,7 +13,7 @@
 //!   `[x, y, z, w]`.
 //! - Enumerations travel as `u8` and are decoded with `from_u8`, never transmuted: a peer
 //!   process is not trusted to write a valid Rust enum into shared memory.
-//! - The iceoryx2 type name carries a layout version (`hmctr.ServoState.v1`). iceoryx2 compares
+//! - The iceoryx2 type name carries a layout version (`hmctr.ServoState.v2`). iceoryx2 compares
 //!   name, size and alignment when a service is opened, so an old and a new process refuse to
 //!   meet. [`LAYOUTS`] pins each version's size: changing a struct without bumping its version
 //!   fails the `layout_is_pinned` test.

@@ -395,7 +395,7 @@ pub struct LoopTiming {
 
 /// `hmctr/servo/state`: the arm as the servo sees it, every cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
-#[type_name("hmctr.ServoState.v1")]
+#[type_name("hmctr.ServoState.v2")]
 #[repr(C)]
 #[derive(FromBytes, IntoBytes, Immutable)]
 pub struct ServoState {
@@ -429,6 +429,8 @@ pub struct ServoState {
     pub bad_frames: u64,
     /// [`ServoFaults`] bits.
     pub faults: u32,
+    /// Times the arm link was lost (feedback older than the link timeout) since start.
+    pub link_losses: u32,
     /// [`ControllerMode`] actually in force (PAUSE while stopping or e-stopped).
     pub mode: u8,
     /// [`MotionState`] as u8.
@@ -439,7 +441,7 @@ pub struct ServoState {
     pub segment_done: u8,
     /// 1 while controller feedback is fresh.
     pub link_healthy: u8,
-    pub _pad: [u8; 7],
+    pub _pad: [u8; 3],
 }
 
 /// `hmctr/safety/estop`: an e-stop or reset request; skips the executive.

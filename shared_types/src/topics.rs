@@ -241,7 +241,7 @@ contract! {
         // hard-real-time loop. Its readers poll (at 1 kHz there is always a fresh sample).
         ServoState => "hmctr/servo/state" {
             history: 1, buffer: 8, max_publishers: 1, event: false,
-        } pinned("hmctr.ServoState.v1", 376, 8),
+        } pinned("hmctr.ServoState.v2", 376, 8),
         // E-stop buffers deep so no request is overwritten between two servo cycles, and
         // allows several publishers (master, hmctl, executive).
         EstopRequest => "hmctr/safety/estop" {

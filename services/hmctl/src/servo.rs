@@ -53,7 +53,7 @@ fn motion_name(m: u8) -> &'static str {
 /// The servo's state as an operator reads it.
 pub fn describe(s: &ServoState) -> String {
     format!(
-        "servo: mode {} ({}), link {}, e-stop {}, faults {}\n  q      [deg] {}\n  q_cmd  [deg] {}\n  tool   [mm]  {:8.1} {:8.1} {:8.1}\n  segment {} progress {:5.1}% {}\n  timing: {} cycles, {} overruns, period error {:.1} µs (worst {:.1}), cycle {:.1} µs (worst {:.1})\n  counters: {} inputs rejected, {} bad frames",
+        "servo: mode {} ({}), link {}, e-stop {}, faults {}\n  q      [deg] {}\n  q_cmd  [deg] {}\n  tool   [mm]  {:8.1} {:8.1} {:8.1}\n  segment {} progress {:5.1}% {}\n  timing: {} cycles, {} overruns, period error {:.1} µs (worst {:.1}), cycle {:.1} µs (worst {:.1})\n  counters: {} inputs rejected, {} bad frames, {} link losses",
         mode_name(s.mode),
         motion_name(s.motion),
         if s.link_healthy == 1 { "up" } else { "DOWN" },
@@ -75,6 +75,7 @@ pub fn describe(s: &ServoState) -> String {
         s.timing.worst_cycle_ns as f64 / 1e3,
         s.rejected_inputs,
         s.bad_frames,
+        s.link_losses,
     )
 }
 

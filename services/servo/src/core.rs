@@ -244,6 +244,8 @@ pub struct ServoCore {
     fb: Feedback,
     fb_stamp_ns: Option<u64>,
     link_healthy: bool,
+    /// Times the link was lost since start (ServoState::link_losses).
+    link_losses: u32,
     // Safety latch and re-arming.
     safety: Safety,
     controller_reset: ControllerReset,
@@ -299,6 +301,7 @@ impl ServoCore {
             fb: Feedback::default(),
             fb_stamp_ns: None,
             link_healthy: false,
+            link_losses: 0,
             safety: Safety::Armed,
             controller_reset: ControllerReset::Idle,
             requested: ModeRequest::PAUSE,
@@ -402,6 +405,7 @@ impl ServoCore {
             self.events |= if link_ok {
                 ServoEvents::LINK_UP
             } else {
+                self.link_losses = self.link_losses.wrapping_add(1);
                 ServoEvents::LINK_LOST
             };
             self.link_healthy = link_ok;
@@ -943,6 +947,7 @@ impl ServoCore {
         s.motion = self.motion as u8;
         s.estop_latched = self.safety.is_latched() as u8;
         s.link_healthy = self.link_healthy as u8;
+        s.link_losses = self.link_losses;
         s.rejected_inputs = self.rejected_inputs;
     }
 
@@ -954,6 +959,9 @@ impl ServoCore {
     }
     pub fn link_healthy(&self) -> bool {
         self.link_healthy
+    }
+    pub fn link_losses(&self) -> u32 {
+        self.link_losses
     }
     pub fn faults(&self) -> ServoFaults {
         self.faults

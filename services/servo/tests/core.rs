@@ -324,6 +324,7 @@ fn stale_link_brakes_and_restarts_from_the_measured_pose() {
     let q0 = home(&model);
     let mut b = Bench::new(q0);
     b.step(Inputs::default());
+    assert_eq!(b.core.link_losses(), 0);
     // No feedback for longer than link.timeout_ms (50 ms): the bench always supplies
     // feedback, so step the core directly.
     let mut now = b.now;
@@ -337,6 +338,11 @@ fn stale_link_brakes_and_restarts_from_the_measured_pose() {
     }
     assert!(sp.flags.contains(SetpointFlags::BRAKE) && !sp.flags.contains(SetpointFlags::DRIVE));
     assert!(b.core.faults().contains(ServoFaults::LINK_STALE));
+    assert_eq!(
+        b.core.link_losses(),
+        1,
+        "one loss, counted once however long it lasts"
+    );
     // The arm was moved by hand meanwhile; the servo resumes from where it is.
     let mut moved = q0;
     moved[3] += 0.1;
@@ -345,6 +351,7 @@ fn stale_link_brakes_and_restarts_from_the_measured_pose() {
     let sp = b.step(Inputs::default());
     assert!(sp.flags.contains(SetpointFlags::DRIVE));
     assert_eq!(sp.q, moved);
+    assert_eq!(b.core.link_losses(), 1, "the link's return is not a loss");
 }
 
 #[test]
