@@ -14,6 +14,9 @@ pub struct RealtimeConfig {
     pub cpu: i32,
     /// Lock all memory (no page faults in the cycle).
     pub mlockall: bool,
+    /// SCHED_FIFO priority for the kernel's unbound workers, which carry every serial byte
+    /// ([`boost_kernel_workers`]); 0 leaves them alone. Below `fifo_priority`.
+    pub kernel_workers_priority: i32,
 }
 
 impl Default for RealtimeConfig {
@@ -22,6 +25,7 @@ impl Default for RealtimeConfig {
             fifo_priority: 0,
             cpu: -1,
             mlockall: false,
+            kernel_workers_priority: 0,
         }
     }
 }
@@ -32,6 +36,11 @@ pub enum RealtimeError {
     /// `fifo_priority` outside 0 (off) and 1–99: the value given.
     #[error("realtime.fifo_priority must be 0 (off) or 1–99, got {0}")]
     FifoPriority(i32),
+    /// `kernel_workers_priority` outside 0 and 1–99, or not below `fifo_priority`.
+    #[error(
+        "realtime.kernel_workers_priority must be 0 (off) or 1–99 and below realtime.fifo_priority ({fifo}), got {workers}"
+    )]
+    KernelWorkersPriority { workers: i32, fifo: i32 },
 }
 
 impl RealtimeConfig {
@@ -39,6 +48,14 @@ impl RealtimeConfig {
     pub fn check(&self) -> Result<(), RealtimeError> {
         if !(0..=99).contains(&self.fifo_priority) {
             return Err(RealtimeError::FifoPriority(self.fifo_priority));
+        }
+        let w = self.kernel_workers_priority;
+        let below = self.fifo_priority == 0 || w < self.fifo_priority;
+        if !(0..=99).contains(&w) || (w > 0 && !below) {
+            return Err(RealtimeError::KernelWorkersPriority {
+                workers: w,
+                fifo: self.fifo_priority,
+            });
         }
         Ok(())
     }
@@ -85,6 +102,68 @@ impl RealtimeConfig {
     }
 }
 
+/// What one [`boost_kernel_workers`] pass did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct KernelWorkers {
+    /// Workers found at a lower priority and raised.
+    pub boosted: usize,
+    /// Workers already at the priority or above.
+    pub already: usize,
+    /// Workers the OS would not let this process raise (no CAP_SYS_NICE).
+    pub refused: usize,
+}
+
+/// Whether a kernel thread named `comm` is a worker of an unbound workqueue pool
+/// (`kworker/u8:3-events_unbound`, `kworker/u9:0`).
+pub fn is_unbound_kernel_worker(comm: &str) -> bool {
+    comm.strip_prefix("kworker/u")
+        .is_some_and(|rest| rest.starts_with(|c: char| c.is_ascii_digit()))
+}
+
+/// Raises the kernel's unbound workqueue workers to SCHED_FIFO `priority`.
+///
+/// Why: on a kernel without PREEMPT_RT, every tty — a UART as much as the lab's ptys — hands
+/// the bytes it receives to the line discipline in a work item on the unbound workqueue
+/// (`tty_flip_buffer_push` → `flush_to_ldisc`), run by `kworker/u*` threads at normal priority.
+/// A CPU hog at normal priority delays those threads by tens of milliseconds, and the arm
+/// link's frames with them, however high the servo's own priority (measured on the 2-core lab
+/// VM: 16 link losses in 25 s with a spinning process on each core; none with the workers at
+/// SCHED_FIFO 60). The pool starts new workers when it needs them, so call this again now and
+/// then (the servo's supervisor does, every second).
+pub fn boost_kernel_workers(priority: i32) -> KernelWorkers {
+    let mut out = KernelWorkers::default();
+    let Ok(dir) = std::fs::read_dir("/proc") else {
+        return out;
+    };
+    for e in dir.flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let comm = std::fs::read_to_string(e.path().join("comm")).unwrap_or_default();
+        if !is_unbound_kernel_worker(comm.trim()) {
+            continue;
+        }
+        let mut param = nix::libc::sched_param { sched_priority: 0 };
+        // SAFETY: plain syscalls on a pid with a valid parameter block; a pid that has gone
+        // meanwhile gives ESRCH, which counts as nothing done.
+        let policy = unsafe { nix::libc::sched_getscheduler(pid) };
+        let got = unsafe { nix::libc::sched_getparam(pid, &mut param) };
+        if got == 0 && policy == nix::libc::SCHED_FIFO && param.sched_priority >= priority {
+            out.already += 1;
+            continue;
+        }
+        let param = nix::libc::sched_param {
+            sched_priority: priority,
+        };
+        if unsafe { nix::libc::sched_setscheduler(pid, nix::libc::SCHED_FIFO, &param) } == 0 {
+            out.boosted += 1;
+        } else if nix::errno::Errno::last() != nix::errno::Errno::ESRCH {
+            out.refused += 1;
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -93,9 +172,8 @@ mod tests {
     fn a_refused_setting_gives_one_clear_warning_and_the_rest_still_applies() {
         // No machine has CPU 4000: affinity is refused, the thread runs on unpinned.
         let cfg = RealtimeConfig {
-            fifo_priority: 0,
             cpu: 4000,
-            mlockall: false,
+            ..Default::default()
         };
         let w = cfg.apply();
         assert_eq!(w.len(), 1, "{w:?}");
@@ -105,6 +183,40 @@ mod tests {
             w[0]
         );
         assert!(RealtimeConfig::default().apply().is_empty());
+    }
+
+    #[test]
+    fn unbound_kernel_workers_are_told_from_other_threads_by_name() {
+        for w in [
+            "kworker/u8:3-events_unbound",
+            "kworker/u9:0",
+            "kworker/u8:1",
+        ] {
+            assert!(is_unbound_kernel_worker(w), "{w}");
+        }
+        for other in [
+            "kworker/1:2-events",
+            "kworker/R-rcu_gp",
+            "hmctr-servo",
+            "kworker/usb",
+        ] {
+            assert!(!is_unbound_kernel_worker(other), "{other}");
+        }
+    }
+
+    #[test]
+    fn kernel_workers_must_stay_below_the_servo() {
+        let cfg = |fifo, workers| RealtimeConfig {
+            fifo_priority: fifo,
+            kernel_workers_priority: workers,
+            ..Default::default()
+        };
+        assert!(cfg(80, 60).check().is_ok());
+        assert!(cfg(0, 60).check().is_ok());
+        for (fifo, workers) in [(80, 80), (80, 90), (80, -1), (0, 100)] {
+            let e = cfg(fifo, workers).check().unwrap_err().to_string();
+            assert!(e.contains("realtime.kernel_workers_priority"), "{e}");
+        }
     }
 
     #[test]

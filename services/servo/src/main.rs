@@ -55,6 +55,7 @@ fn run(args: Args) -> anyhow::Result<()> {
         baud: cfg.link.baud,
         reconnect: Duration::from_secs_f64(cfg.link.reconnect_ms / 1000.0),
         watchdog_fallback: None,
+        kernel_workers_priority: cfg.realtime.kernel_workers_priority,
     };
     let sup_shared = shared.clone();
     let supervisor = std::thread::Builder::new()

@@ -21,6 +21,9 @@ pub struct SupervisorConfig {
     pub reconnect: Duration,
     /// Watchdog interval when not under systemd (for tests), None = off.
     pub watchdog_fallback: Option<Duration>,
+    /// SCHED_FIFO priority for the kernel workers that carry the link's bytes (0 = off):
+    /// [`hmctr_runtime::rt::boost_kernel_workers`], once a second.
+    pub kernel_workers_priority: i32,
 }
 
 /// The log line of every [`ServoEvents`] flag, in bit order.
@@ -67,8 +70,10 @@ pub fn run(shared: Arc<Shared>, cfg: SupervisorConfig, notifier: Notifier) {
     let mut last_attempt: Option<Instant> = None;
     let mut reconnect_failed_logged = false;
     let watchdog = notifier.watchdog_every.or(cfg.watchdog_fallback);
+    let mut workers = KernelWorkerBoost::new(cfg.kernel_workers_priority);
     while !shared.stop.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(10));
+        workers.tick();
         let events = shared.take();
         for &(event, text) in EVENT_NAMES {
             if events.contains(event) {
@@ -126,6 +131,53 @@ pub fn run(shared: Arc<Shared>, cfg: SupervisorConfig, notifier: Notifier) {
                     }
                 }
             }
+        }
+    }
+}
+
+/// Keeps the kernel's serial workers at their priority: once a second, since the pool starts
+/// new ones; says once what it did and once if the OS refused.
+struct KernelWorkerBoost {
+    priority: i32,
+    last: Option<Instant>,
+    said: bool,
+    refusal_said: bool,
+}
+
+impl KernelWorkerBoost {
+    fn new(priority: i32) -> Self {
+        Self {
+            priority,
+            last: None,
+            said: false,
+            refusal_said: false,
+        }
+    }
+
+    fn tick(&mut self) {
+        if self.priority <= 0
+            || self
+                .last
+                .is_some_and(|t| t.elapsed() < Duration::from_secs(1))
+        {
+            return;
+        }
+        self.last = Some(Instant::now());
+        let w = hmctr_runtime::rt::boost_kernel_workers(self.priority);
+        if w.refused > 0 && !self.refusal_said {
+            self.refusal_said = true;
+            tracing::warn!(
+                "SCHED_FIFO {} for the kernel's serial workers (kworker/u*) refused for {} of them: a CPU hog can delay the arm link",
+                self.priority,
+                w.refused
+            );
+        } else if w.boosted > 0 && !self.said {
+            self.said = true;
+            tracing::info!(
+                "kernel serial workers (kworker/u*) at SCHED_FIFO {}: {} raised",
+                self.priority,
+                w.boosted
+            );
         }
     }
 }
