@@ -12,6 +12,11 @@ impl Rng {
         Self((t ^ (u64::from(std::process::id()) << 32)) | 1)
     }
 
+    /// The same sequence for the same seed: a run that can be replayed.
+    pub fn from_seed(seed: u64) -> Self {
+        Self(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
+    }
+
     pub fn next_u64(&mut self) -> u64 {
         self.0 ^= self.0 >> 12;
         self.0 ^= self.0 << 25;

@@ -16,6 +16,7 @@
 //! | `T joints J1 J2 J3 J4 J5 J6`          | put the handle at these joint angles at once              |
 //! | `T move DURATION J1 J2 J3 J4 J5 J6`   | move linearly in joint space to these angles over DURATION s (a later `joints`/`move` takes over) |
 //! | `T key K [HOLD_S]`                    | press function key K (0..11) for HOLD_S s (default 0.2)   |
+//! | `T key K [HOLD_S] until "TEXT" [TIMEOUT_S]` | press K, then wait as `wait-screen` does until TEXT has stayed on the screen for 2 s; while it is not there, press again every 3 s, as a person whose press was lost would (each repeat counted in `status`'s `key_repeats`) |
 //! | `T freeze on\|off`                    | press / release the handle's freeze button                |
 //! | `T squeeze open\|close\|none`         | gripper bands pushed open / squeezed closed / let go      |
 //! | `T wait-screen "TEXT" [TIMEOUT_S]`    | pause the script clock until some LCD line contains TEXT (default timeout 10 s; on timeout log an error and go on) |
@@ -53,6 +54,12 @@ use super::model::{MasterModel, Squeeze, DEFAULT_KEY_HOLD_S, MAX_KEY_HOLD_S};
 
 /// Default `wait-screen` timeout, s.
 pub const DEFAULT_WAIT_TIMEOUT_S: f64 = 10.0;
+/// How long a `key … until` waits for the screen before pressing again: a person who sees no
+/// answer to a key presses it again after a moment.
+pub const REPRESS_AFTER: Duration = Duration::from_secs(3);
+/// How long the answer of a `key … until` must stay on the screen: a screen that comes back
+/// (an episode resumed after its Next was lost in a restart) is pressed again.
+pub const ANSWER_SETTLES: Duration = Duration::from_secs(2);
 /// Longest time, `move` duration or `wait-screen` timeout accepted, s.
 const MAX_SECONDS: f64 = 24.0 * 3600.0;
 
@@ -60,11 +67,27 @@ const MAX_SECONDS: f64 = 24.0 * 3600.0;
 #[derive(Clone, Debug, PartialEq)]
 pub enum Action {
     Joints([f64; JOINTS]),
-    Move { duration_s: f64, to: [f64; JOINTS] },
-    Key { key: u8, hold_s: f64 },
+    Move {
+        duration_s: f64,
+        to: [f64; JOINTS],
+    },
+    Key {
+        key: u8,
+        hold_s: f64,
+    },
+    /// A key pressed, and pressed again while the screen does not answer it.
+    KeyUntil {
+        key: u8,
+        hold_s: f64,
+        text: String,
+        timeout_s: f64,
+    },
     Freeze(bool),
     Squeeze(Squeeze),
-    WaitScreen { text: String, timeout_s: f64 },
+    WaitScreen {
+        text: String,
+        timeout_s: f64,
+    },
     End,
 }
 
@@ -172,7 +195,8 @@ pub enum ScriptProblem {
 const JOINTS_USAGE: &str = "`T joints J1 J2 J3 J4 J5 J6` (six angles in degrees)";
 const MOVE_USAGE: &str =
     "`T move DURATION J1 J2 J3 J4 J5 J6` (seconds, then six angles in degrees)";
-const KEY_USAGE: &str = "`T key K [HOLD_S]` (K = 0..11, HOLD_S seconds)";
+const KEY_USAGE: &str =
+    "`T key K [HOLD_S] [until \"TEXT\" [TIMEOUT_S]]` (K = 0..11, HOLD_S seconds)";
 const FREEZE_USAGE: &str = "`T freeze on|off`";
 const SQUEEZE_USAGE: &str = "`T squeeze open|close|none`";
 const WAIT_USAGE: &str = "`T wait-screen \"TEXT\" [TIMEOUT_S]`";
@@ -312,26 +336,22 @@ fn parse_line(
                 to: angles(js, MOVE_USAGE, ranges_deg)?,
             }
         }
-        "key" => {
-            let (k, hold) = match args[..] {
-                [k] => (k, None),
-                [k, h] => (k, Some(h)),
-                _ => return Err(ScriptProblem::KeyArguments(args.len())),
-            };
-            let key = k
-                .parse::<u8>()
-                .ok()
-                .filter(|&k| k < FUNCTION_KEYS)
-                .ok_or_else(|| ScriptProblem::Key(k.into()))?;
-            let hold_s = match hold {
-                None => DEFAULT_KEY_HOLD_S,
-                Some(h) => match h.parse::<f64>() {
-                    Ok(v) if v > 0.0 && v <= MAX_KEY_HOLD_S => v,
-                    _ => return Err(ScriptProblem::KeyHold(h.into())),
-                },
-            };
-            Action::Key { key, hold_s }
-        }
+        "key" => match args_text.split_once(" until ") {
+            None => {
+                let (key, hold_s) = parse_key(&args)?;
+                Action::Key { key, hold_s }
+            }
+            Some((key_args, wait)) => {
+                let (key, hold_s) = parse_key(&key_args.split_whitespace().collect::<Vec<_>>())?;
+                let (text, timeout_s) = screen_text(wait)?;
+                Action::KeyUntil {
+                    key,
+                    hold_s,
+                    text,
+                    timeout_s,
+                }
+            }
+        },
         "freeze" => match args[..] {
             ["on"] => Action::Freeze(true),
             ["off"] => Action::Freeze(false),
@@ -344,32 +364,8 @@ fn parse_line(
             _ => return Err(ScriptProblem::Squeeze(args_text.trim().into())),
         },
         "wait-screen" => {
-            let a = args_text.trim();
-            let body = a
-                .strip_prefix('"')
-                .ok_or_else(|| ScriptProblem::WaitUnquoted(a.into()))?;
-            let (text, after) = body.split_once('"').ok_or(ScriptProblem::WaitUnclosed)?;
-            if text.is_empty() || !text.bytes().all(|b| (0x20..=0x7E).contains(&b)) {
-                return Err(ScriptProblem::WaitText);
-            }
-            if text.len() > hmctr_master_link::LCD_COLUMNS {
-                return Err(ScriptProblem::WaitTooLong);
-            }
-            let timeout_s = match after.split_whitespace().collect::<Vec<_>>()[..] {
-                [] => DEFAULT_WAIT_TIMEOUT_S,
-                [t] => {
-                    let v = seconds(t, "TIMEOUT_S")?;
-                    if v <= 0.0 {
-                        return Err(ScriptProblem::WaitTimeout(t.into()));
-                    }
-                    v
-                }
-                _ => return Err(ScriptProblem::WaitArguments(a.into())),
-            };
-            Action::WaitScreen {
-                text: text.into(),
-                timeout_s,
-            }
+            let (text, timeout_s) = screen_text(args_text)?;
+            Action::WaitScreen { text, timeout_s }
         }
         "end" => {
             if !args.is_empty() {
@@ -381,6 +377,55 @@ fn parse_line(
         other => return Err(ScriptProblem::UnknownCommand(other.into())),
     };
     Ok(Some((at_s, action)))
+}
+
+/// `K [HOLD_S]` of a `key` line.
+fn parse_key(args: &[&str]) -> Result<(u8, f64), ScriptProblem> {
+    let (k, hold) = match args[..] {
+        [k] => (k, None),
+        [k, h] => (k, Some(h)),
+        _ => return Err(ScriptProblem::KeyArguments(args.len())),
+    };
+    let key = k
+        .parse::<u8>()
+        .ok()
+        .filter(|&k| k < FUNCTION_KEYS)
+        .ok_or_else(|| ScriptProblem::Key(k.into()))?;
+    let hold_s = match hold {
+        None => DEFAULT_KEY_HOLD_S,
+        Some(h) => match h.parse::<f64>() {
+            Ok(v) if v > 0.0 && v <= MAX_KEY_HOLD_S => v,
+            _ => return Err(ScriptProblem::KeyHold(h.into())),
+        },
+    };
+    Ok((key, hold_s))
+}
+
+/// `"TEXT" [TIMEOUT_S]` of a `wait-screen` (or `key … until`) line.
+fn screen_text(args_text: &str) -> Result<(String, f64), ScriptProblem> {
+    let a = args_text.trim();
+    let body = a
+        .strip_prefix('"')
+        .ok_or_else(|| ScriptProblem::WaitUnquoted(a.into()))?;
+    let (text, after) = body.split_once('"').ok_or(ScriptProblem::WaitUnclosed)?;
+    if text.is_empty() || !text.bytes().all(|b| (0x20..=0x7E).contains(&b)) {
+        return Err(ScriptProblem::WaitText);
+    }
+    if text.len() > hmctr_master_link::LCD_COLUMNS {
+        return Err(ScriptProblem::WaitTooLong);
+    }
+    let timeout_s = match after.split_whitespace().collect::<Vec<_>>()[..] {
+        [] => DEFAULT_WAIT_TIMEOUT_S,
+        [t] => {
+            let v = seconds(t, "TIMEOUT_S")?;
+            if v <= 0.0 {
+                return Err(ScriptProblem::WaitTimeout(t.into()));
+            }
+            v
+        }
+        _ => return Err(ScriptProblem::WaitArguments(a.into())),
+    };
+    Ok((text.into(), timeout_s))
 }
 
 // ---------------------------------------------------------------------------
@@ -433,6 +478,10 @@ struct Wait {
     /// Wall time (since start) the wait began, and its deadline.
     since: Duration,
     deadline: Duration,
+    /// A `key … until`: the key, its hold, and when to press it again.
+    repress: Option<(u8, f64, Duration)>,
+    /// Since when the text has been on the screen without a break.
+    shown_since: Option<Duration>,
 }
 
 /// Plays a [`Script`] onto a [`MasterModel`]. Call [`step`](Self::step)
@@ -446,8 +495,10 @@ pub struct Player {
     motion: Option<Motion>,
     wait: Option<Wait>,
     ended: bool,
-    /// `wait-screen`s that timed out.
+    /// `wait-screen`s (and `key … until`s) that timed out.
     pub wait_timeouts: u64,
+    /// Keys of `key … until` pressed again because the screen did not answer.
+    pub key_repeats: u64,
 }
 
 impl Player {
@@ -460,6 +511,7 @@ impl Player {
             wait: None,
             ended: false,
             wait_timeouts: 0,
+            key_repeats: 0,
         }
     }
 
@@ -485,9 +537,34 @@ impl Player {
     pub fn step(&mut self, now: Duration, model: &mut MasterModel) -> bool {
         let mut changed = false;
         loop {
-            if let Some(w) = &self.wait {
-                let resolved = model.lcd().contains(&w.text);
+            if let Some(w) = &mut self.wait {
+                let shown = model.lcd().contains(&w.text);
+                w.shown_since = if shown {
+                    w.shown_since.or(Some(now))
+                } else {
+                    None
+                };
+                let resolved = match (&w.repress, w.shown_since) {
+                    (None, _) => shown,
+                    (Some(_), since) => since.is_some_and(|t| now >= t + ANSWER_SETTLES),
+                };
                 if !resolved && now < w.deadline {
+                    if let Some((key, hold_s, again)) = &mut w.repress {
+                        if shown {
+                            // Answered: the next press, if the answer goes, 3 s after this.
+                            *again = (*again).max(now + REPRESS_AFTER);
+                        } else if now >= *again {
+                            self.key_repeats += 1;
+                            info!(
+                                line = w.line,
+                                key = *key,
+                                "no answer on the screen: key again"
+                            );
+                            model.press_key(*key, Duration::from_secs_f64(*hold_s), *again);
+                            *again += REPRESS_AFTER;
+                            changed = true;
+                        }
+                    }
                     return changed;
                 }
                 if resolved {
@@ -567,8 +644,27 @@ impl Player {
                         line: step.line,
                         since: due,
                         deadline: due + Duration::from_secs_f64(*timeout_s),
+                        repress: None,
+                        shown_since: None,
                     });
                 }
+            }
+            Action::KeyUntil {
+                key,
+                hold_s,
+                text,
+                timeout_s,
+            } => {
+                model.press_key(*key, Duration::from_secs_f64(*hold_s), due);
+                // As `wait-screen`: text already on the screen ends the wait at once.
+                self.wait = Some(Wait {
+                    text: text.clone(),
+                    line: step.line,
+                    since: due,
+                    deadline: due + Duration::from_secs_f64(*timeout_s),
+                    repress: Some((*key, *hold_s, due + REPRESS_AFTER)),
+                    shown_since: None,
+                });
             }
             Action::End => {
                 self.ended = true;
@@ -604,7 +700,8 @@ mod tests {
         let s = parse(
             "# header\n\n0 joints 0 45 -90 45 0 0\n0.5 move 2 10 45 -90 45 0 0 # go\n\
              1 key 3\n1 key 11 0.5\n2 freeze on\n2 freeze off\n3 squeeze close\n\
-             4 wait-screen \"MODE # TELEOP\" 3\n4 wait-screen \"X\"\n5 end\n",
+             4 wait-screen \"MODE # TELEOP\" 3\n4 wait-screen \"X\"\n\
+             4 key 6 0.3 until \"AUTO\" 60\n5 end\n",
         )
         .unwrap();
         let actions: Vec<_> = s.steps.iter().map(|s| s.action.clone()).collect();
@@ -635,6 +732,12 @@ mod tests {
                     text: "X".into(),
                     timeout_s: 10.0
                 },
+                Action::KeyUntil {
+                    key: 6,
+                    hold_s: 0.3,
+                    text: "AUTO".into(),
+                    timeout_s: 60.0
+                },
                 Action::End,
             ]
         );
@@ -654,7 +757,7 @@ mod tests {
             ),
             (
                 "0 key 12\n",
-                "test.txt:1: expected `T key K [HOLD_S]` (K = 0..11, HOLD_S seconds): key `12`",
+                "test.txt:1: expected `T key K [HOLD_S] [until \"TEXT\" [TIMEOUT_S]]` (K = 0..11, HOLD_S seconds): key `12`",
             ),
             ("0 key 1 -2\n", "HOLD_S `-2`"),
             ("0 freeze maybe\n", "expected `T freeze on|off`"),
@@ -672,6 +775,8 @@ mod tests {
                 "test.txt:2: expected J2 within",
             ),
             ("0 end now\n", "expected `T end`"),
+            ("0 key 6 until AUTO\n", "TEXT in double quotes"),
+            ("0 key 13 until \"AUTO\"\n", "key `13`"),
         ];
         for (text, want) in cases {
             let err = parse(text).unwrap_err().to_string();
@@ -690,6 +795,10 @@ mod tests {
             (
                 "planar-cut.txt",
                 include_str!("../../../../config/operator/planar-cut.txt"),
+            ),
+            (
+                "b14.txt",
+                include_str!("../../../../config/operator/b14.txt"),
             ),
         ] {
             let s = Script::parse(name, text, &ranges).unwrap();
@@ -739,6 +848,60 @@ mod tests {
         assert_eq!(m.keys(ms(6010)), 1 << 1);
         p.step(ms(7050), &mut m);
         assert_eq!(m.keys(ms(7050)), 1 << 2);
+    }
+
+    #[test]
+    fn a_key_the_screen_does_not_answer_is_pressed_again_every_3_s_and_counted() {
+        let c = cfg();
+        let mut m = MasterModel::new(&c);
+        let mut p = Player::new(parse("1 key 6 until \"AUTO\" 20\n2 key 1\n").unwrap());
+        p.step(ms(1000), &mut m);
+        assert_eq!(m.keys(ms(1000)), 1 << 6);
+        assert_eq!(p.state(), PlayState::Waiting { line: 1 });
+        p.step(ms(3990), &mut m);
+        assert_eq!((p.key_repeats, m.keys(ms(3990))), (0, 0));
+        p.step(ms(4000), &mut m);
+        assert_eq!((p.key_repeats, m.keys(ms(4000))), (1, 1 << 6));
+        p.step(ms(7100), &mut m);
+        assert_eq!(p.key_repeats, 2, "again 3 s later");
+        // The answer: no more presses; once it has stayed 2 s the script goes on (paused
+        // 8.2 s: key 1, due at 2 s, at 10.2 s).
+        m.apply_screen(&ScreenLine::new(0, "CURRENT STATE: AUTO").unwrap());
+        p.step(ms(7200), &mut m);
+        assert_eq!(p.state(), PlayState::Waiting { line: 1 });
+        p.step(ms(9200), &mut m);
+        assert_eq!(p.state(), PlayState::Playing);
+        p.step(ms(10_250), &mut m);
+        assert_eq!((p.key_repeats, m.keys(ms(10_250))), (2, 1 << 1));
+        assert_eq!(p.wait_timeouts, 0);
+        // An answer that goes again within 2 s (the episode resumed after a restart): pressed
+        // again 3 s after it went.
+        let mut m = MasterModel::new(&c);
+        let mut p = Player::new(parse("0 key 6 until \"AUTO\" 60\n").unwrap());
+        p.step(ms(0), &mut m);
+        m.apply_screen(&ScreenLine::new(0, "CURRENT STATE: AUTO").unwrap());
+        p.step(ms(500), &mut m);
+        m.apply_screen(&ScreenLine::new(0, "X: TELEOP EPISODE").unwrap());
+        p.step(ms(1000), &mut m);
+        p.step(ms(3400), &mut m);
+        assert_eq!(
+            p.key_repeats, 0,
+            "3 s after the answer was last seen (0.5 s)"
+        );
+        p.step(ms(3500), &mut m);
+        assert_eq!((p.key_repeats, m.keys(ms(3500))), (1, 1 << 6));
+        m.apply_screen(&ScreenLine::new(0, "CURRENT STATE: AUTO").unwrap());
+        p.step(ms(4200), &mut m);
+        p.step(ms(6200), &mut m);
+        assert_eq!(p.state(), PlayState::Finished);
+        // Never answered: pressed until the timeout, then counted and gone on.
+        let mut m = MasterModel::new(&c);
+        let mut p = Player::new(parse("0 key 6 until \"NEVER\" 10\n").unwrap());
+        for t in (0..=10_000).step_by(100) {
+            p.step(ms(t), &mut m);
+        }
+        assert_eq!((p.key_repeats, p.wait_timeouts), (3, 1));
+        assert_eq!(p.state(), PlayState::Finished);
     }
 
     #[test]

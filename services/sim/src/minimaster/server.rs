@@ -368,14 +368,14 @@ impl Server {
             .iter()
             .map(|q| format!("{q:.3}"))
             .collect();
-        let (script, line, timeouts) = match &self.player {
-            Some(p) => (p.state().name(), p.line(), p.wait_timeouts),
-            None => ("none", 0, 0),
+        let (script, line, timeouts, repeats) = match &self.player {
+            Some(p) => (p.state().name(), p.line(), p.wait_timeouts, p.key_repeats),
+            None => ("none", 0, 0, 0),
         };
         format!(
             "ok polls={} screens={} bad_frames={} bytes_skipped={} replies_sent={} \
              replies_lost={} replies_truncated={} garbage_bytes_sent={} script={script} \
-             script_line={line} wait_timeouts={timeouts} joints_deg={} keys=0x{:04x} freeze={} squeeze={}",
+             script_line={line} wait_timeouts={timeouts} key_repeats={repeats} joints_deg={} keys=0x{:04x} freeze={} squeeze={}",
             c.polls,
             c.screens,
             c.bad_frames,
