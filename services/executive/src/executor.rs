@@ -91,6 +91,9 @@ impl Executor {
             servo_q: None,
             messages: Vec::new(),
         };
+        // The operator's assist first: the journal's note (a plan resumed in PAUSE) is the
+        // last word, the one a client shows as the reason for the pause.
+        ex.restore_operator_assist(&mut notes);
         // Segment ids start from the clock so they never repeat across journal losses.
         let fresh_ids = shared_types::monotonic_ns() | 1;
         match Journal::load(&ex.state_dir) {
@@ -140,6 +143,74 @@ impl Executor {
         ex.sync_health();
         ex.messages.extend(notes.iter().cloned());
         (ex, notes)
+    }
+
+    /// The operator's assist definition and choice outlive the process, as the journal does:
+    /// a restarted executive applies what the operator set, not nothing.
+    fn operator_assist_file(&self) -> PathBuf {
+        self.state_dir.join(OPERATOR_ASSIST_FILE)
+    }
+
+    fn save_operator_assist(&mut self) {
+        let text = match &self.operator_definition {
+            None => String::new(),
+            Some((_, def)) => format!(
+                "# The operator's assist (hmctl assist set, the mini-master's choice), kept by the executive.\nchoice {}\ndefinition {}\n",
+                self.operator_assist,
+                def.replace('\n', " ")
+            ),
+        };
+        let path = self.operator_assist_file();
+        let written = if text.is_empty() {
+            match std::fs::remove_file(&path) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e),
+                _ => Ok(()),
+            }
+        } else {
+            std::fs::create_dir_all(&self.state_dir)
+                .and_then(|()| hmctr_runtime::fs::write_atomic(&path, text.as_bytes()))
+        };
+        if let Err(e) = written {
+            self.say(format!(
+                "cannot keep the operator's assist in {}: {e}",
+                path.display()
+            ));
+        }
+    }
+
+    fn restore_operator_assist(&mut self, notes: &mut Vec<String>) {
+        let path = self.operator_assist_file();
+        let Ok(text) = std::fs::read_to_string(&path) else {
+            return;
+        };
+        let (mut choice, mut def) = (None, None);
+        for line in text.lines() {
+            if let Some(c) = line.strip_prefix("choice ") {
+                choice = c.trim().parse::<u8>().ok();
+            } else if let Some(d) = line.strip_prefix("definition ") {
+                def = Some(d.trim().to_string());
+            }
+        }
+        match def.as_deref().map(checked_definition) {
+            Some(Ok(cfg)) => {
+                let choice = choice.unwrap_or(cfg.functions) & cfg.functions;
+                self.operator_definition = def.map(|d| (cfg, d));
+                self.operator_assist = choice;
+                notes.push(format!(
+                    "the operator's assist restored: {} defined, {} chosen",
+                    function_names(cfg.functions),
+                    function_names(choice)
+                ));
+            }
+            Some(Err(e)) => notes.push(format!(
+                "{}: the operator's assist not restored: {e}",
+                path.display()
+            )),
+            None => notes.push(format!(
+                "{}: no `definition` line; the operator's assist not restored",
+                path.display()
+            )),
+        }
     }
 
     fn plan_len(&self) -> usize {
@@ -455,6 +526,7 @@ impl Executor {
             };
         }
         self.operator_assist = functions;
+        self.save_operator_assist();
         let teleop = self.in_operator_teleop();
         if teleop {
             self.controller_mode = self.operator_mode();
@@ -475,31 +547,16 @@ impl Executor {
             self.operator_definition = None;
             return self.select_assist(0, out);
         }
-        let def = match hmctr_plan::parse_assist_definition(text, "assist definition") {
-            Ok(d) => d,
-            Err(e) => {
+        let cfg = match checked_definition(text) {
+            Ok(cfg) => cfg,
+            Err(message) => {
                 return Answer {
                     accepted: false,
-                    message: e.to_string(),
+                    message,
                     body: String::new(),
                 }
             }
         };
-        let cfg = assist_config(&def);
-        // The geometry must make a frame wherever the tool is: try it from the goal point and
-        // from a point off every axis.
-        for mip in [
-            cfg.goal,
-            [cfg.goal[0] + 0.37, cfg.goal[1] - 0.21, cfg.goal[2] + 0.13],
-        ] {
-            if let Err(e) = hmctr_assist::AssistChain::from_config(&cfg, mip) {
-                return Answer {
-                    accepted: false,
-                    message: format!("assist definition refused: {e}"),
-                    body: String::new(),
-                };
-            }
-        }
         self.operator_definition = Some((cfg, text.trim().to_string()));
         let a = self.select_assist(cfg.functions, out);
         Answer::ok(format!(
@@ -800,4 +857,25 @@ pub fn state_name(s: State) -> String {
         FsmState::Autoexec => format!("AUTOEXEC/{}", s.sub.name().to_uppercase()),
         f => f.name().to_uppercase(),
     }
+}
+
+/// The file in the state directory that keeps the operator's assist.
+pub const OPERATOR_ASSIST_FILE: &str = "operator-assist.txt";
+
+/// An operator's assist definition (the keys of a `teleop_assist` step), checked like a plan
+/// step and by the assist math itself (collinear points, a line of one point…).
+fn checked_definition(text: &str) -> Result<AssistConfig, String> {
+    let def = hmctr_plan::parse_assist_definition(text, "assist definition")
+        .map_err(|e| e.to_string())?;
+    let cfg = assist_config(&def);
+    // The geometry must make a frame wherever the tool is: try it from the goal point and
+    // from a point off every axis.
+    for mip in [
+        cfg.goal,
+        [cfg.goal[0] + 0.37, cfg.goal[1] - 0.21, cfg.goal[2] + 0.13],
+    ] {
+        hmctr_assist::AssistChain::from_config(&cfg, mip)
+            .map_err(|e| format!("assist definition refused: {e}"))?;
+    }
+    Ok(cfg)
 }

@@ -320,3 +320,55 @@ fn a_degenerate_operator_definition_is_refused_and_the_old_one_stays() {
     );
     assert!(ex.show_assist().body.contains(good));
 }
+
+/// The operator's assist outlives the executive, as the plan's journal does: a restarted one
+/// applies the same definition and choice, and a cleared one stays cleared.
+#[test]
+fn the_operators_assist_definition_survives_a_restart() {
+    let dir = state_dir("assist-kept");
+    let mut out = Record::default();
+    let good = "function planar gp 1300 200 1200 p1 1000 200 1200 p2 1000 200 1500";
+    {
+        let (mut ex, _) = Executor::new(Titan2::nominal(), dir.clone(), 1.0);
+        assert!(ex.define_assist(good, &mut out).accepted);
+    }
+    let (mut ex, notes) = Executor::new(Titan2::nominal(), dir.clone(), 1.0);
+    assert!(
+        notes
+            .iter()
+            .any(|n| n.contains("assist restored: planar defined, planar chosen")),
+        "{notes:?}"
+    );
+    let shown = ex.show_assist().body;
+    assert!(
+        shown.contains(good) && shown.contains("operator choice: planar"),
+        "{shown}"
+    );
+    // The operator turns the function off on the master: that is kept too.
+    assert!(ex.select_assist(0, &mut out).accepted);
+    let (mut ex, _) = Executor::new(Titan2::nominal(), dir.clone(), 1.0);
+    let shown = ex.show_assist().body;
+    assert!(
+        shown.contains(good) && shown.contains("operator choice: none"),
+        "{shown}"
+    );
+    assert!(ex.define_assist("", &mut out).accepted);
+    let (ex, notes) = Executor::new(Titan2::nominal(), dir.clone(), 1.0);
+    assert!(
+        ex.show_assist().body.contains("operator definition: none"),
+        "{notes:?}"
+    );
+    // A file edited into nonsense is reported, not applied.
+    std::fs::write(
+        dir.join(hmctr_executive::executor::OPERATOR_ASSIST_FILE),
+        "choice 2\ndefinition function planar gp 0 0 0 p1 1 1 1 p2 2 2 2\n",
+    )
+    .unwrap();
+    let (ex, notes) = Executor::new(Titan2::nominal(), dir.clone(), 1.0);
+    assert!(
+        notes.iter().any(|n| n.contains("not restored")),
+        "{notes:?}"
+    );
+    assert!(ex.show_assist().body.contains("operator definition: none"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
