@@ -80,19 +80,30 @@ pub fn run(ipc: &Ipc, time_scale: f64) -> anyhow::Result<bool> {
     let (mut assisted_off, mut operator_off, mut operator_along) = (0.0f64, 0.0f64, 0.0f64);
     let mut last_master: Option<u64> = None;
     let t0 = Instant::now();
-    let (mut last_step, mut steps_seen, mut worst_track, mut overruns0) =
-        (0u32, 0u32, 0.0f64, None);
-    let mut last_overruns = 0;
-    let deadline = Duration::from_secs(900);
+    let (mut steps_seen, mut worst_track) = (0u32, 0.0f64);
+    // The servo's counters at the start: the summary reports what happened during the plan.
+    let (mut first, mut last): (Option<ServoState>, Option<ServoState>) = (None, None);
+    let mut watch = Watch::new(own_lab.is_some());
+    let mut pause = Pauses::default();
     let mut left_idle = false;
     loop {
-        if t0.elapsed() > deadline {
-            return Err(anyhow!("the plan did not finish within {deadline:?}"));
+        if let Some(lab) = own_lab.as_mut() {
+            // A member that died comes back, as under `hmctl up` and the units.
+            lab.supervise(&mut |m| println!("  {:6.1} s  [lab] {m}", t0.elapsed().as_secs_f64()));
         }
         let now = monotonic_ns();
-        if let Some(s) = state.latest(now).map(|l| l.sample) {
-            let o = *overruns0.get_or_insert(s.timing.overruns);
-            last_overruns = s.timing.overruns - o;
+        let servo_now = state.latest(now);
+        let mode_latest = mode.latest(now);
+        watch.check(
+            t0.elapsed(),
+            servo_now.as_ref().map(|l| l.age_ns),
+            mode_latest.as_ref().map(|l| l.age_ns),
+            mode_latest.as_ref().map(|l| &l.sample),
+        )?;
+        let mode_now = mode_latest.map(|l| l.sample);
+        if let Some(s) = servo_now.map(|l| l.sample) {
+            first.get_or_insert(s);
+            last = Some(s);
             if s.mode == ControllerMode::Teleopas as u8 {
                 let d = (nalgebra::Vector3::from(s.tool_position) - cut.origin).dot(&cut.normal);
                 assisted_off = assisted_off.max(d.abs());
@@ -106,9 +117,8 @@ pub fn run(ipc: &Ipc, time_scale: f64) -> anyhow::Result<bool> {
                 worst_track = worst_track.max(track);
             }
         }
-        let teleopas = mode
-            .latest(now)
-            .is_some_and(|m| m.sample.controller_mode == ControllerMode::Teleopas as u8);
+        let teleopas =
+            mode_now.is_some_and(|m| m.controller_mode == ControllerMode::Teleopas as u8);
         master.drain(|m| {
             if let (true, Some(t)) = (teleopas, last_master) {
                 let dt = m.stamp_ns.saturating_sub(t) as f64 * 1e-9;
@@ -118,13 +128,12 @@ pub fn run(ipc: &Ipc, time_scale: f64) -> anyhow::Result<bool> {
             }
             last_master = Some(m.stamp_ns);
         });
-        if let Some(m) = mode.latest(now).map(|l| l.sample) {
+        if let Some(m) = mode_now {
             let fsm = FsmState::from_u8(m.fsm_state);
             if fsm != Some(FsmState::Idle) {
                 left_idle = true;
             }
-            if m.plan_step != 0 && m.plan_step != last_step {
-                last_step = m.plan_step;
+            if m.plan_step != 0 && watch.step_started(m.plan_step, t0.elapsed()) {
                 steps_seen += 1;
                 let what = match ControllerMode::from_u8(m.controller_mode) {
                     Some(ControllerMode::Traj) => "move",
@@ -140,12 +149,21 @@ pub fn run(ipc: &Ipc, time_scale: f64) -> anyhow::Result<bool> {
                     m.plan_step
                 );
             }
-            if m.subchain_state == SubchainState::Pause as u8 && left_idle {
+            let paused = m.subchain_state == SubchainState::Pause as u8 && left_idle;
+            if let Some(why) = pause.update(paused, t0.elapsed(), || {
+                executive::status(ipc)
+                    .ok()
+                    .and_then(|s| s.messages.last().cloned())
+            }) {
                 println!(
-                    "  {:6.1} s  paused by the executive (see `hmctl status`); continuing",
+                    "  {:6.1} s  PAUSED by the executive: {why}",
                     t0.elapsed().as_secs_f64()
                 );
-                std::thread::sleep(Duration::from_millis(300));
+            }
+            if pause.wants_continue(t0.elapsed()) {
+                // As the operator would after reading the reason: Continue (printed with the
+                // executive's answer; refused while the cause lasts, and asked again).
+                print!("  {:6.1} s  ", t0.elapsed().as_secs_f64());
                 let _ = executive::stimulus(ipc, Stimulus::Continue);
             }
             if left_idle && fsm == Some(FsmState::Idle) {
@@ -154,11 +172,17 @@ pub fn run(ipc: &Ipc, time_scale: f64) -> anyhow::Result<bool> {
         }
         std::thread::sleep(Duration::from_millis(20));
     }
-    let s = servo::wait_state(ipc, Duration::from_secs(1))?;
+    let s = servo::wait_state(ipc, Duration::from_secs(1)).ok().or(last);
+    let (Some(s), Some(s0)) = (s, first) else {
+        return Err(anyhow!("the servo published nothing during the plan"));
+    };
     println!(
-        "[demo] summary: {steps_seen} plan steps in {:.1} s, worst tracking error {:.2} deg, servo overruns {last_overruns}, inputs rejected {}, e-stop {}",
+        "[demo] summary: {steps_seen} plan steps in {:.1} s, worst tracking error {:.2} deg, servo overruns {}, link losses {}, pauses {}, inputs rejected {}, e-stop {}",
         t0.elapsed().as_secs_f64(),
         worst_track.to_degrees(),
+        s.timing.overruns.saturating_sub(s0.timing.overruns),
+        s.link_losses.saturating_sub(s0.link_losses),
+        pause.count,
         s.rejected_inputs,
         if s.estop_latched == 1 { "LATCHED" } else { "clear" },
     );
@@ -220,6 +244,143 @@ fn cutting_plane(plan: &Path) -> anyhow::Result<CuttingPlane> {
     })
 }
 
+/// Pauses of the plan: each counted once, its reason printed, Continue asked for every
+/// second while it lasts.
+#[derive(Default)]
+struct Pauses {
+    count: u32,
+    since: Option<Duration>,
+    asked: Option<Duration>,
+}
+
+impl Pauses {
+    /// The reason (from `reason`) when a pause begins.
+    fn update(
+        &mut self,
+        paused: bool,
+        t: Duration,
+        reason: impl FnOnce() -> Option<String>,
+    ) -> Option<String> {
+        match (paused, self.since) {
+            (true, None) => {
+                self.count += 1;
+                self.since = Some(t);
+                self.asked = None;
+                Some(reason().unwrap_or_else(|| "(the executive gave no reason)".into()))
+            }
+            (false, Some(_)) => {
+                self.since = None;
+                None
+            }
+            _ => None,
+        }
+    }
+
+    /// Whether to send Continue now: 300 ms into a pause, then every second.
+    fn wants_continue(&mut self, t: Duration) -> bool {
+        let Some(since) = self.since else {
+            return false;
+        };
+        let due = match self.asked {
+            None => since + Duration::from_millis(300),
+            Some(a) => a + Duration::from_secs(1),
+        };
+        if t >= due {
+            self.asked = Some(t);
+        }
+        t >= due
+    }
+}
+
+/// A lab that went away, and a step that cannot end, end the demo with the reason instead
+/// of a wait without end.
+struct Watch {
+    /// The demo's own scripted operator ends the teleop steps; an external one may take long.
+    scripted: bool,
+    step: u32,
+    step_since: Duration,
+    warned: Duration,
+}
+
+/// No servo state for this long: the lab is gone.
+const SERVO_SILENT: Duration = Duration::from_secs(5);
+/// No executive for this long (a killed one is back within a few seconds).
+const EXECUTIVE_SILENT: Duration = Duration::from_secs(30);
+/// A step that has not ended in this long is stuck (B-14's longest move at time scale 1 is
+/// under a minute; the scripted operator ends a teleop step within seconds).
+const STEP_STUCK: Duration = Duration::from_secs(180);
+
+impl Watch {
+    fn new(scripted: bool) -> Self {
+        Self {
+            scripted,
+            step: 0,
+            step_since: Duration::ZERO,
+            warned: Duration::ZERO,
+        }
+    }
+
+    /// Whether `step` is a new one (its start noted).
+    fn step_started(&mut self, step: u32, t: Duration) -> bool {
+        if step == self.step {
+            return false;
+        }
+        self.step = step;
+        self.step_since = t;
+        self.warned = t;
+        true
+    }
+
+    fn check(
+        &mut self,
+        t: Duration,
+        servo_age_ns: Option<u64>,
+        mode_age_ns: Option<u64>,
+        mode: Option<&ExecutiveMode>,
+    ) -> anyhow::Result<()> {
+        // Ages of the last samples (the executive publishes its mode every cycle); none yet
+        // counts from the demo's start.
+        let age = |a: Option<u64>| a.map_or(t, Duration::from_nanos);
+        let silent = age(servo_age_ns);
+        if silent > SERVO_SILENT {
+            return Err(anyhow!(
+                "the lab went away: no servo state for {:.0} s (is the lab still up? see its logs)",
+                silent.as_secs_f64()
+            ));
+        }
+        let gone = age(mode_age_ns);
+        if gone > EXECUTIVE_SILENT {
+            return Err(anyhow!(
+                "the executive is gone: no mode from it for {:.0} s",
+                gone.as_secs_f64()
+            ));
+        }
+        let on_step = t.saturating_sub(self.step_since);
+        let teleop = mode.is_some_and(|m| {
+            m.controller_mode == ControllerMode::Teleop as u8
+                || m.controller_mode == ControllerMode::Teleopas as u8
+        });
+        if self.step != 0 && on_step > STEP_STUCK {
+            if self.scripted || !teleop {
+                return Err(anyhow!(
+                    "step {} has not ended in {:.0} s: stuck (see `hmctl status` and the lab logs)",
+                    self.step,
+                    on_step.as_secs_f64()
+                ));
+            }
+            if t.saturating_sub(self.warned) > Duration::from_secs(60) {
+                self.warned = t;
+                println!(
+                    "  step {} has waited {:.0} s for the operator's Next on the mini-master",
+                    self.step,
+                    on_step.as_secs_f64()
+                );
+            }
+        }
+        Ok(())
+    }
+}
+
 fn display(p: &Path) -> String {
     p.display().to_string()
 }
@@ -236,5 +397,61 @@ fn retry(mut f: impl FnMut() -> anyhow::Result<bool>) -> anyhow::Result<bool> {
             }
             Err(e) => return Err(e),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn s(t: f64) -> Duration {
+        Duration::from_secs_f64(t)
+    }
+
+    #[test]
+    fn a_pause_is_counted_once_with_its_reason_and_continue_is_asked_each_second() {
+        let mut p = Pauses::default();
+        assert_eq!(p.update(false, s(0.0), || None), None);
+        let why = p.update(true, s(1.0), || Some("arm link lost".into()));
+        assert_eq!(why.as_deref(), Some("arm link lost"));
+        assert_eq!(p.update(true, s(1.1), || panic!("asked once")), None);
+        assert!(!p.wants_continue(s(1.2)));
+        assert!(p.wants_continue(s(1.3)));
+        assert!(!p.wants_continue(s(2.2)));
+        assert!(p.wants_continue(s(2.3)));
+        assert_eq!(p.update(false, s(2.5), || None), None);
+        assert!(!p.wants_continue(s(9.0)), "not paused: nothing to continue");
+        let why = p.update(true, s(10.0), || None);
+        assert_eq!(why.as_deref(), Some("(the executive gave no reason)"));
+        assert_eq!(p.count, 2);
+    }
+
+    #[test]
+    fn a_silent_lab_and_a_stuck_step_end_the_demo_with_the_reason() {
+        let ms = |t: f64| Some((t * 1e9) as u64);
+        let mode = ExecutiveMode {
+            controller_mode: ControllerMode::Teleop as u8,
+            ..Default::default()
+        };
+        let mut w = Watch::new(true);
+        assert!(w.check(s(1.0), ms(0.001), ms(0.01), Some(&mode)).is_ok());
+        let e = w.check(s(9.0), ms(6.0), ms(0.01), Some(&mode)).unwrap_err();
+        assert!(e.to_string().contains("no servo state for 6 s"), "{e}");
+        let e = w.check(s(40.0), ms(0.001), ms(31.0), None).unwrap_err();
+        assert!(e.to_string().contains("executive is gone"), "{e}");
+        assert!(w.step_started(7, s(10.0)));
+        assert!(!w.step_started(7, s(11.0)));
+        assert!(w.check(s(180.0), ms(0.001), ms(0.01), Some(&mode)).is_ok());
+        let e = w
+            .check(s(191.0), ms(0.001), ms(0.01), Some(&mode))
+            .unwrap_err();
+        assert!(
+            e.to_string().contains("step 7 has not ended in 181 s"),
+            "{e}"
+        );
+        // An external operator may take long over a teleop step: reminded, not ended.
+        let mut w = Watch::new(false);
+        w.step_started(7, s(10.0));
+        assert!(w.check(s(400.0), ms(0.001), ms(0.01), Some(&mode)).is_ok());
     }
 }
