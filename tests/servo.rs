@@ -14,6 +14,10 @@ use shared_types::{
     MotionState, Segment, ServoFaults, ServoState,
 };
 
+/// The e-stop latency bench's trials (tests/bin/estop_latency.rs runs them too).
+#[path = "estop_latency.rs"]
+mod estop_latency;
+
 /// The test plays the executive: it publishes the mode heartbeat and segments.
 struct Exec {
     mode: TopicPublisher<ExecutiveMode>,
@@ -325,6 +329,27 @@ fn estop_latches_and_holds_until_reset() {
         lab.servo_log()
     );
     let _ = &mut lab;
+}
+
+/// Issue #13, the e-stop at the wire, through the bench's own trials (`hmctr-estop-latency`):
+/// every request brings a braking frame onto the arm's pty, after the request and within
+/// 50 ms. Only a lost or stuck e-stop breaks that bound on this shared machine; the goal (p99
+/// under 2 ms) is the bench's figure (scripts/bench-estop.sh), not a timed test.
+#[test]
+fn the_estop_reaches_the_wire_within_a_bound() {
+    let lab = ArmLab::start("estopwire");
+    let ipc = lab.ipc("test_estop");
+    Exec::new(&ipc).wait_link();
+    let mut bench =
+        estop_latency::EstopBench::new(&ipc, &lab.dir.join("titan.ctl"), Duration::from_secs(2))
+            .unwrap();
+    let run = bench.run(20).unwrap();
+    eprintln!("{run}");
+    assert_eq!(run.timeouts, 0, "{run}\n{}", lab.servo_log());
+    assert_eq!(run.latencies_ns.len(), 20, "{run}");
+    for &ns in &run.latencies_ns {
+        assert!((1..50_000_000).contains(&ns), "{ns} ns: {run}");
+    }
 }
 
 #[test]

@@ -412,6 +412,68 @@ fn garbage_corrupt_and_drop_are_seen_by_the_host() {
     assert!(sim.control("explode").starts_with("error: "));
 }
 
+/// `brake-edge`: the read of the first setpoint raising BRAKE, and of the first dropping it, on
+/// the samples' clock (the e-stop latency at the wire, issue #13).
+#[test]
+fn brake_edges_are_stamped_when_their_frames_are_read() {
+    let sim = Sim::start("brakeedge");
+    // (rise_ns, fall_ns, brake)
+    let edges = || -> (u64, u64, u64) {
+        let reply = sim.control("brake-edge");
+        let v: Vec<u64> = reply
+            .strip_prefix("ok ")
+            .unwrap_or_else(|| panic!("{reply}"))
+            .split(' ')
+            .map(|n| n.parse().unwrap())
+            .collect();
+        assert_eq!(v.len(), 3, "{reply}");
+        (v[0], v[1], v[2])
+    };
+    let mut host = Host::new(sim.open_port());
+    let drive = drive(rad(HOME_DEG));
+    let brake = Setpoint {
+        flags: SetpointFlags::BRAKE,
+        ..drive
+    };
+    // The sim starts braked: braking frames first are no edge.
+    host.cycle_for(Duration::from_millis(20), &brake);
+    host.settle();
+    assert_eq!(edges(), (0, 0, 1));
+
+    let t0 = shared_types::monotonic_ns();
+    host.cycle_for(Duration::from_millis(20), &drive);
+    host.settle();
+    let (rise, fall, b) = edges();
+    assert_eq!((rise, b), (0, 0));
+    assert!(
+        fall > t0,
+        "fall {fall} before the first drive frame was sent at {t0}"
+    );
+
+    // One braking frame: its edge lies between its write and its reply.
+    let before = shared_types::monotonic_ns();
+    host.send(&brake);
+    host.settle();
+    let after = shared_types::monotonic_ns();
+    let (rise, fall2, b) = edges();
+    assert!(
+        (before..=after).contains(&rise),
+        "rise {rise} outside [{before}, {after}]"
+    );
+    assert_eq!((fall2, b), (fall, 1), "no drive frame since");
+    // More braking frames raise nothing new.
+    host.cycle_for(Duration::from_millis(20), &brake);
+    host.settle();
+    assert_eq!(edges(), (rise, fall, 1));
+
+    host.cycle_for(Duration::from_millis(5), &drive);
+    host.settle();
+    let (rise2, fall3, b) = edges();
+    assert_eq!((rise2, b), (rise, 0));
+    assert!(fall3 > after, "a new falling edge after the braking frames");
+    assert!(sim.control("brake-edge now").starts_with("error: "));
+}
+
 #[test]
 fn host_garbage_is_counted_and_skipped() {
     let sim = Sim::start("hostgarbage");

@@ -9,10 +9,16 @@
 //! | `stall MS`   | stop reading and replying for MS ms (the model keeps running)   |
 //! | `corrupt N`  | flip a payload bit in the next N replies so their CRC fails     |
 //! | `status`     | reply with the counters and the current q in degrees            |
+//! | `brake-edge` | reply `ok <rise_ns> <fall_ns> <brake>`: when the sim read the    |
+//! |              | last setpoint frame raising BRAKE (after frames without it) and  |
+//! |              | the last one dropping it off the pty, CLOCK_MONOTONIC ns (the    |
+//! |              | clock of the samples' `stamp_ns`; 0: none yet), and whether the  |
+//! |              | last frame read carried BRAKE (1) or not (0). The e-stop latency |
+//! |              | at the wire (issue #13) is a request's `stamp_ns` to `rise_ns`   |
 //!
-//! The sim answers `ok` (or `ok <counters>` for `status`) or `error: …` to
-//! the sender if the sender's socket is bound to a path; otherwise it just
-//! applies the command.
+//! The sim answers `ok` (or the reply above for `status` and `brake-edge`) or
+//! `error: …` to the sender if the sender's socket is bound to a path;
+//! otherwise it just applies the command.
 
 pub use crate::control_socket::CommandError;
 
@@ -29,6 +35,7 @@ pub enum Command {
     Stall(u64),
     Corrupt(u32),
     Status,
+    BrakeEdge,
 }
 
 /// Parse one datagram. The error text is sent back after `error: `.
@@ -43,17 +50,17 @@ pub fn parse(text: &str) -> Result<Command, CommandError> {
         let a = arg.ok_or_else(|| CommandError::NeedsNumber(verb.into()))?;
         CommandError::whole_number(verb, a, max)
     };
+    let bare = |cmd| match arg {
+        Some(_) => Err(CommandError::NoArgument(verb.into())),
+        None => Ok(cmd),
+    };
     let cmd = match verb {
         "drop" => Command::Drop(number(u64::from(u32::MAX))? as u32),
         "garbage" => Command::Garbage(number(MAX_GARBAGE as u64)? as usize),
         "stall" => Command::Stall(number(MAX_STALL_MS)?),
         "corrupt" => Command::Corrupt(number(u64::from(u32::MAX))? as u32),
-        "status" => {
-            if arg.is_some() {
-                return Err(CommandError::NoArgument(verb.into()));
-            }
-            Command::Status
-        }
+        "status" => bare(Command::Status)?,
+        "brake-edge" => bare(Command::BrakeEdge)?,
         other => return Err(CommandError::Unknown(other.into())),
     };
     Ok(cmd)
@@ -70,6 +77,7 @@ mod tests {
         assert_eq!(parse("stall 250"), Ok(Command::Stall(250)));
         assert_eq!(parse("corrupt 1"), Ok(Command::Corrupt(1)));
         assert_eq!(parse("status"), Ok(Command::Status));
+        assert_eq!(parse("brake-edge\n"), Ok(Command::BrakeEdge));
     }
 
     #[test]
@@ -84,5 +92,7 @@ mod tests {
         assert!(parse("drop 1 2").is_err());
         assert!(parse("garbage 1000000").is_err());
         assert!(parse("status now").is_err());
+        assert!(parse("brake-edge 1").is_err());
+        assert!(parse("brake_edge").is_err());
     }
 }

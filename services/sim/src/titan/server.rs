@@ -10,14 +10,19 @@
 //! Replies go through a small transmit queue: the master is non-blocking and
 //! a host that stops reading fills the pty buffer; then whole replies are
 //! dropped (counted as `replies_lost`) rather than half-written.
+//!
+//! The BRAKE flag of the setpoints read is watched for edges, each stamped on
+//! CLOCK_MONOTONIC right after the read that brought its frame: the
+//! `brake-edge` command, the wire end of the e-stop latency (issue #13).
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use hmctr_titan_link::{
-    encode_feedback, Decoder, DecoderStats, Frame, Setpoint, HEADER_LEN, MAX_FRAME,
+    encode_feedback, Decoder, DecoderStats, Frame, Setpoint, SetpointFlags, HEADER_LEN, MAX_FRAME,
 };
 use nix::errno::Errno;
+use shared_types::monotonic_ns;
 use tracing::{debug, info, warn};
 
 use super::contact::ContactModel;
@@ -85,6 +90,39 @@ struct Faults {
     stall: Stall,
 }
 
+/// When setpoint frames began and stopped carrying BRAKE (the `brake-edge` command): the
+/// wire end of the e-stop latency (issue #13).
+#[derive(Debug)]
+struct BrakeEdges {
+    /// Whether the last setpoint read carried BRAKE. The model starts braked (its initial
+    /// command is BRAKE), so a host that starts with braking frames raises no edge.
+    braking: bool,
+    /// CLOCK_MONOTONIC ns of the read that brought the last raising / dropping frame; 0: none.
+    rise_ns: u64,
+    fall_ns: u64,
+}
+
+impl BrakeEdges {
+    fn new() -> Self {
+        Self {
+            braking: true,
+            rise_ns: 0,
+            fall_ns: 0,
+        }
+    }
+
+    fn observe(&mut self, brake: bool, read_ns: u64) {
+        if brake != self.braking {
+            self.braking = brake;
+            if brake {
+                self.rise_ns = read_ns;
+            } else {
+                self.fall_ns = read_ns;
+            }
+        }
+    }
+}
+
 struct Server {
     contact: Option<ContactModel>,
     /// The surface the tool touches now (for the log).
@@ -101,6 +139,7 @@ struct Server {
     reply_seq: u16,
     rng: Rng,
     timed_out: bool,
+    brake: BrakeEdges,
 }
 
 /// Run the simulator until SIGTERM/SIGINT. Prints `TITAN_SIM_READY <slave>`
@@ -135,6 +174,7 @@ pub fn run(opts: &TitanOptions) -> Result<Counters, BoxError> {
         reply_seq: 0,
         rng: Rng::seeded(),
         timed_out: false,
+        brake: BrakeEdges::new(),
     };
     let result = server.run_loop(control.as_ref());
     let c = server.counters();
@@ -191,7 +231,9 @@ impl Server {
             let Some(n) = self.pty.read_some(buf)? else {
                 break;
             };
-            self.feed(&buf[..n]);
+            // Every frame completed by this read arrived with it.
+            let read_ns = monotonic_ns();
+            self.feed(&buf[..n], read_ns);
             // Answer right away (and keep the queue short when a backlog
             // arrives after a stall).
             self.flush_tx()?;
@@ -200,13 +242,17 @@ impl Server {
         Ok(())
     }
 
-    fn feed(&mut self, mut bytes: &[u8]) {
+    fn feed(&mut self, mut bytes: &[u8], read_ns: u64) {
         while !bytes.is_empty() {
             let n = self.dec.push(bytes);
             bytes = &bytes[n..];
             while let Some(frame) = self.dec.next_frame() {
                 match frame {
-                    Frame::Setpoint { seq, setpoint } => self.on_setpoint(&setpoint, seq),
+                    Frame::Setpoint { seq, setpoint } => {
+                        self.brake
+                            .observe(setpoint.flags.contains(SetpointFlags::BRAKE), read_ns);
+                        self.on_setpoint(&setpoint, seq);
+                    }
                     Frame::Feedback { seq, .. } => {
                         self.unexpected_feedback += 1;
                         debug!(seq, "host sent a feedback frame; ignored");
@@ -299,7 +345,8 @@ impl Server {
 
     fn serve_control(&mut self, control: &ControlSocket) {
         control.serve(|text| match control::parse(text) {
-            Ok(Command::Status) => self.status_line(),
+            // Queries, polled by benches and tests: not logged.
+            Ok(cmd @ (Command::Status | Command::BrakeEdge)) => self.apply(cmd),
             Ok(cmd) => {
                 info!(command = %text.trim(), "control");
                 self.apply(cmd)
@@ -318,6 +365,10 @@ impl Server {
             Command::Corrupt(n) => self.faults.corrupt = n,
             Command::Stall(ms) => self.faults.stall.start(Duration::from_millis(ms)),
             Command::Status => return self.status_line(),
+            Command::BrakeEdge => {
+                let b = &self.brake;
+                return format!("ok {} {} {}", b.rise_ns, b.fall_ns, u8::from(b.braking));
+            }
         }
         "ok".into()
     }
