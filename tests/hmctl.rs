@@ -3,7 +3,7 @@
 use std::process::Command;
 use std::time::Duration;
 
-use hmctr_system_tests::{bin_path, ArmLab};
+use hmctr_system_tests::{bin_path, eventually, ArmLab};
 
 fn hmctl(lab: &ArmLab, args: &[&str]) -> (i32, String, String) {
     let out = Command::new(bin_path("hmctl"))
@@ -384,7 +384,8 @@ fn up_restarts_a_killed_service_and_status_shows_the_gap_and_the_recovery() {
         .find(|l| l.starts_with("executive"))
         .unwrap_or("");
     assert_eq!(code, 2, "{out}");
-    assert!(line.contains("NOT RUNNING"), "{out}");
+    assert!(line.contains("DOWN"), "{out}");
+    assert!(out.starts_with("DOWN: hmctr-executive"), "{out}");
     // …and the supervisor restarts it after a second, as systemd would.
     up.wait_line("[lab] hmctr-executive restarted", Duration::from_secs(20));
     let mut back = (2, String::new());
@@ -621,4 +622,73 @@ fn a_killed_hmctl_up_takes_its_whole_lab_with_it() {
         },
     );
     let _ = std::fs::remove_dir_all(std::env::temp_dir().join(format!("hmctr-{instance}")));
+}
+
+/// The LCD's line naming the processes that are down (`DOWN: ASSIST 2s`), if it shows one.
+fn lcd_down(lab: &ArmLab) -> Option<String> {
+    let lcd = lab.master.as_ref().expect("a mini-master").lcd();
+    lcd.lines()
+        .find(|l| l.starts_with("DOWN:"))
+        .map(|l| l.trim_end().to_string())
+}
+
+/// Issue #13: the operator is told which process is down. A SIGKILLed assist service, then a
+/// SIGKILLed executive, are named on the mini-master's LCD and first by `hmctl status` (exit 2,
+/// `--json` the same) within a bound, for as long as they are down; once each is back, the
+/// name goes and the lab is healthy again.
+#[test]
+fn the_lcd_and_status_name_a_killed_process_until_it_is_back() {
+    let mut lab = ArmLab::start("down");
+    lab.start_executive(1.0);
+    lab.start_assist();
+    lab.start_master("0.0 joints 0 45 -90 45 0 0\n600.0 end\n");
+    let healthy = |lab: &ArmLab, what: &str| {
+        eventually(Duration::from_secs(30), what, || {
+            let (code, out, _) = hmctl(lab, &["status"]);
+            (code == 0 && !out.contains("DOWN") && lcd_down(lab).is_none()).then_some(())
+        })
+    };
+    healthy(&lab, "a healthy lab with nothing down");
+
+    for (process, short) in [("hmctr-assist", "ASSIST"), ("hmctr-executive", "EXEC")] {
+        match process {
+            "hmctr-assist" => lab.assist = None,
+            _ => lab.executive = None,
+        }
+        // The reader counts the lab's nodes four times a second.
+        let line = eventually(
+            Duration::from_secs(5),
+            &format!("the LCD names {short}"),
+            || lcd_down(&lab),
+        );
+        assert!(
+            line.starts_with(&format!("DOWN: {short} ")) && !line.contains(','),
+            "only {short} is down: {line:?}"
+        );
+        // Named first, and again on the next look: iceoryx2 has long cleaned the dead node up
+        // by then, the lab still knows the process ran here.
+        let first = format!("DOWN: {process} (no node");
+        for _ in 0..2 {
+            let (code, out, _) = eventually(
+                Duration::from_secs(10),
+                &format!("status names {process}"),
+                || Some(hmctl(&lab, &["status"])).filter(|r| r.1.starts_with(&first)),
+            );
+            assert_eq!(code, 2, "degraded: {out}");
+            assert_eq!(out.matches("DOWN:").count(), 1, "{out}");
+        }
+        let (code, out, _) = hmctl(&lab, &["status", "--json"]);
+        let v = json(&out);
+        assert_eq!(code, 2, "{out}");
+        assert_eq!(v["exit_code"], 2, "{out}");
+        assert_eq!(v["down"].as_array().map(Vec::len), Some(1), "{out}");
+        assert_eq!(v["down"][0]["process"], process, "{out}");
+        assert!(lcd_down(&lab).is_some_and(|l| l.contains(short)));
+
+        match process {
+            "hmctr-assist" => lab.start_assist(),
+            _ => lab.start_executive(1.0),
+        }
+        healthy(&lab, &format!("{process} back, nothing down"));
+    }
 }

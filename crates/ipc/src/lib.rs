@@ -9,8 +9,13 @@
 //!   without ever waiting; [`TopicWaiter`] lets event-driven processes sleep until a publisher
 //!   notifies or a deadline passes.
 //!
+//! - Every node registers its process in the lab ([`members`]) until it stops; [`liveness`]
+//!   tells from that and the live nodes which of the lab's processes are down.
+//!
 //! Safe overflow is on for every topic and publishers discard rather than wait: a dead, stopped
 //! or slow subscriber must never block a publisher (DESIGN.md §6 measured a 2 s stall without).
+
+pub mod liveness;
 
 use core::marker::PhantomData;
 use core::time::Duration;
@@ -112,6 +117,8 @@ pub fn access_problem(instance: &str) -> Option<String> {
 pub struct Ipc {
     node: Node<Svc>,
     instance: String,
+    /// After the node: the registration goes once the node has.
+    _member: Membership,
 }
 
 impl Ipc {
@@ -145,6 +152,7 @@ impl Ipc {
         Ok(Self {
             node,
             instance: instance.to_string(),
+            _member: Membership::register(&config, name),
         })
     }
 
@@ -297,6 +305,66 @@ pub fn nodes(instance: &str) -> Result<Vec<NodeInfo>, IpcError> {
     })
     .map_err(|e| err("list nodes", e))?;
     Ok(out)
+}
+
+/// A process's registration in its lab: the file `<root>/<prefix>member_<node name>`, made
+/// when it opens its node and removed when it stops (its [`Ipc`] dropped). A process that was
+/// killed or panicked leaves it behind. That is what tells a process that died from one that
+/// never ran here: iceoryx2 removes a dead node as soon as any process of the lab opens a
+/// node or a service, so the dead node itself is gone within moments.
+struct Membership(Option<std::path::PathBuf>);
+
+impl Membership {
+    fn register(config: &Config, name: &str) -> Membership {
+        let path = member_dir(config).join(format!("{}{name}", member_prefix(config)));
+        // Best effort: without it this process is only less well reported, never stopped.
+        match std::fs::write(&path, std::process::id().to_string()) {
+            Ok(()) => Membership(Some(path)),
+            Err(e) => {
+                tracing::debug!("cannot register {}: {e}", path.display());
+                Membership(None)
+            }
+        }
+    }
+}
+
+impl Drop for Membership {
+    fn drop(&mut self) {
+        // A panic is a crash: the lab must go on knowing this process is missing.
+        if let (Some(path), false) = (&self.0, std::thread::panicking()) {
+            let _ = std::fs::remove_file(path);
+        }
+    }
+}
+
+fn member_dir(config: &Config) -> std::path::PathBuf {
+    config.global.root_path().to_string().into()
+}
+
+fn member_prefix(config: &Config) -> String {
+    let prefix = String::from_utf8_lossy(config.global.prefix.as_bytes());
+    format!("{prefix}member_")
+}
+
+/// The node names registered in `instance`: its processes that run now, and those that died
+/// without stopping (killed, crashed). A process that stopped by itself is not among them.
+pub fn members(instance: &str) -> Result<Vec<String>, IpcError> {
+    let config = instance_config(instance)?;
+    let prefix = member_prefix(&config);
+    let dir = member_dir(&config);
+    let entries = match std::fs::read_dir(&dir) {
+        Ok(e) => e,
+        // No lab has ever run on this host: nothing is registered.
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(err(format!("list members in {}", dir.display()), e)),
+    };
+    Ok(entries
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            name.strip_prefix(&prefix).map(str::to_string)
+        })
+        .collect())
 }
 
 /// Removes the stale resources of every dead node of this instance; returns how many.

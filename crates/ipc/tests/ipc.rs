@@ -36,6 +36,33 @@ fn an_instance_guard_removes_every_file_of_its_instance_and_no_other() {
     assert!(hmctr_ipc::instance_files(&other).is_empty());
 }
 
+/// A node registers its process in its lab until it is dropped, and only there; a process
+/// killed before that stays registered, which is how the lab knows it died (the cross-process
+/// test in tests/hmctl.rs kills real ones).
+#[test]
+fn a_node_registers_its_process_in_its_lab_until_it_stops() {
+    use hmctr_ipc::liveness::{Census, ASSIST};
+    let (i, other) = (instance("member"), instance("memberx"));
+    let _files = (
+        hmctr_ipc::InstanceFiles::new(&i),
+        hmctr_ipc::InstanceFiles::new(&other),
+    );
+    assert_eq!(hmctr_ipc::members(&i).unwrap(), Vec::<String>::new());
+    let assist = Ipc::open_instance(ASSIST.node, &i).unwrap();
+    let _elsewhere = Ipc::open_instance("hmctr_servo", &other).unwrap();
+    assert_eq!(
+        hmctr_ipc::members(&i).unwrap(),
+        vec![ASSIST.node.to_string()]
+    );
+    let census = Census::take(&i).unwrap();
+    assert!(census.alive(&ASSIST) && census.registered(&ASSIST));
+    assert!(!census.is_down(&ASSIST, false));
+    drop(assist);
+    assert_eq!(hmctr_ipc::members(&i).unwrap(), Vec::<String>::new());
+    let census = Census::take(&i).unwrap();
+    assert!(!census.alive(&ASSIST) && !census.is_down(&ASSIST, false));
+}
+
 #[test]
 fn latest_gives_the_newest_sample_and_its_age_without_waiting() {
     let i = instance("latest");

@@ -1,7 +1,11 @@
 //! `hmctl status` / `watch`: every service of the lab — alive or not (its iceoryx2 node), the
 //! age of its last sample, and what it says: servo mode, loop timing, faults and the arm
 //! link; the executive's FSM, subchain, plan and step; the mini-master link; the assist
-//! phase; the sensor head's devices.
+//! phase; the sensor head's devices; the autoscan's scan.
+//!
+//! A service that is down (the servo or the executive not running, or any other that ran in
+//! this lab and was killed or crashed: [`hmctr_ipc::liveness`]) is named first, one `DOWN:`
+//! line each, and makes the lab degraded. One that never ran here is only absent.
 //!
 //! `--json` is these report structs through serde_json: a non-finite number becomes `null`,
 //! every string is escaped, and every key with a unit names it (`age_ms`, `q_rad`,
@@ -10,6 +14,7 @@
 use std::time::{Duration, Instant};
 
 use anyhow::anyhow;
+use hmctr_ipc::liveness::{self, Census, Process};
 use hmctr_ipc::{Ipc, NodeLiveness, TopicSubscriber};
 use serde::{Serialize, Serializer};
 use shared_types::*;
@@ -21,8 +26,16 @@ use crate::executive::{function_names, ExecutiveStatus};
 pub struct Service {
     #[serde(skip)]
     pub name: &'static str,
-    /// Its node is registered and its process alive.
+    /// Its process.
+    #[serde(skip)]
+    pub process: Process,
+    /// Its iceoryx2 node is there and its process alive.
     pub alive: bool,
+    /// Not running although the lab depends on it (see the module doc).
+    pub down: bool,
+    /// It ran in this lab and did not stop by itself (so, down: it was killed or crashed).
+    #[serde(skip)]
+    pub registered: bool,
     /// Age of its last sample, ms (None: nothing received).
     pub age_ms: Option<f64>,
     /// Whether this service is needed for the arm (servo, executive); others only degrade.
@@ -45,6 +58,7 @@ pub enum ServiceState {
     Master(MasterSummary),
     Assist(AssistSummary),
     Head(HeadSummary),
+    Autoscan(AutoscanSummary),
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -93,6 +107,14 @@ pub struct HeadSummary {
     /// None: no return.
     pub range_m: Option<f64>,
     pub spot_m: Option<[f64; 3]>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct AutoscanSummary {
+    /// The current or last scan (None: none since it started).
+    pub scan_id: Option<u64>,
+    pub stage: &'static str,
+    pub parts_found: u32,
 }
 
 /// Loop timing of the servo's cycle.
@@ -180,10 +202,23 @@ pub struct Report {
 struct JsonReport<'a> {
     healthy: bool,
     exit_code: u8,
+    /// The services that are down, as the text's `DOWN:` lines.
+    down: Vec<Down>,
     /// Keyed by service name, in the order of the text view.
     #[serde(serialize_with = "by_name")]
     services: &'a [Service],
     servo: Option<ServoReport>,
+}
+
+/// One service that is down.
+#[derive(Serialize)]
+struct Down {
+    process: &'static str,
+    service: &'static str,
+    /// Age of its last sample, ms (None: none received).
+    age_ms: Option<f64>,
+    /// Why it counts as down.
+    reason: String,
 }
 
 fn by_name<S: Serializer>(services: &&[Service], s: S) -> Result<S::Ok, S::Error> {
@@ -191,8 +226,7 @@ fn by_name<S: Serializer>(services: &&[Service], s: S) -> Result<S::Ok, S::Error
 }
 
 impl Report {
-    /// 0 healthy, 2 degraded (something essential absent or in trouble; or anything in
-    /// trouble), 1 when no servo runs at all.
+    /// 0 healthy, 2 degraded (a service down, or one in trouble), 1 when no servo runs at all.
     pub fn exit_code(&self) -> u8 {
         if self.servo.is_none() {
             return 1;
@@ -200,7 +234,7 @@ impl Report {
         let bad = self
             .services
             .iter()
-            .any(|s| (s.essential && !s.alive) || (s.alive && s.trouble.is_some()));
+            .any(|s| s.down || (s.alive && s.trouble.is_some()));
         if bad {
             2
         } else {
@@ -208,16 +242,43 @@ impl Report {
         }
     }
 
+    fn down(&self) -> Vec<Down> {
+        self.services
+            .iter()
+            .filter(|s| s.down)
+            .map(|s| {
+                let sample = s.age_ms.map_or("no sample".to_string(), |a| {
+                    format!("last sample {:.1} s ago", a / 1e3)
+                });
+                let how = if s.registered {
+                    "; killed or crashed"
+                } else {
+                    ""
+                };
+                Down {
+                    process: s.process.binary,
+                    service: s.name,
+                    age_ms: s.age_ms,
+                    reason: format!("no node; {sample}{how}"),
+                }
+            })
+            .collect()
+    }
+
     pub fn text(&self) -> String {
         let mut out = String::new();
+        for d in self.down() {
+            out += &format!("DOWN: {} ({})\n", d.process, d.reason);
+        }
         for s in &self.services {
             let age = s
                 .age_ms
                 .map_or("-".to_string(), |a| format!("{a:.0} ms ago"));
-            let state = match (s.alive, &s.trouble) {
-                (false, _) => "NOT RUNNING",
-                (true, Some(_)) => "DEGRADED",
-                (true, None) => "ok",
+            let state = match (s.down, s.alive, &s.trouble) {
+                (true, _, _) => "DOWN",
+                (false, false, _) => "NOT RUNNING",
+                (false, true, Some(_)) => "DEGRADED",
+                (false, true, None) => "ok",
             };
             out += &format!("{:<12} {:<11} {:>11}  {}\n", s.name, state, age, s.text);
             if let (true, Some(t)) = (s.alive, &s.trouble) {
@@ -235,6 +296,7 @@ impl Report {
         serde_json::to_string(&JsonReport {
             healthy: self.exit_code() == 0,
             exit_code: self.exit_code(),
+            down: self.down(),
             services: &self.services,
             servo: self.servo.as_ref().map(ServoReport::from_state),
         })
@@ -268,10 +330,14 @@ fn name_of<E: Copy>(
 }
 
 /// The servo's line.
-fn servo_service(alive: bool, servo: Option<(ServoState, f64)>) -> Service {
+fn servo_service(census: &Census, servo: Option<(ServoState, f64)>) -> Service {
+    let p = liveness::SERVO;
     Service {
         name: "servo",
-        alive,
+        process: p,
+        alive: census.alive(&p),
+        down: census.is_down(&p, false),
+        registered: census.registered(&p),
         age_ms: servo.map(|(_, a)| a),
         essential: true,
         text: servo.map_or("no state".into(), |(s, _)| {
@@ -307,10 +373,11 @@ fn servo_service(alive: bool, servo: Option<(ServoState, f64)>) -> Service {
 
 /// The executive's line: its mode sample, and its answer to a status request.
 fn executive_service(
-    alive: bool,
+    census: &Census,
     mode: Option<(ExecutiveMode, f64)>,
     status: Option<ExecutiveStatus>,
 ) -> Service {
+    let p = liveness::EXECUTIVE;
     let plan = status
         .as_ref()
         .and_then(|s| s.plan.clone())
@@ -323,7 +390,10 @@ fn executive_service(
     };
     Service {
         name: "executive",
-        alive,
+        process: p,
+        alive: census.alive(&p),
+        down: census.is_down(&p, false),
+        registered: census.registered(&p),
         age_ms: mode.map(|(_, a)| a),
         essential: true,
         text: mode.map_or("no mode".into(), |(m, _)| {
@@ -355,12 +425,8 @@ pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
         .iter()
         .filter(|n| n.state == NodeLiveness::Inaccessible)
         .count();
-    let alive = |node: &str| {
-        nodes
-            .iter()
-            .any(|n| n.state == NodeLiveness::Alive && n.name == node)
-    };
-    if inaccessible > 0 && !alive("hmctr_servo") {
+    let census = Census::new(&nodes, hmctr_ipc::members(ipc.instance())?);
+    if inaccessible > 0 && !census.alive(&liveness::SERVO) {
         return Err(anyhow!(
             "{inaccessible} services of this lab belong to another user and cannot be read: \
              run hmctl as a member of the `hmctr` group (sudo usermod -aG hmctr $USER, then log in again)"
@@ -368,21 +434,28 @@ pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
     }
     let mut services = Vec::new();
 
+    // Node liveness decides; a sample only says what the process last reported.
+    let alive = |p: &Process| census.alive(p);
+    let down = |p: &Process| census.is_down(p, false);
+
     let servo = newest::<ServoState>(ipc, window);
-    services.push(servo_service(alive("hmctr_servo"), servo));
+    services.push(servo_service(&census, servo));
 
     let exec = newest::<ExecutiveMode>(ipc, window);
-    let status = if alive("hmctr_executive") {
+    let status = if alive(&liveness::EXECUTIVE) {
         crate::executive::status(ipc).ok()
     } else {
         None
     };
-    services.push(executive_service(alive("hmctr_executive"), exec, status));
+    services.push(executive_service(&census, exec, status));
 
     let master = newest::<MasterState>(ipc, window);
     services.push(Service {
         name: "minimaster",
-        alive: alive("hmctr_minimaster"),
+        process: liveness::MINIMASTER,
+        alive: alive(&liveness::MINIMASTER),
+        down: down(&liveness::MINIMASTER),
+        registered: census.registered(&liveness::MINIMASTER),
         age_ms: master.map(|(_, a)| a),
         essential: false,
         text: master.map_or("no samples".into(), |(m, _)| {
@@ -409,7 +482,10 @@ pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
     let config = newest::<AssistConfig>(ipc, Duration::from_millis(20));
     services.push(Service {
         name: "assist",
-        alive: alive("hmctr_assist"),
+        process: liveness::ASSIST,
+        alive: alive(&liveness::ASSIST),
+        down: down(&liveness::ASSIST),
+        registered: census.registered(&liveness::ASSIST),
         age_ms: twist.map(|(_, a)| a),
         essential: false,
         text: match twist {
@@ -434,12 +510,12 @@ pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
     });
 
     let head = newest::<SensorHeadState>(ipc, window);
-    let head_alive = nodes
-        .iter()
-        .any(|n| n.state == NodeLiveness::Alive && n.name.starts_with("hmctr_sensor_head"));
     services.push(Service {
         name: "sensor-head",
-        alive: head_alive,
+        process: liveness::SENSOR_HEAD,
+        alive: alive(&liveness::SENSOR_HEAD),
+        down: down(&liveness::SENSOR_HEAD),
+        registered: census.registered(&liveness::SENSOR_HEAD),
         age_ms: head.map(|(_, a)| a),
         essential: false,
         text: head.map_or("no state".into(), |(h, _)| {
@@ -474,6 +550,30 @@ pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
         }),
     });
 
+    let scan = newest::<AutoscanState>(ipc, window);
+    let stage = |s: &AutoscanState| name_of(s.stage, ScanStage::from_u8, |s| s.name());
+    services.push(Service {
+        name: "autoscan",
+        process: liveness::AUTOSCAN,
+        alive: alive(&liveness::AUTOSCAN),
+        down: down(&liveness::AUTOSCAN),
+        registered: census.registered(&liveness::AUTOSCAN),
+        age_ms: scan.map(|(_, a)| a),
+        essential: false,
+        text: scan.map_or("no state".into(), |(s, _)| match s.scan_id {
+            0 => "no scan yet".into(),
+            id => format!("scan {id} {}, {} parts", stage(&s), s.parts_found),
+        }),
+        state: scan.map(|(s, _)| {
+            ServiceState::Autoscan(AutoscanSummary {
+                scan_id: Some(s.scan_id).filter(|n| *n != 0),
+                stage: stage(&s),
+                parts_found: s.parts_found,
+            })
+        }),
+        trouble: None,
+    });
+
     Ok(Report {
         services,
         servo: servo.map(|(s, _)| s),
@@ -483,7 +583,110 @@ pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use hmctr_ipc::NodeInfo;
     use serde_json::Value;
+
+    /// A census with `alive` nodes and `registered` processes.
+    fn running(alive: &[&str], registered: &[&str]) -> Census {
+        let nodes: Vec<NodeInfo> = alive
+            .iter()
+            .map(|n| NodeInfo {
+                name: n.to_string(),
+                state: NodeLiveness::Alive,
+            })
+            .collect();
+        Census::new(&nodes, registered.iter().map(|s| s.to_string()).collect())
+    }
+
+    /// A plain line of `p` as `gather` makes it, with a sample `age_ms` old.
+    fn line(census: &Census, name: &'static str, p: Process, age_ms: Option<f64>) -> Service {
+        Service {
+            name,
+            process: p,
+            alive: census.alive(&p),
+            down: census.is_down(&p, false),
+            registered: census.registered(&p),
+            age_ms,
+            essential: p.essential,
+            text: String::new(),
+            trouble: None,
+            state: None,
+        }
+    }
+
+    /// A lab of servo, executive and assist, and a mini-master that never ran here.
+    fn lab(census: &Census, assist_age_ms: Option<f64>) -> Report {
+        let servo = ServoState {
+            link_healthy: 1,
+            ..Default::default()
+        };
+        Report {
+            services: vec![
+                servo_service(census, Some((servo, 0.5))),
+                executive_service(census, None, None),
+                line(census, "minimaster", liveness::MINIMASTER, None),
+                line(census, "assist", liveness::ASSIST, assist_age_ms),
+            ],
+            servo: Some(servo),
+        }
+    }
+
+    #[test]
+    fn a_killed_service_is_named_first_and_the_lab_is_degraded() {
+        let census = running(
+            &["hmctr_servo", "hmctr_executive"],
+            &["hmctr_servo", "hmctr_executive", "hmctr_assist"],
+        );
+        let report = lab(&census, Some(4210.0));
+        let text = report.text();
+        assert_eq!(
+            text.lines().next(),
+            Some("DOWN: hmctr-assist (no node; last sample 4.2 s ago; killed or crashed)"),
+            "{text}"
+        );
+        assert_eq!(text.matches("DOWN:").count(), 1, "{text}");
+        let assist = text.lines().find(|l| l.starts_with("assist")).unwrap();
+        assert!(assist.contains("DOWN"), "{text}");
+        // Never ran here: absent, not down.
+        let master = text.lines().find(|l| l.starts_with("minimaster")).unwrap();
+        assert!(master.contains("NOT RUNNING"), "{text}");
+        assert_eq!(report.exit_code(), 2);
+
+        let v: Value = serde_json::from_str(&report.json().unwrap()).unwrap();
+        assert_eq!(v["exit_code"], 2);
+        assert_eq!(v["down"].as_array().unwrap().len(), 1, "{v}");
+        assert_eq!(v["down"][0]["process"], "hmctr-assist");
+        assert_eq!(v["down"][0]["service"], "assist");
+        assert_eq!(v["down"][0]["age_ms"], 4210.0);
+        assert_eq!(v["services"]["assist"]["down"], true);
+        assert_eq!(v["services"]["minimaster"]["down"], false);
+    }
+
+    #[test]
+    fn a_missing_executive_is_down_whether_it_ran_or_not() {
+        let report = lab(&running(&["hmctr_servo"], &[]), None);
+        let text = report.text();
+        assert_eq!(
+            text.lines().next(),
+            Some("DOWN: hmctr-executive (no node; no sample)"),
+            "{text}"
+        );
+        assert_eq!(report.exit_code(), 2);
+    }
+
+    #[test]
+    fn back_again_nothing_is_down() {
+        let census = running(
+            &["hmctr_servo", "hmctr_executive", "hmctr_assist"],
+            &["hmctr_servo", "hmctr_executive", "hmctr_assist"],
+        );
+        let report = lab(&census, Some(2.0));
+        assert!(!report.text().contains("DOWN"), "{}", report.text());
+        assert_eq!(report.exit_code(), 0);
+        let v: Value = serde_json::from_str(&report.json().unwrap()).unwrap();
+        assert_eq!(v["down"], Value::Array(vec![]));
+        assert_eq!(v["healthy"], true);
+    }
 
     /// A lab whose servo reports a NaN tool position and whose trouble text holds control
     /// characters and quotes: the JSON still parses, the NaN is null, the text round-trips.
@@ -496,7 +699,8 @@ mod tests {
         s.tool_position = [f64::NAN, 0.5, f64::INFINITY];
         s.q[2] = -1.25;
         let nasty = "arm \"link\"\n\tdown \u{1b}[31m\u{7}\\ end";
-        let mut servo = servo_service(true, Some((s, 1.5)));
+        let census = running(&["hmctr_servo", "hmctr_executive"], &[]);
+        let mut servo = servo_service(&census, Some((s, 1.5)));
         servo.trouble = Some(nasty.into());
         let mode = ExecutiveMode {
             fsm_state: FsmState::Autoexec as u8,
@@ -521,7 +725,7 @@ mod tests {
             steps: vec![],
             messages: vec!["step 3 issued\u{1}".into()],
         };
-        let exec = executive_service(true, Some((mode, f64::NAN)), Some(status));
+        let exec = executive_service(&census, Some((mode, f64::NAN)), Some(status));
         let report = Report {
             services: vec![servo, exec],
             servo: Some(s),

@@ -10,7 +10,9 @@ use hmctr_kinematics::Titan2;
 use hmctr_minimaster::arm::MasterArm;
 use hmctr_minimaster::config::MinimasterConfig;
 use hmctr_minimaster::link::MasterLink;
-use hmctr_minimaster::service::{spawn_requester, Reader, ReaderConfig};
+use hmctr_minimaster::service::{
+    spawn_census, spawn_requester, Reader, ReaderConfig, CENSUS_PERIOD,
+};
 
 /// The mini-master reader: polls the master arm, publishes the operator's twist, runs the
 /// LCD menus and turns keys into stimuli (seed A.4, B.3.3).
@@ -49,13 +51,14 @@ fn run(args: Args) -> anyhow::Result<()> {
         ms(cfg.link.reply_timeout_ms),
         ms(cfg.link.reconnect_ms),
     );
-    let (asks, answers) = spawn_requester(ipc.instance().to_string(), ms(cfg.request_timeout_ms));
+    let requests = spawn_requester(ipc.instance().to_string(), ms(cfg.request_timeout_ms));
+    let censuses = spawn_census(ipc.instance().to_string(), CENSUS_PERIOD);
     let reader_cfg = ReaderConfig {
         link_timeout: ms(cfg.link.timeout_ms),
         executive_timeout: ms(cfg.executive_timeout_ms),
         gripper_rate: cfg.gripper_rate,
     };
-    let mut reader = Reader::new(&ipc, link, arm, reader_cfg, asks, answers)?;
+    let mut reader = Reader::new(&ipc, link, arm, reader_cfg, requests, censuses)?;
     tracing::info!(rate_hz = cfg.rate_hz, device = %cfg.link.device.display(), "mini-master reader running");
     reader.run(cfg.rate_hz);
     tracing::info!(

@@ -8,6 +8,11 @@
 //!
 //! The screen follows the executive's state (`hmctr/executive/mode`), not the keys: a key asks
 //! the executive for a stimulus; the screen changes when the executive's state does.
+//!
+//! Line 6 (keys 4 and 10, used by no screen) names, on every screen, the processes the operator
+//! depends on that are down, and for how long ([`down_line`]).
+
+use std::time::Duration;
 
 use shared_types::{assist_fn, FsmState, Stimulus, SubchainState};
 
@@ -16,6 +21,8 @@ pub const COLUMNS: usize = 40;
 pub const KEYS: usize = 12;
 /// The Estop key, the same on every screen.
 pub const ESTOP_KEY: usize = 11;
+/// The line that names the processes that are down: beside keys 4 and 10, which no screen uses.
+pub const DOWN_LINE: usize = 6;
 
 /// What pressing a key asks for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -160,6 +167,34 @@ impl Screen {
     }
 }
 
+/// The [`DOWN_LINE`] text: each process that is down (its short name) and how long it has been,
+/// `DOWN: EXEC 3s, ASSIST 12s`; blank when none is. When the times do not fit, the names alone
+/// (all five fit); the names are what the operator must not miss.
+pub fn down_line(down: &[(&str, Duration)]) -> String {
+    if down.is_empty() {
+        return fit("");
+    }
+    let with_times: Vec<String> = down
+        .iter()
+        .map(|(name, d)| format!("{name} {}", since(*d)))
+        .collect();
+    let line = format!("DOWN: {}", with_times.join(", "));
+    if line.chars().count() <= COLUMNS {
+        return fit(&line);
+    }
+    let names: Vec<&str> = down.iter().map(|(name, _)| *name).collect();
+    fit(&format!("DOWN: {}", names.join(", ")))
+}
+
+/// A duration in the largest whole unit, as briefly as the LCD needs: `3s`, `12m`, `2h`.
+fn since(d: Duration) -> String {
+    match d.as_secs() {
+        s @ 0..60 => format!("{s}s"),
+        s @ 60..3600 => format!("{}m", s / 60),
+        s => format!("{}h", s / 3600),
+    }
+}
+
 fn fit(s: &str) -> String {
     let mut t: String = s.chars().take(COLUMNS).collect();
     while t.chars().count() < COLUMNS {
@@ -241,6 +276,57 @@ mod tests {
         let l = Screen::Teleop { in_plan: false }.render(assist_fn::PLANAR, "");
         assert!(l[2].starts_with("<-Planar [on]"), "{}", l[2]);
         assert!(l[3].starts_with("<-Linear") && !l[3].contains("[on]"));
+    }
+
+    const SCREENS: [Screen; 6] = [
+        Screen::Welcome,
+        Screen::Autoexec,
+        Screen::Teleop { in_plan: false },
+        Screen::Teleop { in_plan: true },
+        Screen::Estop,
+        Screen::NoExecutive,
+    ];
+
+    #[test]
+    fn no_screen_has_a_key_or_text_on_the_down_line() {
+        for screen in SCREENS {
+            let keys = screen.keys();
+            assert!(
+                keys[DOWN_LINE - 2].is_none() && keys[DOWN_LINE + 4].is_none(),
+                "{screen:?}"
+            );
+            assert!(
+                screen.render(assist_fn::PLANAR, "m")[DOWN_LINE]
+                    .trim()
+                    .is_empty(),
+                "{screen:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_down_line_names_each_process_and_how_long() {
+        assert_eq!(down_line(&[]).trim(), "");
+        let l = down_line(&[("EXEC", Duration::from_millis(3400))]);
+        assert_eq!(l.trim_end(), "DOWN: EXEC 3s");
+        assert_eq!(l.chars().count(), COLUMNS);
+        let l = down_line(&[
+            ("EXEC", Duration::from_secs(59)),
+            ("ASSIST", Duration::from_secs(125)),
+            ("HEAD", Duration::from_secs(7300)),
+        ]);
+        assert_eq!(l.trim_end(), "DOWN: EXEC 59s, ASSIST 2m, HEAD 2h");
+    }
+
+    #[test]
+    fn when_the_times_do_not_fit_the_names_do() {
+        let all: Vec<(&str, Duration)> = ["SERVO", "EXEC", "ASSIST", "HEAD", "SCAN"]
+            .into_iter()
+            .map(|n| (n, Duration::from_secs(45)))
+            .collect();
+        let l = down_line(&all);
+        assert_eq!(l.trim_end(), "DOWN: SERVO, EXEC, ASSIST, HEAD, SCAN");
+        assert_eq!(l.chars().count(), COLUMNS);
     }
 
     #[test]

@@ -1,10 +1,11 @@
 //! The reader's loop: poll the master, publish `hmctr/master/state`, turn key presses into
 //! stimulus requests (or an e-stop), and keep the LCD on the screen the executive's state calls
-//! for, with the answer to the last key.
+//! for, with the answer to the last key and the processes that are down.
 
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+use hmctr_ipc::liveness::{self, Census, Process};
 use hmctr_ipc::{Ipc, TopicPublisher, TopicSubscriber};
 use shared_types::{
     monotonic_ns, ControlKind, ControllerMode, EstopAction, EstopRequest, EstopSource,
@@ -14,7 +15,49 @@ use shared_types::{
 
 use crate::arm::MasterArm;
 use crate::link::MasterLink;
-use crate::menu::{KeyAction, Screen};
+use crate::menu::{KeyAction, Screen, DOWN_LINE};
+
+/// The processes the operator depends on whose loss the LCD names (seed B.3.3's screens say
+/// nothing of them: without this, a dead assist only shows as an arm that will not move).
+pub const WATCHED: [Process; 5] = [
+    liveness::SERVO,
+    liveness::EXECUTIVE,
+    liveness::ASSIST,
+    liveness::SENSOR_HEAD,
+    liveness::AUTOSCAN,
+];
+
+/// How often the lab's nodes are counted for the LCD.
+pub const CENSUS_PERIOD: Duration = Duration::from_millis(250);
+
+/// Takes a [`Census`] of the lab every `period` on its own thread (it lists a directory and
+/// reads a file per node: never in the serial loop) and hands each to the reader.
+pub fn spawn_census(instance: String, period: Duration) -> mpsc::Receiver<Census> {
+    let (tx, rx) = mpsc::channel();
+    std::thread::Builder::new()
+        .name("census".into())
+        .spawn(move || {
+            let mut failing = false;
+            loop {
+                match Census::take(&instance) {
+                    Ok(c) => {
+                        failing = false;
+                        if tx.send(c).is_err() {
+                            break;
+                        }
+                    }
+                    Err(e) if !failing => {
+                        failing = true;
+                        tracing::warn!("cannot count the lab's processes: {e}");
+                    }
+                    Err(_) => {}
+                }
+                std::thread::sleep(period);
+            }
+        })
+        .expect("spawn census thread");
+    rx
+}
 
 /// What a key press asks the executive, sent to the request thread.
 #[derive(Debug, Clone, Copy)]
@@ -96,6 +139,7 @@ pub struct Reader {
     mode: TopicSubscriber<ExecutiveMode>,
     asks: mpsc::Sender<Ask>,
     answers: mpsc::Receiver<String>,
+    censuses: mpsc::Receiver<Census>,
     link_timeout_ns: u64,
     executive_timeout_ns: u64,
     gripper_rate: f64,
@@ -110,6 +154,10 @@ pub struct Reader {
     /// The screen shown and since when: a key that lands just after the screen changed was
     /// meant for the old screen (Next there is Quit here), so it is refused, not obeyed.
     shown: Option<(Screen, Instant)>,
+    /// The latest census (None until the first arrives: nothing is called down unseen).
+    census: Option<Census>,
+    /// Since when each of [`WATCHED`] has been down.
+    down_since: [Option<Instant>; WATCHED.len()],
 }
 
 /// How long a new screen must have been up before its keys act (Estop always acts).
@@ -122,13 +170,14 @@ pub struct ReaderConfig {
 }
 
 impl Reader {
+    /// `censuses`: from [`spawn_census`].
     pub fn new(
         ipc: &Ipc,
         link: MasterLink,
         arm: MasterArm,
         cfg: ReaderConfig,
-        asks: mpsc::Sender<Ask>,
-        answers: mpsc::Receiver<String>,
+        (asks, answers): (mpsc::Sender<Ask>, mpsc::Receiver<String>),
+        censuses: mpsc::Receiver<Census>,
     ) -> Result<Self, hmctr_ipc::IpcError> {
         Ok(Self {
             link,
@@ -138,6 +187,7 @@ impl Reader {
             mode: ipc.subscriber()?,
             asks,
             answers,
+            censuses,
             link_timeout_ns: cfg.link_timeout.as_nanos() as u64,
             executive_timeout_ns: cfg.executive_timeout.as_nanos() as u64,
             gripper_rate: cfg.gripper_rate,
@@ -149,16 +199,18 @@ impl Reader {
             joints: [0.0; 6],
             healthy: false,
             shown: None,
+            census: None,
+            down_since: [None; WATCHED.len()],
         })
     }
 
-    /// The screen the executive's state calls for.
-    fn screen(&mut self, now: u64) -> Screen {
+    /// The screen the executive's state calls for, and whether its mode is fresh.
+    fn screen(&mut self, now: u64) -> (Screen, bool) {
         let exec = self
             .mode
             .latest(now)
             .filter(|m| m.age_ns <= self.executive_timeout_ns);
-        Screen::for_state(exec.and_then(|m| {
+        let screen = Screen::for_state(exec.and_then(|m| {
             let s = m.sample;
             let fsm = FsmState::from_u8(s.fsm_state)?;
             let sub = SubchainState::from_u8(s.subchain_state).unwrap_or(SubchainState::None);
@@ -167,7 +219,33 @@ impl Reader {
                 Some(ControllerMode::Teleop | ControllerMode::Teleopas)
             );
             Some((fsm, sub, teleop))
-        }))
+        }));
+        (screen, exec.is_some())
+    }
+
+    /// The [`DOWN_LINE`]: which of [`WATCHED`] are down by the latest census, and for how long
+    /// the reader has seen each so. A fresh executive mode shows the executive running.
+    fn down_line(&mut self, executive_fresh: bool) -> String {
+        while let Ok(c) = self.censuses.try_recv() {
+            self.census = Some(c);
+        }
+        let Some(census) = &self.census else {
+            return crate::menu::down_line(&[]);
+        };
+        let now = Instant::now();
+        let mut down = Vec::new();
+        for (p, since) in WATCHED.iter().zip(self.down_since.iter_mut()) {
+            if census.is_down(p, *p == liveness::EXECUTIVE && executive_fresh) {
+                let t = *since.get_or_insert_with(|| {
+                    tracing::warn!("{} is down", p.binary);
+                    now
+                });
+                down.push((p.short, now - t));
+            } else if since.take().is_some() {
+                tracing::info!("{} is back", p.binary);
+            }
+        }
+        crate::menu::down_line(&down)
     }
 
     /// One poll period.
@@ -175,7 +253,7 @@ impl Reader {
         self.link.ensure_open();
         let sample = self.link.exchange();
         let now = monotonic_ns();
-        let screen = self.screen(now);
+        let (screen, executive_fresh) = self.screen(now);
         if self.shown.is_none_or(|(s, _)| s != screen) {
             self.shown = Some((screen, Instant::now()));
         }
@@ -232,7 +310,8 @@ impl Reader {
         while let Ok(line) = self.answers.try_recv() {
             self.message = line;
         }
-        let lines = screen.render(self.assist, &self.message);
+        let mut lines = screen.render(self.assist, &self.message);
+        lines[DOWN_LINE] = self.down_line(executive_fresh);
         self.link.show(&lines);
     }
 
