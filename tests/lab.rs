@@ -6,6 +6,7 @@
 mod assist;
 mod contract;
 mod executive;
+mod faults;
 mod hmctl;
 mod minimaster;
 mod sensor_head;

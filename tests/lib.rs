@@ -10,6 +10,9 @@ use std::time::Duration;
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 
+#[path = "support/servo_watch.rs"]
+pub mod servo_watch;
+
 /// A fresh `HMCTR_INSTANCE` value so concurrent tests never share iceoryx2 services.
 pub fn unique_instance(tag: &str) -> String {
     static N: AtomicU32 = AtomicU32::new(0);
@@ -42,8 +45,9 @@ pub fn eventually<T>(timeout: Duration, what: &str, mut condition: impl FnMut() 
     }
 }
 
-/// A child process that is SIGKILLed when dropped (a failing test leaves nothing behind; a lab
-/// that `hmctl up`/`demo` started dies with its hmctl).
+/// A child process, in a process group of its own, that is SIGKILLed with its whole group when
+/// dropped: a failing or panicking test leaves nothing behind, not even what its child started
+/// (the lab of an `hmctl up` or `demo`).
 pub struct Proc {
     pub name: String,
     child: Child,
@@ -54,7 +58,18 @@ pub struct Proc {
 impl Proc {
     /// Starts `cmd` with its stdout captured line by line.
     pub fn spawn(name: &str, mut cmd: Command) -> Proc {
-        cmd.stdout(Stdio::piped()).stdin(Stdio::null());
+        use std::os::unix::process::CommandExt;
+        cmd.stdout(Stdio::piped())
+            .stdin(Stdio::null())
+            .process_group(0);
+        // Its own group takes it out of the test's: should the test process be killed (a
+        // timeout), the kernel still ends the child with it.
+        // SAFETY: prctl is async-signal-safe, and nothing else runs between fork and exec.
+        unsafe {
+            cmd.pre_exec(|| {
+                nix::sys::prctl::set_pdeathsig(Signal::SIGKILL).map_err(std::io::Error::from)
+            });
+        }
         let mut child = cmd
             .spawn()
             .unwrap_or_else(|e| panic!("cannot start {name}: {e}"));
@@ -134,8 +149,53 @@ impl Proc {
 
 impl Drop for Proc {
     fn drop(&mut self) {
+        // The group's id is the child's pid (process_group(0)); a SIGSTOPped member dies too.
+        let _ = nix::sys::signal::killpg(self.pid(), Signal::SIGKILL);
         let _ = self.child.kill();
         let _ = self.child.wait();
+    }
+}
+
+/// The pid of the process running `binary` in lab `instance` (its `HMCTR_INSTANCE`), if one
+/// is running: how a test finds a lab member that `hmctl up` or `demo` started.
+pub fn member_pid(instance: &str, binary: &str) -> Option<Pid> {
+    let want = format!("{}={instance}", hmctr_ipc::INSTANCE_ENV);
+    // The kernel keeps the first 15 bytes of a command's name.
+    let comm: String = binary.chars().take(15).collect();
+    for e in std::fs::read_dir("/proc").ok()?.flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let name = std::fs::read_to_string(e.path().join("comm")).unwrap_or_default();
+        if name.trim() != comm {
+            continue;
+        }
+        let env = std::fs::read(e.path().join("environ")).unwrap_or_default();
+        if env.split(|b| *b == 0).any(|kv| kv == want.as_bytes()) {
+            return Some(Pid::from_raw(pid));
+        }
+    }
+    None
+}
+
+/// Processes that spin at normal priority, one per CPU: the load of a build, or of
+/// `stress-ng --cpu 2`, on the host. They stop when this is dropped.
+pub struct CpuHog {
+    _hogs: Vec<Proc>,
+}
+
+impl CpuHog {
+    pub fn on_every_cpu() -> CpuHog {
+        let n = std::thread::available_parallelism().map_or(2, |n| n.get());
+        CpuHog {
+            _hogs: (0..n)
+                .map(|i| {
+                    let mut cmd = Command::new("sh");
+                    cmd.args(["-c", "while :; do :; done"]);
+                    Proc::spawn(&format!("cpu-hog-{i}"), cmd)
+                })
+                .collect(),
+        }
     }
 }
 

@@ -1,0 +1,310 @@
+//! Fault injection on the real lab (issue #13): the servo's timing is measured while every
+//! other process is killed, stopped and starved, and the plan still runs to its end, each
+//! step exactly once. `scripts/soak.sh` runs the storm long, with more faults and a seed.
+//!
+//! Knobs (the soak sets them): `HMCTR_FAULTS` faults of each kind per process (default 1),
+//! `HMCTR_FAULT_SEED` the seed of their moments (default: from the clock; always printed).
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use hmctr_system_tests::servo_watch::{ServoWatch, Window};
+use hmctr_system_tests::{bin_path, config_dir, member_pid, unique_instance, CpuHog, Proc};
+use nix::sys::signal::{kill, Signal};
+use shared_types::monotonic_ns;
+
+/// The processes that may die beside the servo: everything but the servo and the simulated
+/// hardware.
+const VICTIMS: [&str; 5] = [
+    "hmctr-minimaster",
+    "hmctr-assist",
+    "hmctr-executive",
+    "hmctr-sensor-head",
+    "hmctr-autoscan",
+];
+
+/// B-14's steps (step 8 of the seed's plan is commented out).
+fn b14_steps() -> Vec<u32> {
+    (1..=24).filter(|n| *n != 8).collect()
+}
+
+/// `hmctl` with `args` in lab `instance`, as a [`Proc`].
+fn hmctl(instance: &str, name: &str, args: &[&str]) -> Proc {
+    let mut cmd = Command::new(bin_path("hmctl"));
+    cmd.args(args)
+        .env(hmctr_ipc::INSTANCE_ENV, instance)
+        .env("HMCTR_CONFIG_DIR", config_dir());
+    Proc::spawn(name, cmd)
+}
+
+/// A number that follows `label` in `line` ("link losses 0" → 0).
+fn count_after(line: &str, label: &str) -> u64 {
+    let at = line
+        .find(label)
+        .unwrap_or_else(|| panic!("no {label:?} in {line}"));
+    line[at + label.len()..]
+        .split(|c: char| !c.is_ascii_digit())
+        .find(|w| !w.is_empty())
+        .and_then(|w| w.parse().ok())
+        .unwrap_or_else(|| panic!("no number after {label:?} in {line}"))
+}
+
+/// Every B-14 step issued and completed exactly once, in order, by the journal in `run`.
+fn assert_each_step_once(run: &std::path::Path, output: &str) {
+    let journal = hmctr_executive::journal::Journal::load(&run.join("state"))
+        .unwrap()
+        .expect("the demo's journal");
+    assert_eq!(journal.issued, b14_steps(), "issued\n{output}");
+    assert_eq!(journal.completed, b14_steps(), "completed\n{output}");
+}
+
+/// A run directory removed at the end (`hmctl up` and `demo` keep theirs for the logs).
+struct RunDir(std::path::PathBuf);
+impl RunDir {
+    fn of(instance: &str) -> RunDir {
+        RunDir(std::env::temp_dir().join(format!("hmctr-{instance}")))
+    }
+}
+impl Drop for RunDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// The simulated Titan II controller stands for hardware with its own CPU: at real-time
+/// priority below the servo's, a CPU hog at normal priority on every core never drops the
+/// arm link, and the demo runs to its end with no pause.
+#[test]
+fn the_demo_finishes_with_no_link_loss_under_a_cpu_hog_on_every_core() {
+    let instance = unique_instance("hog");
+    let _files = hmctr_ipc::InstanceFiles::new(&instance);
+    let run = RunDir::of(&instance);
+    let _hog = CpuHog::on_every_cpu();
+    let mut demo = hmctl(&instance, "hmctl-demo", &["demo"]);
+    let summary = demo.wait_line("[demo] summary:", Duration::from_secs(600));
+    let exit = demo.wait_exit(Duration::from_secs(30));
+    let output = demo.lines_so_far().join("\n");
+    assert_eq!(exit, Some(0), "{output}");
+    assert_eq!(count_after(&summary, "link losses "), 0, "{output}");
+    assert_eq!(count_after(&summary, "pauses "), 0, "{output}");
+    assert!(summary.contains("23 plan steps"), "{output}");
+    assert_each_step_once(&run.0, &output);
+}
+
+/// One fault: at `at` after the storm starts, `kind` to `target`.
+#[derive(Clone, Debug)]
+struct Fault {
+    at: Duration,
+    target: &'static str,
+    kind: FaultKind,
+    /// Whether it found its target (a process still restarting from the last is waited for).
+    done: bool,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum FaultKind {
+    Kill,
+    /// SIGSTOP, then SIGCONT this much later.
+    Stop(Duration),
+    /// Random bytes on the arm's / the master's serial line (the simulator sends them).
+    Garbage,
+}
+
+/// `per` kills and `per` stops of each victim, and garbage on each serial line, at seeded
+/// random moments within `span`.
+fn plan_storm(seed: u64, per: usize, span: Duration) -> Vec<Fault> {
+    let mut rng = hmctr_sim::rng::Rng::from_seed(seed);
+    let at = |rng: &mut hmctr_sim::rng::Rng| {
+        Duration::from_millis(rng.next_u64() % span.as_millis() as u64)
+    };
+    let mut faults = Vec::new();
+    for target in VICTIMS {
+        for _ in 0..per {
+            faults.push(Fault {
+                at: at(&mut rng),
+                target,
+                kind: FaultKind::Kill,
+                done: false,
+            });
+            let stopped = Duration::from_millis(300 + rng.next_u64() % 1700);
+            faults.push(Fault {
+                at: at(&mut rng),
+                target,
+                kind: FaultKind::Stop(stopped),
+                done: false,
+            });
+        }
+    }
+    for target in ["titan.ctl", "minimaster.ctl"] {
+        for _ in 0..per {
+            faults.push(Fault {
+                at: at(&mut rng),
+                target,
+                kind: FaultKind::Garbage,
+                done: false,
+            });
+        }
+    }
+    faults.sort_by_key(|f| f.at);
+    faults
+}
+
+/// Plays `faults` on lab `instance` (run directory `run`) from now; stops early when `until`
+/// says so. Returns them with `done` set.
+fn play_storm(
+    instance: &str,
+    run: &std::path::Path,
+    mut faults: Vec<Fault>,
+    until: &dyn Fn() -> bool,
+) -> Vec<Fault> {
+    let t0 = Instant::now();
+    for f in &mut faults {
+        while t0.elapsed() < f.at {
+            if until() {
+                return faults;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        if let FaultKind::Garbage = f.kind {
+            let sock = std::os::unix::net::UnixDatagram::unbound().unwrap();
+            f.done = sock.send_to(b"garbage 4096", run.join(f.target)).is_ok();
+            continue;
+        }
+        // A process killed a moment ago is restarting: wait for it (the lab's restart delay
+        // is 1 s).
+        let deadline = Instant::now() + Duration::from_secs(10);
+        let pid = loop {
+            match member_pid(instance, f.target) {
+                Some(p) => break Some(p),
+                None if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(50)),
+                None => break None,
+            }
+        };
+        let Some(pid) = pid else { continue };
+        match f.kind {
+            FaultKind::Kill => f.done = kill(pid, Signal::SIGKILL).is_ok(),
+            FaultKind::Stop(d) => {
+                f.done = kill(pid, Signal::SIGSTOP).is_ok();
+                std::thread::sleep(d);
+                let _ = kill(pid, Signal::SIGCONT);
+            }
+            FaultKind::Garbage => unreachable!(),
+        }
+    }
+    faults
+}
+
+fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+/// The design's promise, measured: B-14 runs through the lab while every process but the
+/// servo (and the simulated hardware) is SIGKILLed and SIGSTOPped at seeded random moments,
+/// and both serial lines get bursts of garbage. The plan finishes, each step exactly once; the
+/// arm link never drops; the servo's timing under the storm stays within its own no-fault
+/// baseline of the same run plus the host's stalls that a cyclictest thread beside it saw.
+#[test]
+fn the_demo_finishes_through_kills_and_stops_of_every_process_but_the_servo() {
+    let per: usize = env_or("HMCTR_FAULTS", 1);
+    let seed: u64 = env_or("HMCTR_FAULT_SEED", monotonic_ns() % 1_000_000);
+    println!(
+        "storm: {per} of each fault per process, seed {seed} (HMCTR_FAULT_SEED={seed} replays it)"
+    );
+    let instance = unique_instance("storm");
+    let _files = hmctr_ipc::InstanceFiles::new(&instance);
+    let run = RunDir::of(&instance);
+    let script = config_dir().join("operator/b14.txt");
+    let script = script.to_string_lossy();
+    let mut up = hmctl(
+        &instance,
+        "hmctl-up",
+        &["up", "--operator", &script, "--time-scale", "0.05"],
+    );
+    up.wait_line("[lab] up", Duration::from_secs(90));
+    let watch = ServoWatch::start(&instance);
+    // The baseline: the same lab, the same minute, no fault.
+    let b0 = monotonic_ns();
+    std::thread::sleep(Duration::from_secs(10));
+    let b1 = monotonic_ns();
+
+    let mut demo = hmctl(&instance, "hmctl-demo", &["demo"]);
+    let demo_done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let storm = {
+        let (instance, run, done) = (instance.clone(), run.0.clone(), demo_done.clone());
+        let faults = plan_storm(seed, per, Duration::from_secs(45 * per as u64));
+        std::thread::spawn(move || {
+            play_storm(&instance, &run, faults, &|| {
+                done.load(std::sync::atomic::Ordering::Relaxed)
+            })
+        })
+    };
+    let s0 = monotonic_ns();
+    let summary = demo.wait_line("[demo] summary:", Duration::from_secs(600));
+    demo_done.store(true, std::sync::atomic::Ordering::Relaxed);
+    let s1 = monotonic_ns();
+    let faults = storm.join().unwrap();
+    let exit = demo.wait_exit(Duration::from_secs(30));
+    let output = demo.lines_so_far().join("\n");
+    std::thread::sleep(Duration::from_millis(1100));
+    let baseline = watch.window(b0, b1);
+    let stormy = watch.window(s0, s1);
+    drop(watch);
+
+    let injected: Vec<&Fault> = faults.iter().filter(|f| f.done).collect();
+    let mut table = String::from("fault                      at s   target\n");
+    for f in &injected {
+        table += &format!(
+            "{:<26} {:6.1}   {}\n",
+            format!("{:?}", f.kind),
+            f.at.as_secs_f64(),
+            f.target
+        );
+    }
+    let report = format!(
+        "seed {seed}\n{table}baseline {baseline}\nstorm    {stormy}\n--- demo ---\n{output}"
+    );
+    println!("{report}");
+    assert_eq!(exit, Some(0), "{report}");
+    assert!(
+        injected.len() >= faults.len() / 2,
+        "the storm ended before most of its faults: {report}"
+    );
+    assert_eq!(count_after(&summary, "link losses "), 0, "{report}");
+    assert!(summary.contains("23 plan steps"), "{report}");
+    // The operator's assist definition outlived any executive restart.
+    assert!(output.contains("step 18  teleop with assist"), "{report}");
+    assert_each_step_once(&run.0, &report);
+    // Every pause has a cause among the faults (an executive that restarts comes back paused).
+    assert!(
+        count_after(&summary, "pauses ") <= injected.len() as u64,
+        "{report}"
+    );
+    assert_servo_unmoved(&baseline, &stormy, &report);
+    drop(up);
+}
+
+/// The servo under faults against its own baseline of the same run: late cycles at most the
+/// baseline's rate plus the host's own stalls in the window; p99.9 lateness at most 1.2× the
+/// baseline's (and at least a floor of 50 µs, below which a 2-core VM's scheduler noise is all
+/// there is).
+fn assert_servo_unmoved(baseline: &Window, stormy: &Window, report: &str) {
+    let expected_late =
+        (baseline.late_cycles as f64 / baseline.seconds * stormy.seconds).ceil() as u64;
+    assert!(
+        stormy.late_cycles <= expected_late + stormy.host_stalls,
+        "late cycles: {} under faults against {} expected from the baseline + {} host stalls\n{report}",
+        stormy.late_cycles,
+        expected_late,
+        stormy.host_stalls
+    );
+    let bound = (baseline.p999_ns as f64 * 1.2).max(50_000.0);
+    assert!(
+        (stormy.p999_ns as f64) <= bound,
+        "p99.9 lateness {:.1} µs under faults against {:.1} µs allowed\n{report}",
+        stormy.p999_ns as f64 / 1e3,
+        bound / 1e3
+    );
+}
