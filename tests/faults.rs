@@ -308,3 +308,106 @@ fn assert_servo_unmoved(baseline: &Window, stormy: &Window, report: &str) {
         bound / 1e3
     );
 }
+
+/// Perception beside the servo (issues #12, #13): a multi-view scan running flat out on the
+/// autoscan's threads, then a scan SIGKILLed midway, change nothing the servo measures beyond
+/// its own no-scan baseline of the same run (and the host's stalls); the killed autoscan comes
+/// back, says no scan runs, and scans again to the end.
+#[test]
+fn a_scan_flat_out_and_one_killed_midway_leave_the_servo_as_it_was() {
+    use shared_types::{AutoscanState, ScanStage};
+    let instance = unique_instance("scanfault");
+    let _files = hmctr_ipc::InstanceFiles::new(&instance);
+    let _run = RunDir::of(&instance);
+    let mut up = hmctl(&instance, "hmctl-up", &["up"]);
+    up.wait_line("[lab] up", Duration::from_secs(90));
+    let ipc = hmctr_ipc::Ipc::open_instance("scan_fault_test", &instance).unwrap();
+    let mut state = ipc.subscriber::<AutoscanState>().unwrap();
+    let watch = ServoWatch::start(&instance);
+    let b0 = monotonic_ns();
+    std::thread::sleep(Duration::from_secs(10));
+    let b1 = monotonic_ns();
+
+    // Four views over the table and its pipes, aimed as the head's true geometry says.
+    let head = hmctr_sim::head::HeadConfig::load(&config_dir().join("sim-head.toml"))
+        .unwrap()
+        .true_geometry();
+    let mut args: Vec<String> = vec!["scan".into(), "start".into()];
+    for (x, y) in [(1.45, -0.3), (1.45, 0.3), (1.65, -0.45), (1.55, 0.0)] {
+        let a = head
+            .aim_at(&nalgebra::Point3::new(x, y, 0.9))
+            .expect("the table is in reach");
+        args.extend([
+            "--view".into(),
+            format!("{:.2}", a.pan.to_degrees()),
+            format!("{:.2}", a.tilt.to_degrees()),
+        ]);
+    }
+    args.extend(["--part", "tee", "3", "--no-wait"].map(String::from));
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let scan = |state: &mut hmctr_ipc::TopicSubscriber<AutoscanState>| {
+        let mut start = hmctl(&instance, "hmctl-scan", &args);
+        let line = start.wait_line("scan ", Duration::from_secs(30));
+        assert_eq!(start.wait_exit(Duration::from_secs(10)), Some(0), "{line}");
+        let id = count_after(&line, "scan ");
+        hmctr_system_tests::eventually(Duration::from_secs(30), "the scan to start", || {
+            state
+                .latest(monotonic_ns())
+                .filter(|l| l.sample.scan_id == id)
+                .map(|_| id)
+        })
+    };
+    let stage = |state: &mut hmctr_ipc::TopicSubscriber<AutoscanState>, id: u64| {
+        state
+            .latest(monotonic_ns())
+            .filter(|l| l.sample.scan_id == id)
+            .and_then(|l| ScanStage::from_u8(l.sample.stage))
+    };
+
+    // Flat out: four full views ranged, fused and searched on every thread it has.
+    let f0 = monotonic_ns();
+    let id = scan(&mut state);
+    let end = hmctr_system_tests::eventually(Duration::from_secs(400), "the scan to end", || {
+        stage(&mut state, id).filter(|s| *s as u8 >= ScanStage::Done as u8)
+    });
+    let f1 = monotonic_ns();
+    assert_eq!(end, ScanStage::Done, "scan {id} ended {end:?}");
+
+    // Killed midway, while it ranges or merges.
+    let k0 = monotonic_ns();
+    let id = scan(&mut state);
+    hmctr_system_tests::eventually(Duration::from_secs(120), "the scan to range", || {
+        stage(&mut state, id).filter(|s| matches!(s, ScanStage::Ranging | ScanStage::Merging))
+    });
+    let pid = member_pid(&instance, "hmctr-autoscan").expect("the autoscan runs");
+    kill(pid, Signal::SIGKILL).unwrap();
+    let back = hmctr_system_tests::eventually(Duration::from_secs(30), "a new autoscan", || {
+        member_pid(&instance, "hmctr-autoscan").filter(|p| *p != pid)
+    });
+    // The new one knows of no scan in progress, and scans again to the end.
+    hmctr_system_tests::eventually(Duration::from_secs(30), "the new autoscan's state", || {
+        state
+            .latest(monotonic_ns())
+            .filter(|l| l.fresh && l.sample.stage != ScanStage::Ranging as u8)
+            .filter(|l| l.sample.stage != ScanStage::Merging as u8)
+    });
+    let again = scan(&mut state);
+    let end = hmctr_system_tests::eventually(Duration::from_secs(400), "the scan to end", || {
+        stage(&mut state, again).filter(|s| *s as u8 >= ScanStage::Done as u8)
+    });
+    assert_eq!(
+        end,
+        ScanStage::Done,
+        "scan {again} after the restart ({back}) ended {end:?}"
+    );
+    let k1 = monotonic_ns();
+    std::thread::sleep(Duration::from_millis(1100));
+    let baseline = watch.window(b0, b1);
+    let flat_out = watch.window(f0, f1);
+    let killed = watch.window(k0, k1);
+    let report = format!("baseline {baseline}\nflat out {flat_out}\nkilled   {killed}");
+    println!("{report}");
+    assert_servo_unmoved(&baseline, &flat_out, &report);
+    assert_servo_unmoved(&baseline, &killed, &report);
+    drop(up);
+}

@@ -265,6 +265,7 @@ pub struct LabMember {
     pub name: String,
     binary: String,
     args: Vec<String>,
+    limits: hmctr_lab::Limits,
 }
 
 impl LabMember {
@@ -283,6 +284,7 @@ impl LabMember {
             name: name.into(),
             binary: m.binary.clone(),
             args: m.lab_argv(&places),
+            limits: m.limits.clone(),
         }
     }
 
@@ -307,6 +309,13 @@ impl LabMember {
         cmd.args(&self.args)
             .env(hmctr_ipc::INSTANCE_ENV, instance)
             .stderr(log);
+        // As in the lab: the member's CPUs and nice value.
+        let limits = self.limits.clone();
+        // SAFETY: sched_setaffinity and setpriority only, between fork and exec.
+        unsafe {
+            use std::os::unix::process::CommandExt;
+            cmd.pre_exec(move || limits.apply());
+        }
         cmd
     }
 

@@ -56,6 +56,44 @@ pub struct Member {
     /// The systemd unit running it on a lab host.
     #[serde(default)]
     pub unit: Option<String>,
+    /// Where it may run and how nice it is: what its unit says (`CPUAffinity=`, `Nice=`),
+    /// applied by the simulated lab too, so perception stays off the servo's CPU there as well.
+    #[serde(default)]
+    pub limits: Limits,
+}
+
+/// The scheduling bounds of a member.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Limits {
+    /// The CPUs it may run on (empty: any).
+    #[serde(default)]
+    pub cpus: Vec<usize>,
+    /// Its nice value (0: the default).
+    #[serde(default)]
+    pub nice: i32,
+}
+
+impl Limits {
+    /// Applies the bounds to the calling process. Only syscalls, no allocation: safe between
+    /// fork and exec (`Command::pre_exec`).
+    pub fn apply(&self) -> std::io::Result<()> {
+        if !self.cpus.is_empty() {
+            let mut set = nix::sched::CpuSet::new();
+            for &c in &self.cpus {
+                set.set(c).map_err(std::io::Error::from)?;
+            }
+            nix::sched::sched_setaffinity(nix::unistd::Pid::from_raw(0), &set)
+                .map_err(std::io::Error::from)?;
+        }
+        if self.nice != 0 {
+            // SAFETY: a plain syscall on the calling process.
+            if unsafe { nix::libc::setpriority(nix::libc::PRIO_PROCESS, 0, self.nice) } != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+        }
+        Ok(())
+    }
 }
 
 /// What the placeholders of the arguments stand for in one lab.
@@ -221,6 +259,28 @@ pub fn unit_disagreements(lab: &Lab, member: &Member, unit: &str) -> Vec<String>
     match unit_value(unit, "ExecStart") {
         Some(have) if have == want => {}
         have => out.push(format!("ExecStart is {have:?}, the lab file says {want:?}")),
+    }
+    let cpus: Vec<usize> = unit_value(unit, "CPUAffinity")
+        .map(|v| {
+            v.split_whitespace()
+                .filter_map(|c| c.parse().ok())
+                .collect()
+        })
+        .unwrap_or_default();
+    if cpus != member.limits.cpus {
+        out.push(format!(
+            "CPUAffinity is {:?}, the lab file says cpus = {:?}",
+            unit_value(unit, "CPUAffinity"),
+            member.limits.cpus
+        ));
+    }
+    let nice = unit_value(unit, "Nice").map_or(Some(0), |v| v.parse::<i32>().ok());
+    if nice != Some(member.limits.nice) {
+        out.push(format!(
+            "Nice is {:?}, the lab file says nice = {}",
+            unit_value(unit, "Nice"),
+            member.limits.nice
+        ));
     }
     let delay =
         unit_value(unit, "RestartSec").and_then(|v| v.trim_end_matches('s').parse::<f64>().ok());

@@ -76,9 +76,47 @@ fn a_unit_that_drifted_is_caught() {
     let servo = lab.member("hmctr-servo").unwrap();
     let drifted = "[Service]\nExecStart=/usr/local/bin/hmctr-servo --config /etc/hmctr/old.toml\nRestartSec=5s\n";
     let p = unit_disagreements(&lab, servo, drifted);
-    assert_eq!(p.len(), 2, "{p:?}");
+    assert_eq!(p.len(), 3, "{p:?}");
     assert!(
-        p[0].contains("old.toml") && p[1].contains("RestartSec"),
+        p[0].contains("old.toml") && p[1].contains("CPUAffinity") && p[2].contains("RestartSec"),
         "{p:?}"
     );
+    // The autoscan's unit keeps it off the servo's CPU: a unit that lets it onto every CPU, or
+    // runs it at another nice value than the lab does, is caught.
+    let scan = lab.member("hmctr-autoscan").unwrap();
+    let unit =
+        std::fs::read_to_string(config_dir().join("systemd/hmctr-autoscan.service")).unwrap();
+    assert!(unit_disagreements(&lab, scan, &unit).is_empty());
+    let loose = unit
+        .replace("CPUAffinity=0", "CPUAffinity=0 1")
+        .replace("Nice=15", "Nice=0");
+    let p = unit_disagreements(&lab, scan, &loose);
+    assert!(
+        p.len() == 2 && p[0].contains("CPUAffinity") && p[1].contains("Nice"),
+        "{p:?}"
+    );
+}
+
+/// What the lab file's limits do to a process: its CPUs and nice value, as the kernel shows.
+#[test]
+fn a_members_limits_bind_the_process_it_starts() {
+    use std::os::unix::process::CommandExt;
+    let scan = shipped().member("hmctr-autoscan").unwrap().limits.clone();
+    let mut cmd = std::process::Command::new("sh");
+    cmd.args([
+        "-c",
+        "grep Cpus_allowed_list /proc/self/status; cut -d' ' -f19 /proc/self/stat",
+    ]);
+    // SAFETY: sched_setaffinity and setpriority only, between fork and exec.
+    unsafe {
+        cmd.pre_exec(move || scan.apply());
+    }
+    let out = String::from_utf8(cmd.output().unwrap().stdout).unwrap();
+    let mut lines = out.lines();
+    assert_eq!(
+        lines.next().map(|l| l.split_whitespace().last()),
+        Some(Some("0")),
+        "{out}"
+    );
+    assert_eq!(lines.next(), Some("15"), "{out}");
 }

@@ -130,11 +130,16 @@ impl Lab {
         let mut cmd = Command::new(&bin);
         // A lab lives as long as its hmctl: however hmctl ends (Ctrl-C, SIGKILL, a panic),
         // the kernel sends each member SIGTERM, so no lab is left running on its own.
-        // SAFETY: prctl is async-signal-safe, and nothing else runs between fork and exec.
+        // Its CPUs and nice value are its unit's (lab.toml `limits`): perception stays off the
+        // servo's CPU in the simulated lab too.
+        let limits = m.member.limits.clone();
+        // SAFETY: prctl, sched_setaffinity and setpriority are async-signal-safe and allocate
+        // nothing, and nothing else runs between fork and exec.
         unsafe {
             use std::os::unix::process::CommandExt;
-            cmd.pre_exec(|| {
-                nix::sys::prctl::set_pdeathsig(Signal::SIGTERM).map_err(std::io::Error::from)
+            cmd.pre_exec(move || {
+                nix::sys::prctl::set_pdeathsig(Signal::SIGTERM).map_err(std::io::Error::from)?;
+                limits.apply()
             });
         }
         cmd.args(&m.args)
