@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 use hmctr_system_tests::servo_watch::{ServoWatch, Window};
 use hmctr_system_tests::{bin_path, config_dir, member_pid, unique_instance, CpuHog, Proc};
 use nix::sys::signal::{kill, Signal};
+use nix::unistd::Pid;
 use shared_types::monotonic_ns;
 
 /// The processes that may die beside the servo: everything but the servo and the simulated
@@ -410,4 +411,167 @@ fn a_scan_flat_out_and_one_killed_midway_leave_the_servo_as_it_was() {
     assert_servo_unmoved(&baseline, &flat_out, &report);
     assert_servo_unmoved(&baseline, &killed, &report);
     drop(up);
+}
+
+/// When the active command source dies — the assist service in assisted teleop, the
+/// mini-master reader in plain teleop — the servo sees its input go stale within the
+/// configured timeout plus one cycle (and that cycle's own wake-up lateness), then brings the
+/// arm to rest: the commanded joint speed never grows again on stale data, and it holds within
+/// the stop time.
+#[test]
+fn the_servo_holds_within_the_staleness_timeout_when_the_command_source_dies() {
+    use shared_types::{
+        assist_fn, AssistConfig, ControllerMode, ExecutiveMode, FsmState, MotionState, ServoFaults,
+        ServoState,
+    };
+    let servo_toml: toml::Table =
+        toml::from_str(&std::fs::read_to_string(config_dir().join("servo.toml")).unwrap()).unwrap();
+    let number = |v: &toml::Value| v.as_float().or(v.as_integer().map(|i| i as f64)).unwrap();
+    let ms = |key: &str| Duration::from_secs_f64(number(&servo_toml["timeouts"][key]) / 1e3);
+    let stop_time = Duration::from_secs_f64(number(&servo_toml["motion"]["stop_time_s"]));
+    let period = Duration::from_millis(1);
+
+    let mut lab = hmctr_system_tests::ArmLab::start("hold");
+    // The operator sweeps the shoulder to and fro for a minute.
+    let mut script = String::from("0.0 joints 0 45 -90 45 0 0\n");
+    for k in 0..30 {
+        let to = if k % 2 == 0 { 52 } else { 38 };
+        script += &format!("{}.5 move 2.0 0 {to} -90 45 0 0\n", 2 * k);
+    }
+    lab.start_master(&script);
+    lab.start_assist();
+    let ipc = lab.ipc("hold_test");
+    let mut config = ipc.publisher::<AssistConfig>().unwrap();
+    let mut state = ipc.subscriber::<ServoState>().unwrap();
+    // The executive's part: its mode every 20 ms, and PAUSE once to re-arm the servo when it
+    // reports not armed (as the executive would pause and the operator continue), counted.
+    let (mode_tx, mode_rx) = std::sync::mpsc::channel::<ControllerMode>();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let heartbeat = {
+        let ipc = lab.ipc("hold_exec");
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            let mut mode = ipc.publisher::<ExecutiveMode>().unwrap();
+            let mut servo = ipc.subscriber::<ServoState>().unwrap();
+            let (mut want, mut rearms, mut was) = (ControllerMode::Pause, 0u32, false);
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                want = mode_rx.try_iter().last().unwrap_or(want);
+                let not_armed = servo.latest(monotonic_ns()).is_some_and(|l| {
+                    ServoFaults::from_bits_retain(l.sample.faults).contains(ServoFaults::NOT_ARMED)
+                });
+                let m = if not_armed && want != ControllerMode::Pause {
+                    rearms += u32::from(!was);
+                    was = true;
+                    ControllerMode::Pause
+                } else {
+                    was = false;
+                    want
+                };
+                let fsm = FsmState::ManualTeleop as u8;
+                let _ = mode.publish(ExecutiveMode {
+                    controller_mode: m as u8,
+                    fsm_state: fsm,
+                    ..Default::default()
+                });
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            rearms
+        })
+    };
+    let plane = AssistConfig {
+        functions: assist_fn::PLANAR,
+        goal: [1.3, 0.2, 1.2],
+        p1: [1.0, 0.2, 1.2],
+        p2: [1.0, 0.2, 1.5],
+        linear_scale: 0.1,
+        angular_scale: 0.1,
+        rotation_accuracy: 0.06,
+        position_accuracy: 0.005,
+        ..Default::default()
+    };
+
+    // Kills `victim` once the servo follows in `mode`; returns (kill → stale, the noticing
+    // cycle's lateness, stale → holding) and checks the deceleration on the way.
+    let mut episode = |mode: ControllerMode, victim: Pid, timeout: Duration| {
+        mode_tx.send(mode).unwrap();
+        hmctr_system_tests::eventually(Duration::from_secs(15), "the servo to follow", || {
+            let _ = config.publish(plane);
+            state
+                .latest(monotonic_ns())
+                .filter(|l| {
+                    l.sample.motion == MotionState::Following as u8 && l.sample.mode == mode as u8
+                })
+                .map(|_| ())
+        });
+        // Every cycle from here on.
+        state.drain(|_| {});
+        let killed = monotonic_ns();
+        kill(victim, Signal::SIGKILL).unwrap();
+        let mut seen: Vec<ServoState> = Vec::new();
+        let end = Instant::now() + timeout + stop_time + Duration::from_secs(2);
+        while Instant::now() < end {
+            state.drain(|s| seen.push(*s));
+            if seen
+                .last()
+                .is_some_and(|s| s.motion == MotionState::Holding as u8)
+            {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        let stale = seen
+            .iter()
+            .position(|s| {
+                ServoFaults::from_bits_retain(s.faults).contains(ServoFaults::SOURCE_STALE)
+            })
+            .unwrap_or_else(|| panic!("{mode:?}: the input never went stale"));
+        let noticed = &seen[stale];
+        let to_stale = Duration::from_nanos(noticed.stamp_ns.saturating_sub(killed));
+        let lateness = Duration::from_nanos(noticed.timing.period_error_ns.max(0) as u64);
+        assert!(
+            to_stale <= timeout + period + lateness,
+            "{mode:?}: stale {to_stale:?} after the kill, timeout {timeout:?} + one cycle + {lateness:?}"
+        );
+        // From then on the commanded speed only falls, to rest.
+        let speed = |a: &ServoState, b: &ServoState| {
+            let dt = (b.stamp_ns - a.stamp_ns) as f64 * 1e-9;
+            a.q_cmd
+                .iter()
+                .zip(&b.q_cmd)
+                .map(|(x, y)| (y - x).abs() / dt)
+                .fold(0.0, f64::max)
+        };
+        let after = &seen[stale..];
+        let speeds: Vec<f64> = after.windows(2).map(|w| speed(&w[0], &w[1])).collect();
+        for (i, w) in speeds.windows(2).enumerate() {
+            assert!(
+                w[1] <= w[0] * 1.05 + 1e-4,
+                "{mode:?}: commanded speed grew on stale data, cycle {i}: {:.5} → {:.5} rad/s",
+                w[0],
+                w[1]
+            );
+        }
+        let hold = after
+            .iter()
+            .find(|s| s.motion == MotionState::Holding as u8)
+            .unwrap_or_else(|| panic!("{mode:?}: never came to rest"));
+        let to_hold = Duration::from_nanos(hold.stamp_ns - noticed.stamp_ns);
+        assert!(
+            to_hold <= stop_time + Duration::from_millis(100),
+            "{mode:?}: at rest {to_hold:?} after the input went stale (stop time {stop_time:?})"
+        );
+        println!("{mode:?}: stale {to_stale:?} after the kill (noticing cycle {lateness:?} late), at rest {to_hold:?} later");
+    };
+
+    let assist = lab.assist.as_ref().unwrap().pid();
+    episode(ControllerMode::Teleopas, assist, ms("twist_ms"));
+    lab.start_assist();
+    let reader = lab.master.as_ref().unwrap().reader.pid();
+    episode(ControllerMode::Teleop, reader, ms("master_ms"));
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let rearms = heartbeat.join().unwrap();
+    // Re-arming is the executive's job: once at the start and once after each hold; more
+    // would be link glitches this test covered up.
+    println!("re-armed {rearms} times");
+    assert!(rearms <= 3, "re-armed {rearms} times");
 }
