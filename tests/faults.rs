@@ -231,7 +231,6 @@ fn the_demo_finishes_through_kills_and_stops_of_every_process_but_the_servo() {
     std::thread::sleep(Duration::from_secs(10));
     let b1 = monotonic_ns();
 
-    let mut demo = hmctl(&instance, "hmctl-demo", &["demo"]);
     let demo_done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let storm = {
         let (instance, run, done) = (instance.clone(), run.0.clone(), demo_done.clone());
@@ -242,47 +241,77 @@ fn the_demo_finishes_through_kills_and_stops_of_every_process_but_the_servo() {
             })
         })
     };
+    // Demos back to back until the storm has played out (one with the CI's few faults).
     let s0 = monotonic_ns();
-    let summary = demo.wait_line("[demo] summary:", Duration::from_secs(600));
+    let (mut demos, mut pauses, mut outputs) = (0u32, 0u64, String::new());
+    loop {
+        let mut demo = hmctl(&instance, "hmctl-demo", &["demo"]);
+        let summary = demo.wait_line("[demo] summary:", Duration::from_secs(600));
+        let exit = demo.wait_exit(Duration::from_secs(30));
+        let output = demo.lines_so_far().join("\n");
+        demos += 1;
+        let context = format!("demo {demos}, seed {seed}:\n{output}");
+        assert_eq!(exit, Some(0), "{context}");
+        assert_eq!(count_after(&summary, "link losses "), 0, "{context}");
+        assert!(summary.contains("23 plan steps"), "{context}");
+        // The operator's assist definition outlived any executive restart.
+        assert!(output.contains("step 18  teleop with assist"), "{context}");
+        assert_each_step_once(&run.0, &context);
+        pauses += count_after(&summary, "pauses ");
+        outputs += &format!("--- demo {demos} ---\n{output}\n");
+        if storm.is_finished() {
+            break;
+        }
+    }
     demo_done.store(true, std::sync::atomic::Ordering::Relaxed);
     let s1 = monotonic_ns();
     let faults = storm.join().unwrap();
-    let exit = demo.wait_exit(Duration::from_secs(30));
-    let output = demo.lines_so_far().join("\n");
     std::thread::sleep(Duration::from_millis(1100));
     let baseline = watch.window(b0, b1);
     let stormy = watch.window(s0, s1);
     drop(watch);
 
     let injected: Vec<&Fault> = faults.iter().filter(|f| f.done).collect();
-    let mut table = String::from("fault                      at s   target\n");
-    for f in &injected {
+    let mut table = String::from("process              kills  stops  garbage\n");
+    for target in VICTIMS.iter().chain(&["titan.ctl", "minimaster.ctl"]) {
+        let n = |k: fn(&FaultKind) -> bool| {
+            injected
+                .iter()
+                .filter(|f| f.target == *target && k(&f.kind))
+                .count()
+        };
         table += &format!(
-            "{:<26} {:6.1}   {}\n",
-            format!("{:?}", f.kind),
-            f.at.as_secs_f64(),
-            f.target
+            "{target:<20} {:>5}  {:>5}  {:>7}\n",
+            n(|k| matches!(k, FaultKind::Kill)),
+            n(|k| matches!(k, FaultKind::Stop(_))),
+            n(|k| matches!(k, FaultKind::Garbage)),
         );
     }
     let report = format!(
-        "seed {seed}\n{table}baseline {baseline}\nstorm    {stormy}\n--- demo ---\n{output}"
+        "seed {seed}: {} faults in {demos} B-14 runs, each step of each run exactly once, {pauses} pauses, 0 link losses\n{table}\
+         servo    window   late cycles  p99.9 µs  max µs  host stalls\n\
+         baseline {:6.1} s {:>11}  {:>8.1}  {:>6.1}  {:>11}\n\
+         storm    {:6.1} s {:>11}  {:>8.1}  {:>6.1}  {:>11}\n",
+        injected.len(),
+        baseline.seconds,
+        baseline.late_cycles,
+        baseline.p999_ns as f64 / 1e3,
+        baseline.max_ns as f64 / 1e3,
+        baseline.host_stalls,
+        stormy.seconds,
+        stormy.late_cycles,
+        stormy.p999_ns as f64 / 1e3,
+        stormy.max_ns as f64 / 1e3,
+        stormy.host_stalls,
     );
     println!("{report}");
-    assert_eq!(exit, Some(0), "{report}");
+    let report = format!("{report}{outputs}");
     assert!(
         injected.len() >= faults.len() / 2,
         "the storm ended before most of its faults: {report}"
     );
-    assert_eq!(count_after(&summary, "link losses "), 0, "{report}");
-    assert!(summary.contains("23 plan steps"), "{report}");
-    // The operator's assist definition outlived any executive restart.
-    assert!(output.contains("step 18  teleop with assist"), "{report}");
-    assert_each_step_once(&run.0, &report);
     // Every pause has a cause among the faults (an executive that restarts comes back paused).
-    assert!(
-        count_after(&summary, "pauses ") <= injected.len() as u64,
-        "{report}"
-    );
+    assert!(pauses <= injected.len() as u64, "{report}");
     assert_servo_unmoved(&baseline, &stormy, &report);
     drop(up);
 }

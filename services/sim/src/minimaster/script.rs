@@ -21,6 +21,7 @@
 //! | `T squeeze open\|close\|none`         | gripper bands pushed open / squeezed closed / let go      |
 //! | `T wait-screen "TEXT" [TIMEOUT_S]`    | pause the script clock until some LCD line contains TEXT (default timeout 10 s; on timeout log an error and go on) |
 //! | `T end`                               | stop playing; the master keeps answering polls in its final state |
+//! | `T loop`                              | play again from the first line, its times counted from now (an operator who does the job each time it comes round) |
 //!
 //! The script clock runs with the wall clock except while a `wait-screen`
 //! waits: then it stands still, so a `move` in progress pauses and later
@@ -89,6 +90,7 @@ pub enum Action {
         timeout_s: f64,
     },
     End,
+    Loop,
 }
 
 /// An action at a script time, with the line it came from.
@@ -174,10 +176,12 @@ pub enum ScriptProblem {
     WaitArguments(String),
     #[error("expected `T end` without arguments")]
     EndArguments,
+    #[error("expected `T loop` without arguments")]
+    LoopArguments,
     #[error("expected a command after the time")]
     NoCommand,
     #[error(
-        "expected a command (joints, move, key, freeze, squeeze, wait-screen, end), got `{0}`"
+        "expected a command (joints, move, key, freeze, squeeze, wait-screen, end, loop), got `{0}`"
     )]
     UnknownCommand(String),
     /// The time `at` is before the previous step's (`previous` s, on line `previous_line`).
@@ -372,6 +376,12 @@ fn parse_line(
                 return Err(ScriptProblem::EndArguments);
             }
             Action::End
+        }
+        "loop" => {
+            if !args.is_empty() {
+                return Err(ScriptProblem::LoopArguments);
+            }
+            Action::Loop
         }
         "" => return Err(ScriptProblem::NoCommand),
         other => return Err(ScriptProblem::UnknownCommand(other.into())),
@@ -670,6 +680,12 @@ impl Player {
                 self.ended = true;
                 self.motion = None;
             }
+            Action::Loop => {
+                // The first line's time 0 is now.
+                self.next = 0;
+                self.paused = due;
+                self.motion = None;
+            }
         }
     }
 }
@@ -902,6 +918,23 @@ mod tests {
         }
         assert_eq!((p.key_repeats, p.wait_timeouts), (3, 1));
         assert_eq!(p.state(), PlayState::Finished);
+    }
+
+    #[test]
+    fn a_looping_script_plays_again_from_its_first_line() {
+        let c = cfg();
+        let mut m = MasterModel::new(&c);
+        let mut p = Player::new(parse("0.5 key 3\n2 loop\n").unwrap());
+        p.step(ms(500), &mut m);
+        assert_eq!(m.keys(ms(500)), 1 << 3);
+        p.step(ms(2000), &mut m);
+        assert_eq!(m.keys(ms(2100)), 0);
+        p.step(ms(2500), &mut m);
+        assert_eq!(m.keys(ms(2500)), 1 << 3, "again 0.5 s after the loop");
+        p.step(ms(4000), &mut m);
+        p.step(ms(4500), &mut m);
+        assert_eq!(m.keys(ms(4500)), 1 << 3, "and again");
+        assert_eq!(p.state(), PlayState::Playing);
     }
 
     #[test]
