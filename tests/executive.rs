@@ -393,3 +393,109 @@ fn a_400_step_plan_loads_in_parts_and_a_gap_is_refused() {
     let (s, _) = op.status();
     assert_eq!((s.plan_name.as_str(), s.plan_steps), ("long.plan", 400));
 }
+
+/// A small tmpfs mounted over a directory for a test, filled to the last byte on demand, and
+/// unmounted when dropped.
+struct SmallDisk {
+    dir: std::path::PathBuf,
+    filler: std::path::PathBuf,
+}
+
+impl SmallDisk {
+    fn mount(dir: &std::path::Path, size: &str) -> SmallDisk {
+        std::fs::create_dir_all(dir).unwrap();
+        let out = std::process::Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(dir)
+            .output()
+            .expect("mount");
+        assert!(
+            out.status.success(),
+            "this test mounts a {size} tmpfs as the executive's state directory (it needs root): {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        SmallDisk {
+            dir: dir.to_path_buf(),
+            filler: dir.join("filler"),
+        }
+    }
+
+    /// Writes until the disk is full.
+    fn fill(&self) {
+        use std::io::Write;
+        let mut f = std::fs::File::create(&self.filler).unwrap();
+        let block = [0u8; 512];
+        while f.write_all(&block).is_ok() {}
+        let _ = f.sync_all();
+    }
+
+    fn make_room(&self) {
+        std::fs::remove_file(&self.filler).unwrap();
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("umount")
+            .arg("-l")
+            .arg(&self.dir)
+            .status();
+    }
+}
+
+/// Issue #13: the state directory's disk full while the executive journals. The plan pauses
+/// in front of the next move, which never reaches the servo unjournaled, and says why; with
+/// room again, Continue goes on, and the journal on the disk holds every step exactly once.
+#[test]
+fn a_full_state_disk_pauses_the_plan_before_the_next_move_and_room_lets_it_go_on() {
+    let mut lab = ArmLab::start("diskfull");
+    let disk = SmallDisk::mount(&lab.dir.join("state"), "64k");
+    lab.start_executive(0.03);
+    let ipc = lab.ipc("operator");
+    let mut op = Operator::new(&ipc);
+    let mut mode = ipc.subscriber::<ExecutiveMode>().unwrap();
+    let mut segments = ipc.subscriber::<shared_types::Segment>().unwrap();
+    assert_eq!(
+        op.load("fig3.plan", &fixture("fig3.plan"), false).accepted,
+        1
+    );
+    op.insist(Stimulus::Autoexec);
+    disk.fill();
+    let a = op.stimulus(Stimulus::Execute);
+    assert!(
+        a.message
+            .as_str()
+            .contains("not started: its journal entry cannot be written"),
+        "{}",
+        a.message.as_str()
+    );
+    // Paused, and no move went to the servo.
+    let m = eventually(Duration::from_secs(5), "the executive's mode", || {
+        mode.latest(shared_types::monotonic_ns())
+            .filter(|l| l.fresh)
+            .map(|l| l.sample)
+    });
+    assert_eq!(
+        (m.subchain_state, m.controller_mode),
+        (
+            SubchainState::Pause as u8,
+            shared_types::ControllerMode::Pause as u8
+        ),
+        "{m:?}"
+    );
+    assert_eq!(segments.drain(|_| {}), 0, "a move was sent unjournaled");
+    assert!(
+        lab.executive_log().contains("No space left on device"),
+        "{}",
+        lab.executive_log()
+    );
+    disk.make_room();
+    op.insist(Stimulus::Continue);
+    wait_idle(&ipc, &mut op, &lab, Duration::from_secs(60));
+    let j = Journal::load(&lab.dir.join("state"))
+        .unwrap()
+        .expect("journal");
+    assert_eq!(j.issued, (1..=10).collect::<Vec<_>>());
+    assert_eq!(j.completed, (1..=10).collect::<Vec<_>>());
+    // The disk goes first (declared after the lab), then the lab and its directory.
+}

@@ -241,15 +241,36 @@ impl Executor {
         }
     }
 
-    fn save(&mut self) {
-        if self.plan.is_some() {
-            if let Err(e) = self.journal.save(&self.state_dir) {
+    /// Writes the journal; false (and said) when it could not be written.
+    fn save(&mut self) -> bool {
+        if self.plan.is_none() {
+            return true;
+        }
+        match self.journal.save(&self.state_dir) {
+            Ok(()) => true,
+            Err(e) => {
                 self.say(format!(
                     "cannot write the journal in {}: {e}",
                     self.state_dir.display()
                 ));
+                false
             }
         }
+    }
+
+    /// Before any action reaches the servo, the journal must hold it: exactly once across
+    /// restarts depends on it. When it cannot be written (a full disk), the plan pauses in
+    /// front of the action; Continue writes it again and goes on.
+    fn pause_unjournaled(&mut self, index: usize) -> String {
+        self.state = State::auto(SubchainState::Pause);
+        self.controller_mode = ControllerMode::Pause;
+        let m = format!(
+            "step {} not started: its journal entry cannot be written: paused; make room in {} and Continue",
+            self.step_number(index),
+            self.state_dir.display()
+        );
+        self.say(m.clone());
+        m
     }
 
     fn say(&mut self, m: String) {
@@ -326,7 +347,9 @@ impl Executor {
                     if let Some(p) = self.journal.in_progress.take() {
                         let n = self.step_number(p.index);
                         self.journal.completed.push(n);
-                        self.save();
+                        // A completion that cannot be written is written with the next
+                        // action's entry, before that action starts (or the plan pauses).
+                        let _ = self.save();
                     }
                 }
                 let msg = self.enter(next, effect, out);
@@ -365,12 +388,15 @@ impl Executor {
                 // next time.
                 self.journal.cursor = 0;
                 self.journal.in_progress = None;
-                self.save();
+                let _ = self.save();
                 self.say(m.clone());
                 m
             }
             Effect::Resume => {
                 let p = self.journal.in_progress.expect("resume needs an action");
+                if !self.save() {
+                    return self.pause_unjournaled(p.index);
+                }
                 self.issue(p.index, p.segment_id, out);
                 format!("continuing step {}", self.step_number(p.index))
             }
@@ -382,7 +408,7 @@ impl Executor {
     fn fetch_and_parse(&mut self, out: &mut dyn Outputs) -> String {
         let len = self.plan_len();
         if self.plan.is_none() || self.journal.cursor >= len {
-            self.save();
+            let _ = self.save();
             let m = if self.plan.is_none() {
                 "Task plan file cannot be opened. Returning to 'Idle' state"
             } else {
@@ -406,7 +432,9 @@ impl Executor {
         let n = self.step_number(index);
         self.journal.issued.push(n);
         // Written before the servo hears of it: a crash now resumes this same action.
-        self.save();
+        if !self.save() {
+            return self.pause_unjournaled(index);
+        }
         self.issue(index, segment_id, out);
         let fetched = if self.journal.cursor >= len {
             Fetched::Done
@@ -644,7 +672,7 @@ impl Executor {
         let next_id = self.journal.next_segment_id;
         self.plan = Some((plan, goals));
         self.journal = Journal::new(name, text, legacy, next_id);
-        self.save();
+        let _ = self.save();
         self.sync_health();
         self.say(format!("plan {name} loaded ({} steps)", self.plan_len()));
         Answer {

@@ -372,3 +372,60 @@ fn the_operators_assist_definition_survives_a_restart() {
     assert!(ex.show_assist().body.contains("operator definition: none"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A journal that cannot be written (the state directory's disk full, here a file in its
+/// place) stops the plan in front of the next action: it never reaches the servo unjournaled.
+/// Continue while it still fails pauses again; once there is room, the same action goes on and
+/// the plan finishes with every step exactly once, on disk too.
+#[test]
+fn an_unwritable_journal_pauses_the_plan_before_the_next_action() {
+    let dir = state_dir("full");
+    let (mut ex, _) = Executor::new(Titan2::nominal(), dir.clone(), 1.0);
+    let mut out = Record::default();
+    assert!(
+        ex.load_plan("fig3.plan", &fixture("fig3.plan"), false, true)
+            .accepted
+    );
+    start(&mut ex, &mut out);
+    for _ in 0..2 {
+        let last = *out.segments.last().unwrap();
+        ex.observe(Some(&servo(Some(&last))), true, &mut out);
+    }
+    assert_eq!(out.segments.len(), 3, "steps 1-2 done, 3 running");
+    // The disk fills: the directory cannot be written any more.
+    std::fs::remove_dir_all(&dir).unwrap();
+    std::fs::write(&dir, b"in the way").unwrap();
+    let last = *out.segments.last().unwrap();
+    ex.observe(Some(&servo(Some(&last))), true, &mut out);
+    assert_eq!(out.segments.len(), 3, "step 4 must not start unjournaled");
+    assert_eq!(ex.state.sub, SubchainState::Pause);
+    assert_eq!(ex.mode().controller_mode, ControllerMode::Pause as u8);
+    let said = ex.status().body;
+    assert!(
+        said.contains("step 4 not started: its journal entry cannot be written"),
+        "{said}"
+    );
+    let a = ex.stimulus(Stimulus::Continue, Source::Operator, &mut out);
+    assert_eq!(out.segments.len(), 3, "still no room: {}", a.message);
+    assert_eq!(ex.state.sub, SubchainState::Pause);
+    // Room again.
+    std::fs::remove_file(&dir).unwrap();
+    let a = ex.stimulus(Stimulus::Continue, Source::Operator, &mut out);
+    assert!(a.accepted, "{}", a.message);
+    assert_eq!(out.segments.last().unwrap().plan_step, 4);
+    for _ in 0..20 {
+        if ex.state.fsm == FsmState::Idle {
+            break;
+        }
+        let last = *out.segments.last().unwrap();
+        ex.observe(Some(&servo(Some(&last))), true, &mut out);
+    }
+    let steps: Vec<u32> = out.segments.iter().map(|s| s.plan_step).collect();
+    assert_eq!(steps, (1..=10).collect::<Vec<_>>());
+    assert_eq!(ex.journal().completed, (1..=10).collect::<Vec<_>>());
+    let disk = hmctr_executive::journal::Journal::load(&dir)
+        .unwrap()
+        .unwrap();
+    assert_eq!(disk.completed, (1..=10).collect::<Vec<_>>());
+    let _ = std::fs::remove_dir_all(&dir);
+}
