@@ -195,6 +195,19 @@ fn play_storm(
     faults
 }
 
+/// A simulator's `status` answer on its control socket in `run`.
+fn sim_status(run: &std::path::Path, socket: &str) -> String {
+    use std::os::unix::net::UnixDatagram;
+    let me = run.join(format!("status-{}", unique_instance("q")));
+    let sock = UnixDatagram::bind(&me).unwrap();
+    sock.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
+    sock.send_to(b"status", run.join(socket)).unwrap();
+    let mut buf = vec![0u8; 8192];
+    let n = sock.recv(&mut buf).unwrap_or(0);
+    let _ = std::fs::remove_file(&me);
+    String::from_utf8_lossy(&buf[..n]).to_string()
+}
+
 fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
     std::env::var(name)
         .ok()
@@ -289,20 +302,22 @@ fn the_demo_finishes_through_kills_and_stops_of_every_process_but_the_servo() {
     }
     let report = format!(
         "seed {seed}: {} faults in {demos} B-14 runs, each step of each run exactly once, {pauses} pauses, 0 link losses\n{table}\
-         servo    window   late cycles  p99.9 µs  max µs  host stalls\n\
-         baseline {:6.1} s {:>11}  {:>8.1}  {:>6.1}  {:>11}\n\
-         storm    {:6.1} s {:>11}  {:>8.1}  {:>6.1}  {:>11}\n",
+         servo    window   late cycles  p99.9 µs  max µs  host stalls  host p99.9 µs\n\
+         baseline {:6.1} s {:>11}  {:>8.1}  {:>6.1}  {:>11}  {:>13.1}\n\
+         storm    {:6.1} s {:>11}  {:>8.1}  {:>6.1}  {:>11}  {:>13.1}\n",
         injected.len(),
         baseline.seconds,
         baseline.late_cycles,
         baseline.p999_ns as f64 / 1e3,
         baseline.max_ns as f64 / 1e3,
         baseline.host_stalls,
+        baseline.host_p999_ns as f64 / 1e3,
         stormy.seconds,
         stormy.late_cycles,
         stormy.p999_ns as f64 / 1e3,
         stormy.max_ns as f64 / 1e3,
         stormy.host_stalls,
+        stormy.host_p999_ns as f64 / 1e3,
     );
     println!("{report}");
     let report = format!("{report}{outputs}");
@@ -312,14 +327,33 @@ fn the_demo_finishes_through_kills_and_stops_of_every_process_but_the_servo() {
     );
     // Every pause has a cause among the faults (an executive that restarts comes back paused).
     assert!(pauses <= injected.len() as u64, "{report}");
+    // The scripted operator pressed Next again only for presses a fault lost: a few per
+    // reader or executive fault at most (one every 3 s while it is down or stopped).
+    let status = sim_status(&run.0, "minimaster.ctl");
+    let repeats = count_after(&status, "key_repeats=");
+    let lossy = injected
+        .iter()
+        .filter(|f| matches!(f.target, "hmctr-minimaster" | "hmctr-executive"))
+        .count() as u64;
+    println!("the scripted operator pressed a key again {repeats} times ({lossy} reader and executive faults)");
+    assert!(
+        repeats <= 3 * lossy,
+        "{repeats} repeats for {lossy} faults\n{report}"
+    );
     assert_servo_unmoved(&baseline, &stormy, &report);
     drop(up);
 }
 
+/// A p99.9 wake-up lateness below a tenth of the servo's period cannot delay a cycle: under
+/// it the suite does not compare (this VM's quiet baselines range 31–163 µs from run to run,
+/// and a loaded sibling vCPU doubles the lower ones; the soak's table reports every ratio).
+const P999_FLOOR_NS: f64 = 100_000.0;
+
 /// The servo under faults against its own baseline of the same run: late cycles at most the
 /// baseline's rate plus the host's own stalls in the window; p99.9 lateness at most 1.2× the
-/// baseline's (and at least a floor of 50 µs, below which a 2-core VM's scheduler noise is all
-/// there is).
+/// baseline's, the baseline scaled by how much the host itself (the cyclictest thread beside
+/// the servo) got worse in the window, if it did, and at least [`P999_FLOOR_NS`]. What the host does to every thread on the CPU
+/// is the host's; what it does to the servo alone is a failure.
 fn assert_servo_unmoved(baseline: &Window, stormy: &Window, report: &str) {
     let expected_late =
         (baseline.late_cycles as f64 / baseline.seconds * stormy.seconds).ceil() as u64;
@@ -330,10 +364,11 @@ fn assert_servo_unmoved(baseline: &Window, stormy: &Window, report: &str) {
         expected_late,
         stormy.host_stalls
     );
-    let bound = (baseline.p999_ns as f64 * 1.2).max(50_000.0);
+    let host_worse = (stormy.host_p999_ns as f64 / baseline.host_p999_ns.max(1) as f64).max(1.0);
+    let bound = (baseline.p999_ns as f64 * 1.2 * host_worse).max(P999_FLOOR_NS);
     assert!(
         (stormy.p999_ns as f64) <= bound,
-        "p99.9 lateness {:.1} µs under faults against {:.1} µs allowed\n{report}",
+        "p99.9 lateness {:.1} µs under faults against {:.1} µs allowed (1.2 × the baseline's × {host_worse:.2}, the host's own change)\n{report}",
         stormy.p999_ns as f64 / 1e3,
         bound / 1e3
     );
@@ -561,20 +596,22 @@ fn the_servo_holds_within_the_staleness_timeout_when_the_command_source_dies() {
             to_stale <= timeout + period + lateness,
             "{mode:?}: stale {to_stale:?} after the kill, timeout {timeout:?} + one cycle + {lateness:?}"
         );
-        // From then on the commanded speed only falls, to rest.
+        // From then on the commanded speed only falls, to rest. Per cycle (the servo steps
+        // its command by its nominal period; sample stamps jitter with each wake-up), over
+        // the cycles between two samples this test saw.
         let speed = |a: &ServoState, b: &ServoState| {
-            let dt = (b.stamp_ns - a.stamp_ns) as f64 * 1e-9;
+            let cycles = (b.seq - a.seq).max(1) as f64;
             a.q_cmd
                 .iter()
                 .zip(&b.q_cmd)
-                .map(|(x, y)| (y - x).abs() / dt)
+                .map(|(x, y)| (y - x).abs() / (cycles * period.as_secs_f64()))
                 .fold(0.0, f64::max)
         };
         let after = &seen[stale..];
         let speeds: Vec<f64> = after.windows(2).map(|w| speed(&w[0], &w[1])).collect();
         for (i, w) in speeds.windows(2).enumerate() {
             assert!(
-                w[1] <= w[0] * 1.05 + 1e-4,
+                w[1] <= w[0] * (1.0 + 1e-6) + 1e-7,
                 "{mode:?}: commanded speed grew on stale data, cycle {i}: {:.5} → {:.5} rad/s",
                 w[0],
                 w[1]

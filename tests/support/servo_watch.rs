@@ -2,6 +2,10 @@
 //! `hmctr/servo/state` (the servo measures it itself and publishes it every cycle), the servo's
 //! own late-cycle counter, and a cyclictest-like thread beside it on the servo's CPU that sees
 //! the host's own stalls. Windows of the same run are compared: a baseline against a fault.
+//!
+//! The thread wakes four times per servo period, so a stall long enough to make a servo cycle
+//! late by a period (1 ms) delays one of its wake-ups by at least three quarters of one,
+//! whatever the two phases: such a wake-up is a host stall.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -44,7 +48,8 @@ pub struct Window {
     pub p50_ns: i64,
     pub p999_ns: i64,
     pub max_ns: i64,
-    /// Wake-ups of the cyclictest thread more than one period (1 ms) late, and its p99.9.
+    /// Stalls the cyclictest thread saw (runs of wake-ups late by over 0.75 ms), and the p99.9
+    /// of its lateness.
     pub host_stalls: u64,
     pub host_p999_ns: i64,
 }
@@ -54,7 +59,7 @@ impl std::fmt::Display for Window {
         write!(
             f,
             "{:.1} s: {} late cycles, lateness p50 {:.1} µs p99.9 {:.1} µs max {:.1} µs \
-             ({} cycles seen, {} missed); host: {} stalls > 1 ms, p99.9 {:.1} µs",
+             ({} cycles seen, {} missed); host: {} stalls, p99.9 {:.1} µs",
             self.seconds,
             self.late_cycles,
             self.p50_ns as f64 / 1e3,
@@ -81,6 +86,9 @@ pub struct ServoWatch {
 const SERVO_CPU: usize = 1;
 const HOST_THREAD_PRIORITY: i32 = 75;
 const PERIOD_NS: u64 = 1_000_000;
+/// The cyclictest thread's period, and the lateness that counts as a host stall.
+const HOST_PERIOD_NS: u64 = PERIOD_NS / 4;
+const HOST_STALL_NS: i64 = (PERIOD_NS - HOST_PERIOD_NS) as i64;
 
 impl ServoWatch {
     pub fn start(instance: &str) -> ServoWatch {
@@ -114,8 +122,8 @@ impl ServoWatch {
                 ..Default::default()
             };
             let _ = tx.send(rt.apply().is_empty());
-            let mut next = monotonic_ns() + PERIOD_NS;
-            let mut wakes = Vec::with_capacity(1024);
+            let mut next = monotonic_ns() + HOST_PERIOD_NS;
+            let mut wakes = Vec::with_capacity(4096);
             while !s.load(Ordering::Relaxed) {
                 let ts = nix::libc::timespec {
                     tv_sec: (next / 1_000_000_000) as i64,
@@ -138,10 +146,10 @@ impl ServoWatch {
                 if wakes.len() == wakes.capacity() {
                     l.lock().unwrap().wakes.append(&mut wakes);
                 }
-                next += PERIOD_NS;
+                next += HOST_PERIOD_NS;
                 // After a stall longer than a period, go on from now (as the servo does).
                 if next < now {
-                    next = now + PERIOD_NS;
+                    next = now + HOST_PERIOD_NS;
                 }
             }
             l.lock().unwrap().wakes.append(&mut wakes);
@@ -181,7 +189,12 @@ impl ServoWatch {
             .filter(|k| (from_ns..to_ns).contains(&k.at_ns))
             .map(|k| k.late_ns)
             .collect();
-        w.host_stalls = host.iter().filter(|l| **l > PERIOD_NS as i64).count() as u64;
+        // One stall may delay a few wake-ups in a row: count the runs.
+        w.host_stalls = host
+            .windows(2)
+            .filter(|p| p[1] > HOST_STALL_NS && p[0] <= HOST_STALL_NS)
+            .count() as u64
+            + u64::from(host.first().is_some_and(|l| *l > HOST_STALL_NS));
         (_, w.host_p999_ns, _) = quantiles(&mut host);
         w
     }
