@@ -33,18 +33,7 @@ fn the_chain_shapes_every_twist_and_killing_the_service_makes_the_servo_hold() {
         fsm_state: FsmState::ManualTeleop as u8,
         ..Default::default()
     };
-    // A cutting plane through the tool's neighbourhood (seed 2.4.1.1), in the world frame.
-    let cfg = AssistConfig {
-        functions: assist_fn::PLANAR,
-        goal: [1.3, 0.2, 1.2],
-        p1: [1.0, 0.2, 1.2],
-        p2: [1.0, 0.2, 1.5],
-        linear_scale: 0.1,
-        angular_scale: 0.1,
-        rotation_accuracy: 0.06,
-        position_accuracy: 0.005,
-        ..Default::default()
-    };
+    let cfg = hmctr_system_tests::cutting_plane_near_home();
     let end = Instant::now() + Duration::from_secs(3);
     while Instant::now() < end {
         mode.publish(teleopas).unwrap();

@@ -195,19 +195,6 @@ fn play_storm(
     faults
 }
 
-/// A simulator's `status` answer on its control socket in `run`.
-fn sim_status(run: &std::path::Path, socket: &str) -> String {
-    use std::os::unix::net::UnixDatagram;
-    let me = run.join(format!("status-{}", unique_instance("q")));
-    let sock = UnixDatagram::bind(&me).unwrap();
-    sock.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
-    sock.send_to(b"status", run.join(socket)).unwrap();
-    let mut buf = vec![0u8; 8192];
-    let n = sock.recv(&mut buf).unwrap_or(0);
-    let _ = std::fs::remove_file(&me);
-    String::from_utf8_lossy(&buf[..n]).to_string()
-}
-
 fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
     std::env::var(name)
         .ok()
@@ -329,7 +316,7 @@ fn the_demo_finishes_through_kills_and_stops_of_every_process_but_the_servo() {
     assert!(pauses <= injected.len() as u64, "{report}");
     // The scripted operator pressed Next again only for presses a fault lost: a few per
     // reader or executive fault at most (one every 3 s while it is down or stopped).
-    let status = sim_status(&run.0, "minimaster.ctl");
+    let status = hmctr_system_tests::sim_ask(&run.0.join("minimaster.ctl"), "status");
     let repeats = count_after(&status, "key_repeats=");
     let lossy = injected
         .iter()
@@ -485,8 +472,7 @@ fn a_scan_flat_out_and_one_killed_midway_leave_the_servo_as_it_was() {
 #[test]
 fn the_servo_holds_within_the_staleness_timeout_when_the_command_source_dies() {
     use shared_types::{
-        assist_fn, AssistConfig, ControllerMode, ExecutiveMode, FsmState, MotionState, ServoFaults,
-        ServoState,
+        AssistConfig, ControllerMode, ExecutiveMode, FsmState, MotionState, ServoFaults, ServoState,
     };
     let servo_toml: toml::Table =
         toml::from_str(&std::fs::read_to_string(config_dir().join("servo.toml")).unwrap()).unwrap();
@@ -542,17 +528,7 @@ fn the_servo_holds_within_the_staleness_timeout_when_the_command_source_dies() {
             rearms
         })
     };
-    let plane = AssistConfig {
-        functions: assist_fn::PLANAR,
-        goal: [1.3, 0.2, 1.2],
-        p1: [1.0, 0.2, 1.2],
-        p2: [1.0, 0.2, 1.5],
-        linear_scale: 0.1,
-        angular_scale: 0.1,
-        rotation_accuracy: 0.06,
-        position_accuracy: 0.005,
-        ..Default::default()
-    };
+    let plane = hmctr_system_tests::cutting_plane_near_home();
 
     // Kills `victim` once the servo follows in `mode`; returns (kill → stale, the noticing
     // cycle's lateness, stale → holding) and checks the deceleration on the way.

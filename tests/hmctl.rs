@@ -3,7 +3,7 @@
 use std::process::Command;
 use std::time::Duration;
 
-use hmctr_system_tests::{bin_path, eventually, ArmLab};
+use hmctr_system_tests::{bin_path, eventually, member_pid, ArmLab};
 
 fn hmctl(lab: &ArmLab, args: &[&str]) -> (i32, String, String) {
     let out = Command::new(bin_path("hmctl"))
@@ -301,25 +301,6 @@ fn assist_set_show_and_off() {
     );
 }
 
-/// The pid of this lab's process running `exe` (found by its `HMCTR_INSTANCE`).
-fn pid_of(instance: &str, exe: &str) -> Option<i32> {
-    let want = format!("{}={instance}", hmctr_ipc::INSTANCE_ENV);
-    for e in std::fs::read_dir("/proc").ok()?.flatten() {
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
-            continue;
-        };
-        let comm = std::fs::read_to_string(e.path().join("comm")).unwrap_or_default();
-        if comm.trim() != exe.chars().take(15).collect::<String>() {
-            continue;
-        }
-        let env = std::fs::read(e.path().join("environ")).unwrap_or_default();
-        if env.split(|b| *b == 0).any(|kv| kv == want.as_bytes()) {
-            return Some(pid);
-        }
-    }
-    None
-}
-
 /// `hmctl up` in lab `instance`, once it says the lab is up.
 fn hmctl_up(instance: &str) -> hmctr_system_tests::Proc {
     let mut up = Command::new(bin_path("hmctl"));
@@ -371,12 +352,8 @@ fn up_restarts_a_killed_service_and_status_shows_the_gap_and_the_recovery() {
     assert_eq!(json(&out)["services"]["executive"]["alive"], true, "{out}");
 
     // Kill the executive: status reports it missing and the lab degraded…
-    let pid = pid_of(&instance, "hmctr-executive").expect("executive pid");
-    nix::sys::signal::kill(
-        nix::unistd::Pid::from_raw(pid),
-        nix::sys::signal::Signal::SIGKILL,
-    )
-    .unwrap();
+    let pid = member_pid(&instance, "hmctr-executive").expect("executive pid");
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGKILL).unwrap();
     std::thread::sleep(Duration::from_millis(300));
     let (code, out) = status(&["status"]);
     let line = out
@@ -397,7 +374,7 @@ fn up_restarts_a_killed_service_and_status_shows_the_gap_and_the_recovery() {
         std::thread::sleep(Duration::from_millis(200));
     }
     assert_eq!(back.0, 0, "{}", back.1);
-    let new_pid = pid_of(&instance, "hmctr-executive").expect("executive back");
+    let new_pid = member_pid(&instance, "hmctr-executive").expect("executive back");
     assert_ne!(new_pid, pid);
     up.signal(nix::sys::signal::Signal::SIGINT);
     assert!(
@@ -405,7 +382,7 @@ fn up_restarts_a_killed_service_and_status_shows_the_gap_and_the_recovery() {
         "hmctl up did not stop"
     );
     assert!(
-        pid_of(&instance, "hmctr-servo").is_none(),
+        member_pid(&instance, "hmctr-servo").is_none(),
         "the servo outlived the lab"
     );
 }
@@ -604,7 +581,7 @@ fn a_killed_hmctl_up_takes_its_whole_lab_with_it() {
     let members = hmctr_system_tests::lab_file().members;
     for m in &members {
         assert!(
-            pid_of(&instance, &m.binary).is_some(),
+            member_pid(&instance, &m.binary).is_some(),
             "{} is not running",
             m.name
         );
@@ -617,7 +594,7 @@ fn a_killed_hmctl_up_takes_its_whole_lab_with_it() {
         || {
             members
                 .iter()
-                .all(|m| pid_of(&instance, &m.binary).is_none())
+                .all(|m| member_pid(&instance, &m.binary).is_none())
                 .then_some(())
         },
     );

@@ -199,6 +199,37 @@ impl CpuHog {
     }
 }
 
+/// A cutting plane through the tool's neighbourhood at the Titan II's home (seed 2.4.1.1), in
+/// the world frame: the planar assist the assisted-teleop lab tests apply.
+pub fn cutting_plane_near_home() -> shared_types::AssistConfig {
+    shared_types::AssistConfig {
+        functions: shared_types::assist_fn::PLANAR,
+        goal: [1.3, 0.2, 1.2],
+        p1: [1.0, 0.2, 1.2],
+        p2: [1.0, 0.2, 1.5],
+        linear_scale: 0.1,
+        angular_scale: 0.1,
+        rotation_accuracy: 0.06,
+        position_accuracy: 0.005,
+        ..Default::default()
+    }
+}
+
+/// Sends `command` to a simulator's control socket `socket` and returns its answer.
+pub fn sim_ask(socket: &std::path::Path, command: &str) -> String {
+    use std::os::unix::net::UnixDatagram;
+    let dir = socket.parent().expect("the socket's directory");
+    let me = dir.join(format!("ctl-client-{}", unique_instance("c")));
+    let sock = UnixDatagram::bind(&me).unwrap();
+    sock.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
+    sock.send_to(command.as_bytes(), socket)
+        .unwrap_or_else(|e| panic!("sim control {command:?}: {e}"));
+    let mut buf = vec![0u8; 8192];
+    let n = sock.recv(&mut buf).unwrap_or(0);
+    let _ = std::fs::remove_file(&me);
+    String::from_utf8_lossy(&buf[..n]).to_string()
+}
+
 /// A deterministic byte pattern for contract tests: byte `i` of the sample of topic `topic`.
 pub fn pattern_byte(topic: usize, i: usize) -> u8 {
     let mut x = (topic as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (i as u64);
@@ -494,18 +525,7 @@ impl MasterLab {
 
     /// Sends a command to the simulator's control socket and returns its answer.
     pub fn sim_control(&self, command: &str) -> String {
-        use std::os::unix::net::UnixDatagram;
-        let me = self
-            .dir
-            .join(format!("ctl-client-{}", unique_instance("c")));
-        let sock = UnixDatagram::bind(&me).unwrap();
-        sock.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
-        sock.send_to(command.as_bytes(), self.dir.join("minimaster.ctl"))
-            .unwrap_or_else(|e| panic!("sim control {command:?}: {e}"));
-        let mut buf = vec![0u8; 8192];
-        let n = sock.recv(&mut buf).unwrap_or(0);
-        let _ = std::fs::remove_file(&me);
-        String::from_utf8_lossy(&buf[..n]).to_string()
+        sim_ask(&self.dir.join("minimaster.ctl"), command)
     }
 
     /// The LCD as the simulator shows it.
