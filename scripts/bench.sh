@@ -4,13 +4,13 @@
 #
 #   scripts/bench.sh [NAME...]      (default: all, about 25 minutes on the 2-core lab VM)
 #
-# NAME is one of: servo ik reader chain assist estop idle stereo accuracy. Each runs the
+# NAME is one of: servo ik reader chain assist estop linkhog idle stereo accuracy. Each runs the
 # command its BENCHMARKS.md section names; its output goes into the report under its name.
 # Exit status: non-zero if any bench failed (the report says which; the others still run).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 
-all=(servo ik reader chain assist estop idle stereo accuracy)
+all=(servo ik reader chain assist estop linkhog idle stereo accuracy)
 names=("$@")
 [ ${#names[@]} -eq 0 ] && names=("${all[@]}")
 
@@ -22,6 +22,7 @@ command_of() {
     chain) echo "cargo bench -p hmctr-benches --bench chain" ;;
     assist) echo "scripts/bench-assist.sh --samples 4000" ;;
     estop) echo "scripts/bench-estop.sh 1000" ;;
+    linkhog) echo "scripts/bench-link-hog.sh 25" ;;
     idle) echo "scripts/bench-idle.sh 30" ;;
     stereo) echo "scripts/bench-stereo.sh 10" ;;
     accuracy) echo "cargo run --release -p hmctr-sensor-head --example accuracy" ;;

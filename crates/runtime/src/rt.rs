@@ -127,8 +127,8 @@ pub fn is_unbound_kernel_worker(comm: &str) -> bool {
 /// (`tty_flip_buffer_push` → `flush_to_ldisc`), run by `kworker/u*` threads at normal priority.
 /// A CPU hog at normal priority delays those threads by tens of milliseconds, and the arm
 /// link's frames with them, however high the servo's own priority (measured on the 2-core lab
-/// VM: 16 link losses in 25 s with a spinning process on each core; none with the workers at
-/// SCHED_FIFO 60). The pool starts new workers when it needs them, so call this again now and
+/// VM: 16 link losses in 25 s with a spinning process on each core and builds beside them;
+/// none with the workers at SCHED_FIFO 60; scripts/bench-link-hog.sh). The pool starts new workers when it needs them, so call this again now and
 /// then (the servo's supervisor does, every second).
 pub fn boost_kernel_workers(priority: i32) -> KernelWorkers {
     let mut out = KernelWorkers::default();
