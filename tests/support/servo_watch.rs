@@ -49,7 +49,8 @@ pub struct Window {
     pub p999_ns: i64,
     pub max_ns: i64,
     /// Stalls the cyclictest thread saw (runs of wake-ups late by over 0.75 ms), and the p99.9
-    /// of its lateness.
+    /// of its worst lateness in each servo period (of its four wake-ups), so that the host's
+    /// distribution has one sample a period, as the servo's does.
     pub host_stalls: u64,
     pub host_p999_ns: i64,
 }
@@ -87,7 +88,7 @@ const SERVO_CPU: usize = 1;
 const HOST_THREAD_PRIORITY: i32 = 75;
 const PERIOD_NS: u64 = 1_000_000;
 /// The cyclictest thread's period, and the lateness that counts as a host stall.
-const HOST_PERIOD_NS: u64 = PERIOD_NS / 4;
+pub const HOST_PERIOD_NS: u64 = PERIOD_NS / 4;
 const HOST_STALL_NS: i64 = (PERIOD_NS - HOST_PERIOD_NS) as i64;
 
 impl ServoWatch {
@@ -183,7 +184,7 @@ impl ServoWatch {
         }
         let mut late: Vec<i64> = cycles.iter().map(|c| c.period_error_ns).collect();
         (w.p50_ns, w.p999_ns, w.max_ns) = quantiles(&mut late);
-        let mut host: Vec<i64> = log
+        let host: Vec<i64> = log
             .wakes
             .iter()
             .filter(|k| (from_ns..to_ns).contains(&k.at_ns))
@@ -195,6 +196,11 @@ impl ServoWatch {
             .filter(|p| p[1] > HOST_STALL_NS && p[0] <= HOST_STALL_NS)
             .count() as u64
             + u64::from(host.first().is_some_and(|l| *l > HOST_STALL_NS));
+        let per_period = (PERIOD_NS / HOST_PERIOD_NS) as usize;
+        let mut host: Vec<i64> = host
+            .chunks(per_period)
+            .map(|c| c.iter().copied().max().unwrap_or(0))
+            .collect();
         (_, w.host_p999_ns, _) = quantiles(&mut host);
         w
     }
