@@ -14,9 +14,7 @@ use shared_types::{
     MotionState, Segment, ServoFaults, ServoState,
 };
 
-/// The e-stop latency bench's trials (tests/bin/estop_latency.rs runs them too).
-#[path = "estop_latency.rs"]
-mod estop_latency;
+use crate::estop_latency;
 
 /// The test plays the executive: it publishes the mode heartbeat and segments.
 struct Exec {
@@ -271,6 +269,40 @@ fn a_nan_twist_is_rejected_and_counted() {
     assert!(
         max_abs_diff(&s.q_cmd, &s0.q) < 1e-3,
         "the arm moved on NaN input"
+    );
+    let _ = &mut lab;
+}
+
+/// A garbled serial line (issue #13): random bytes, replies with a bad CRC and replies cut
+/// short, in a flood, are counted and skipped; the link holds and the arm holds still.
+#[test]
+fn garbage_corrupt_and_truncated_replies_are_counted_and_skipped() {
+    let mut lab = ArmLab::start("garble");
+    let ipc = lab.ipc("test_exec");
+    let mut exec = Exec::new(&ipc);
+    let s0 = exec.wait_link();
+    exec.set_mode(ControllerMode::Pause, 0);
+    exec.watch(Duration::from_millis(200), |_| false);
+    let before = exec.state();
+    for command in ["garbage 4096", "corrupt 20", "truncate 20", "garbage 65536"] {
+        lab.sim_control(command);
+        exec.watch(Duration::from_millis(150), |_| false);
+    }
+    let counted = exec.watch(Duration::from_secs(3), |s| {
+        s.bad_frames >= before.bad_frames + 40
+    });
+    let after = exec.state();
+    assert!(
+        counted,
+        "{} bad frames counted for 40 bad replies and two bursts of garbage\n{}",
+        after.bad_frames - before.bad_frames,
+        lab.servo_log()
+    );
+    assert_eq!(after.link_losses, before.link_losses, "{}", lab.servo_log());
+    assert_eq!(after.link_healthy, 1);
+    assert!(
+        max_abs_diff(&after.q_cmd, &s0.q) < 1e-3,
+        "the arm moved on garbage"
     );
     let _ = &mut lab;
 }

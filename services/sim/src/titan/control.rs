@@ -8,6 +8,7 @@
 //! | `garbage N`  | send N random bytes to the host just before the next reply      |
 //! | `stall MS`   | stop reading and replying for MS ms (the model keeps running)   |
 //! | `corrupt N`  | flip a payload bit in the next N replies so their CRC fails     |
+//! | `truncate N` | cut the next N replies short (only their first half is sent)    |
 //! | `status`     | reply with the counters and the current q in degrees            |
 //! | `brake-edge` | reply `ok <rise_ns> <fall_ns> <brake>`: when the sim read the    |
 //! |              | last setpoint frame raising BRAKE (after frames without it) and  |
@@ -34,6 +35,7 @@ pub enum Command {
     Garbage(usize),
     Stall(u64),
     Corrupt(u32),
+    Truncate(u32),
     Status,
     BrakeEdge,
 }
@@ -59,6 +61,7 @@ pub fn parse(text: &str) -> Result<Command, CommandError> {
         "garbage" => Command::Garbage(number(MAX_GARBAGE as u64)? as usize),
         "stall" => Command::Stall(number(MAX_STALL_MS)?),
         "corrupt" => Command::Corrupt(number(u64::from(u32::MAX))? as u32),
+        "truncate" => Command::Truncate(number(u64::from(u32::MAX))? as u32),
         "status" => bare(Command::Status)?,
         "brake-edge" => bare(Command::BrakeEdge)?,
         other => return Err(CommandError::Unknown(other.into())),
@@ -73,6 +76,7 @@ mod tests {
     #[test]
     fn parses_commands() {
         assert_eq!(parse("drop 3"), Ok(Command::Drop(3)));
+        assert_eq!(parse("truncate 2\n"), Ok(Command::Truncate(2)));
         assert_eq!(parse(" garbage 100\n"), Ok(Command::Garbage(100)));
         assert_eq!(parse("stall 250"), Ok(Command::Stall(250)));
         assert_eq!(parse("corrupt 1"), Ok(Command::Corrupt(1)));

@@ -77,6 +77,8 @@ pub struct Counters {
     pub replies_lost: u64,
     /// Replies corrupted on purpose (`corrupt N`).
     pub replies_corrupted: u64,
+    /// Replies cut short on purpose (`truncate N`).
+    pub replies_truncated: u64,
     /// Random bytes sent on purpose (`garbage N`).
     pub garbage_bytes_sent: u64,
 }
@@ -87,6 +89,7 @@ struct Faults {
     drop: u32,
     garbage: usize,
     corrupt: u32,
+    truncate: u32,
     stall: Stall,
 }
 
@@ -186,6 +189,7 @@ pub fn run(opts: &TitanOptions) -> Result<Counters, BoxError> {
         replies_sent = c.replies_sent,
         replies_lost = c.replies_lost,
         replies_corrupted = c.replies_corrupted,
+        replies_truncated = c.replies_truncated,
         garbage_bytes_sent = c.garbage_bytes_sent,
         "titan sim exiting"
     );
@@ -281,7 +285,7 @@ impl Server {
         }
 
         let mut frame = [0u8; MAX_FRAME];
-        let len = encode_feedback(&self.arm.feedback(), self.reply_seq, &mut frame);
+        let mut len = encode_feedback(&self.arm.feedback(), self.reply_seq, &mut frame);
         self.reply_seq = self.reply_seq.wrapping_add(1);
         if self.faults.corrupt > 0 {
             self.faults.corrupt -= 1;
@@ -289,6 +293,13 @@ impl Server {
             // decoder counts a CRC error (not just garbage).
             frame[HEADER_LEN + 3] ^= 0x01;
             self.counters.replies_corrupted += 1;
+        }
+        if self.faults.truncate > 0 {
+            self.faults.truncate -= 1;
+            // Header and half the payload: the host's decoder takes the next frame's bytes
+            // for the rest, fails the CRC and resynchronises.
+            len /= 2;
+            self.counters.replies_truncated += 1;
         }
         if self.tx.push(&frame[..len]) {
             self.counters.replies_sent += 1;
@@ -363,6 +374,7 @@ impl Server {
             Command::Drop(n) => self.faults.drop = n,
             Command::Garbage(n) => self.faults.garbage = n,
             Command::Corrupt(n) => self.faults.corrupt = n,
+            Command::Truncate(n) => self.faults.truncate = n,
             Command::Stall(ms) => self.faults.stall.start(Duration::from_millis(ms)),
             Command::Status => return self.status_line(),
             Command::BrakeEdge => {
@@ -397,8 +409,8 @@ impl Server {
             .collect();
         format!(
             "ok setpoints_ok={} setpoints_dropped={} bad_frames={} bytes_skipped={} \
-             replies_sent={} replies_lost={} replies_corrupted={} garbage_bytes_sent={} \
-             status=0x{:04x} q_deg={} wrench={}",
+             replies_sent={} replies_lost={} replies_corrupted={} replies_truncated={} \
+             garbage_bytes_sent={} status=0x{:04x} q_deg={} wrench={}",
             c.setpoints_ok,
             c.setpoints_dropped,
             c.bad_frames,
@@ -406,6 +418,7 @@ impl Server {
             c.replies_sent,
             c.replies_lost,
             c.replies_corrupted,
+            c.replies_truncated,
             c.garbage_bytes_sent,
             self.arm.status().bits(),
             q.join(","),
