@@ -72,6 +72,11 @@ pub struct Limits {
     /// Its nice value (0: the default).
     #[serde(default)]
     pub nice: i32,
+    /// The memory it may take, MiB (its unit's `MemoryMax=`; none: no cap). The simulated lab
+    /// caps the process's private writable memory (RLIMIT_DATA): an allocation beyond it is
+    /// refused and the process ends, as the OOM killer ends it inside its unit's cgroup.
+    #[serde(default)]
+    pub memory_mb: Option<u64>,
 }
 
 impl Limits {
@@ -89,6 +94,17 @@ impl Limits {
         if self.nice != 0 {
             // SAFETY: a plain syscall on the calling process.
             if unsafe { nix::libc::setpriority(nix::libc::PRIO_PROCESS, 0, self.nice) } != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+        }
+        if let Some(mb) = self.memory_mb {
+            let bytes = (mb << 20) as nix::libc::rlim_t;
+            let limit = nix::libc::rlimit {
+                rlim_cur: bytes,
+                rlim_max: bytes,
+            };
+            // SAFETY: a plain syscall on the calling process with a valid struct.
+            if unsafe { nix::libc::setrlimit(nix::libc::RLIMIT_DATA, &limit) } != 0 {
                 return Err(std::io::Error::last_os_error());
             }
         }
@@ -282,6 +298,14 @@ pub fn unit_disagreements(lab: &Lab, member: &Member, unit: &str) -> Vec<String>
             member.limits.nice
         ));
     }
+    let memory = unit_value(unit, "MemoryMax").map(memory_mb);
+    if memory.clone().transpose() != Ok(member.limits.memory_mb) {
+        out.push(format!(
+            "MemoryMax is {:?}, the lab file says memory_mb = {:?}",
+            unit_value(unit, "MemoryMax"),
+            member.limits.memory_mb
+        ));
+    }
     let delay =
         unit_value(unit, "RestartSec").and_then(|v| v.trim_end_matches('s').parse::<f64>().ok());
     if delay != Some(lab.restart_delay.as_secs_f64()) {
@@ -292,6 +316,22 @@ pub fn unit_disagreements(lab: &Lab, member: &Member, unit: &str) -> Vec<String>
         ));
     }
     out
+}
+
+/// A unit's `MemoryMax=` in MiB (`1G`, `512M`, bytes without a suffix).
+fn memory_mb(value: &str) -> Result<u64, String> {
+    let v = value.trim();
+    let (digits, shift) = match v.chars().last() {
+        Some('K') => (&v[..v.len() - 1], 10),
+        Some('M') => (&v[..v.len() - 1], 20),
+        Some('G') => (&v[..v.len() - 1], 30),
+        Some('T') => (&v[..v.len() - 1], 40),
+        _ => (v, 0),
+    };
+    digits
+        .parse::<u64>()
+        .map(|n| (n << shift) >> 20)
+        .map_err(|_| format!("MemoryMax={value} is not a size"))
 }
 
 #[cfg(test)]
@@ -371,5 +411,43 @@ mod tests {
         assert_eq!(unit_value(unit, "ExecStart"), Some("/usr/local/bin/a --b"));
         assert_eq!(unit_value(unit, "RestartSec"), Some("1s"));
         assert_eq!(unit_value(unit, "Restart"), None);
+    }
+
+    #[test]
+    fn a_units_memory_cap_reads_in_mib() {
+        assert_eq!(memory_mb("1G"), Ok(1024));
+        assert_eq!(memory_mb("512M"), Ok(512));
+        assert_eq!(memory_mb("2097152"), Ok(2));
+        assert!(memory_mb("lots").unwrap_err().contains("MemoryMax=lots"));
+    }
+
+    /// The cap the lab applies is the kernel's: an allocation beyond it is refused (the same
+    /// child without the cap takes it).
+    #[test]
+    fn the_memory_cap_refuses_an_allocation_beyond_it() {
+        let run = |memory_mb: Option<u64>| {
+            use std::os::unix::process::CommandExt;
+            let limits = Limits {
+                memory_mb,
+                ..Limits::default()
+            };
+            let mut cmd = std::process::Command::new(std::env::current_exe().unwrap());
+            cmd.args(["--exact", "tests::allocate_512_mib_if_asked"])
+                .env("HMCTR_LAB_TEST_ALLOCATE", "1");
+            // SAFETY: `apply` makes only syscalls (see its doc).
+            unsafe { cmd.pre_exec(move || limits.apply()) };
+            cmd.output().unwrap().status
+        };
+        assert!(run(None).success());
+        assert!(!run(Some(256)).success());
+    }
+
+    /// Run by the test above in a child: takes 512 MiB of private writable memory.
+    #[test]
+    fn allocate_512_mib_if_asked() {
+        if std::env::var_os("HMCTR_LAB_TEST_ALLOCATE").is_some() {
+            let v = vec![1u8; 512 << 20];
+            assert_eq!(v[v.len() - 1], 1);
+        }
     }
 }
