@@ -168,7 +168,8 @@ fn services_carry_the_qos_of_the_contract_table() {
     for t in topic_table() {
         let got = service_qos(&instance, t.name, "PublishSubscribe");
         assert_qos(&got, "history_size", t.qos.history, t.name);
-        assert_qos(&got, "subscriber_max_buffer_size", t.qos.buffer, t.name);
+        let deepest = t.qos.buffer.max(t.qos.record_buffer);
+        assert_qos(&got, "subscriber_max_buffer_size", deepest, t.name);
         assert_qos(&got, "max_publishers", t.qos.max_publishers, t.name);
         assert_qos(&got, "max_subscribers", t.qos.max_subscribers, t.name);
         assert_qos(&got, "max_nodes", t.qos.max_nodes, t.name);

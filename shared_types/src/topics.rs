@@ -17,6 +17,10 @@ pub struct TopicQos {
     pub history: usize,
     /// Samples a subscriber buffers; the oldest is overwritten (safe overflow is always on).
     pub buffer: usize,
+    /// Samples a recorder (`hmctl record`, not real-time) buffers: enough for the recorder to
+    /// be descheduled for a second on a loaded host without a gap in the recording. The
+    /// service's largest subscriber buffer.
+    pub record_buffer: usize,
     pub max_publishers: usize,
     pub max_subscribers: usize,
     pub max_nodes: usize,
@@ -32,6 +36,7 @@ impl TopicQos {
     pub const DEFAULT: TopicQos = TopicQos {
         history: 0,
         buffer: 2,
+        record_buffer: 64,
         max_publishers: 1,
         max_subscribers: 16,
         max_nodes: 24,
@@ -240,7 +245,7 @@ contract! {
         // The servo publishes every cycle and never notifies: no extra syscall in the
         // hard-real-time loop. Its readers poll (at 1 kHz there is always a fresh sample).
         ServoState => "hmctr/servo/state" {
-            history: 1, buffer: 8, max_publishers: 1, event: false,
+            history: 1, buffer: 8, record_buffer: 1000, max_publishers: 1, event: false,
         } pinned("hmctr.ServoState.v2", 376, 8),
         // E-stop buffers deep so no request is overwritten between two servo cycles, and
         // allows several publishers (master, hmctl, executive).
@@ -250,8 +255,9 @@ contract! {
         SensorHeadState => "hmctr/sensor_head/state" {
             history: 1, buffer: 4, max_publishers: 1, event: true,
         } pinned("hmctr.SensorHeadState.v1", 72, 8),
+        // 600 kB a pair: a recorder gets no deeper buffer than anyone.
         StereoFrame => "hmctr/sensor_head/stereo" {
-            history: 0, buffer: 2, max_publishers: 1, event: true,
+            history: 0, buffer: 2, record_buffer: 2, max_publishers: 1, event: true,
         } pinned("hmctr.StereoFrame.v2", 614_496, 8),
         PartList => "hmctr/autoscan/parts" {
             history: 1, buffer: 2, max_publishers: 1, event: true,
@@ -420,6 +426,7 @@ mod tests {
             TopicQos {
                 history: 1,
                 buffer: 8,
+                record_buffer: 1000,
                 max_publishers: 1,
                 max_subscribers: 16,
                 max_nodes: 24,

@@ -172,7 +172,7 @@ impl Ipc {
             .publish_subscribe::<T>()
             .enable_safe_overflow(true)
             .history_size(q.history)
-            .subscriber_max_buffer_size(q.buffer)
+            .subscriber_max_buffer_size(q.buffer.max(q.record_buffer))
             .max_publishers(q.max_publishers)
             .max_subscribers(q.max_subscribers)
             .max_nodes(q.max_nodes)
@@ -223,14 +223,27 @@ impl Ipc {
 
     /// A subscriber for `T`.
     pub fn subscriber<T: Topic>(&self) -> Result<TopicSubscriber<T>, IpcError> {
+        self.subscriber_buffering(T::QOS.buffer)
+    }
+
+    /// A subscriber for `T` with a recorder's deep buffer ([`shared_types::TopicQos::record_buffer`]).
+    pub fn recording_subscriber<T: Topic>(&self) -> Result<TopicSubscriber<T>, IpcError> {
+        self.subscriber_buffering(T::QOS.buffer.max(T::QOS.record_buffer))
+    }
+
+    fn subscriber_buffering<T: Topic>(
+        &self,
+        buffer: usize,
+    ) -> Result<TopicSubscriber<T>, IpcError> {
         let subscriber = self
             .pubsub::<T>()?
             .subscriber_builder()
-            .buffer_size(T::QOS.buffer)
+            .buffer_size(buffer)
             .create()
             .map_err(|e| err(format!("create subscriber {}", T::NAME), e))?;
         Ok(TopicSubscriber {
             subscriber,
+            buffer,
             latest: None,
             received: 0,
         })
@@ -558,6 +571,8 @@ impl<T: Topic> TopicPublisher<T> {
 /// A typed subscriber that keeps the newest sample for pollers.
 pub struct TopicSubscriber<T: Topic> {
     subscriber: Subscriber<Svc, T, ()>,
+    /// Samples it buffers: a drain takes at most these (and one more that came meanwhile).
+    buffer: usize,
     latest: Option<T>,
     received: u64,
 }
@@ -577,8 +592,8 @@ impl<T: Topic + Copy> TopicSubscriber<T> {
     /// its age at `now_ns`. Never waits; the caller decides what "too old" means.
     pub fn latest(&mut self, now_ns: u64) -> Option<Latest<T>> {
         let mut fresh = false;
-        // A bounded drain: the buffer holds at most QOS.buffer samples.
-        for _ in 0..=T::QOS.buffer {
+        // A bounded drain: the buffer holds at most `buffer` samples.
+        for _ in 0..=self.buffer {
             match self.subscriber.receive() {
                 Ok(Some(sample)) => {
                     self.latest = Some(*sample);
@@ -599,7 +614,7 @@ impl<T: Topic + Copy> TopicSubscriber<T> {
     /// where every sample matters, such as e-stop requests). Returns how many.
     pub fn drain(&mut self, mut f: impl FnMut(&T)) -> usize {
         let mut n = 0;
-        for _ in 0..=T::QOS.buffer {
+        for _ in 0..=self.buffer {
             match self.subscriber.receive() {
                 Ok(Some(sample)) => {
                     f(&sample);

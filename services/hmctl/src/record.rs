@@ -55,7 +55,9 @@ impl<T: Sample> Tap for TopicTap<T> {
 
 fn tap<T: Sample>(ipc: &Ipc) -> anyhow::Result<Box<dyn Tap>> {
     Ok(Box::new(TopicTap::<T> {
-        sub: ipc.subscriber().map_err(|e| anyhow!("{}: {e}", T::NAME))?,
+        sub: ipc
+            .recording_subscriber()
+            .map_err(|e| anyhow!("{}: {e}", T::NAME))?,
         last_seq: 0,
         missed: 0,
     }))
