@@ -1,15 +1,18 @@
 #!/usr/bin/env bash
 # The long fault storm (issue #13): B-14 runs back to back through the simulated lab while
-# every process but the servo and the simulated hardware is SIGKILLed and SIGSTOPped at
-# seeded random moments, and both serial lines get bursts of garbage. Each run must finish
-# with every step exactly once and no arm link loss; the servo's late cycles and p99.9
-# lateness under the storm are compared with its own no-fault baseline of the same run.
-# Prints the table of faults per process and the servo's timing.
+# every process but the servo and the simulated hardware, and a running `hmctl record`, is
+# SIGKILLed and SIGSTOPped at seeded random moments, and both serial lines get bursts of
+# garbage and of truncated replies. Each run must finish with every step exactly once and no
+# arm link loss; the servo's late cycles and p99.9 lateness under the storm are compared with
+# its own no-fault baseline of the same run; the operator is told of every kill; the
+# recording has no gap outside the recorder's own faults. Then the same storm (a third as
+# long) beside e-stop trials at the wire, against trials before it.
+# Prints the table of faults per process, the servo's timing and the e-stop latencies.
 #
 #   scripts/soak.sh [FAULTS] [SEED]
 #
-# FAULTS: kills and stops of each process (default 50: 500 signals and 100 garbage bursts,
-# about 40 minutes). SEED: the fault moments (default: from the clock); printed, and the same
+# FAULTS: kills and stops of each process (default 50: 600 signals and 200 bursts on the
+# lines, about 40 + 13 minutes). SEED: the fault moments (default: from the clock); printed, and the same
 # seed replays the same storm. The CI runs the same test with one of each
 # (tests/faults.rs).
 set -euo pipefail
@@ -19,4 +22,4 @@ export HMCTR_FAULTS="${1:-50}"
 if [ -n "${2:-}" ]; then export HMCTR_FAULT_SEED="$2"; fi
 # The soak profile (.config/nextest.toml) lets the one test run for up to two hours.
 exec cargo nextest run --profile soak -p hmctr-system-tests --test lab --no-capture \
-  -E 'test(/faults::the_demo_finishes_through_kills/)'
+  -E 'test(/faults::(the_demo_finishes_through_kills|the_estop_reaches_the_wire_through)/)'

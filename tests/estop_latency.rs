@@ -12,7 +12,8 @@
 //! and a trial never waits for it.
 //!
 //! Shared, through `#[path]`, by the bench `hmctr-estop-latency` (tests/bin/estop_latency.rs)
-//! and the cross-process test `servo::the_estop_reaches_the_wire_within_a_bound`.
+//! and the cross-process tests `servo::the_estop_reaches_the_wire_within_a_bound` and
+//! `faults::the_estop_reaches_the_wire_through_the_storm`.
 
 use std::fmt;
 use std::os::unix::net::UnixDatagram;
@@ -147,6 +148,20 @@ impl EstopBench {
         let start = Instant::now();
         let mut run = Run::default();
         for _ in 0..trials {
+            match self.trial()? {
+                Some(latency) => run.latencies_ns.push(latency),
+                None => run.timeouts += 1,
+            }
+        }
+        run.elapsed = start.elapsed();
+        Ok(run)
+    }
+
+    /// E-stops, each reset before the next, for as long as `more` says.
+    pub fn run_while(&mut self, more: impl Fn() -> bool) -> anyhow::Result<Run> {
+        let start = Instant::now();
+        let mut run = Run::default();
+        while more() {
             match self.trial()? {
                 Some(latency) => run.latencies_ns.push(latency),
                 None => run.timeouts += 1,

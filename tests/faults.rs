@@ -8,11 +8,13 @@
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use hmctr_system_tests::servo_watch::{ServoWatch, Window};
+use hmctr_system_tests::servo_watch::{ServoWatch, Window, HOST_PERIOD_NS};
 use hmctr_system_tests::{bin_path, config_dir, member_pid, unique_instance, CpuHog, Proc};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use shared_types::monotonic_ns;
+
+use crate::estop_latency;
 
 /// The processes that may die beside the servo: everything but the servo and the simulated
 /// hardware.
@@ -23,6 +25,14 @@ const VICTIMS: [&str; 5] = [
     "hmctr-sensor-head",
     "hmctr-autoscan",
 ];
+
+/// A running `hmctl record`, killed and stopped as the lab's processes are (the test starts it
+/// again a second after a kill, as its operator would).
+const RECORDER: &str = "hmctl record";
+
+/// The serial lines' simulators and what they are sent: a burst of random bytes, or replies
+/// cut short.
+const LINES: [&str; 2] = ["titan.ctl", "minimaster.ctl"];
 
 /// B-14's steps (step 8 of the seed's plan is commented out).
 fn b14_steps() -> Vec<u32> {
@@ -100,6 +110,9 @@ struct Fault {
     kind: FaultKind,
     /// Whether it found its target (a process still restarting from the last is waited for).
     done: bool,
+    /// For a kill: whether `hmctl status` (and the mini-master's LCD, unless the reader was
+    /// the one killed) named the process as down before it was back.
+    told: Option<bool>,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -109,52 +122,132 @@ enum FaultKind {
     Stop(Duration),
     /// Random bytes on the arm's / the master's serial line (the simulator sends them).
     Garbage,
+    /// Replies cut short on that line (the simulator sends the first half of each).
+    Truncate,
 }
 
-/// `per` kills and `per` stops of each victim, and garbage on each serial line, at seeded
-/// random moments within `span`.
+/// `per` kills and `per` stops of each victim and of a running recorder, and `per` bursts of
+/// garbage and of truncated replies on each serial line, at seeded random moments within
+/// `span`.
 fn plan_storm(seed: u64, per: usize, span: Duration) -> Vec<Fault> {
     let mut rng = hmctr_sim::rng::Rng::from_seed(seed);
-    let at = |rng: &mut hmctr_sim::rng::Rng| {
-        Duration::from_millis(rng.next_u64() % span.as_millis() as u64)
-    };
     let mut faults = Vec::new();
-    for target in VICTIMS {
+    let mut add = |rng: &mut hmctr_sim::rng::Rng, target: &'static str, kind: FaultKind| {
+        faults.push(Fault {
+            at: Duration::from_millis(rng.next_u64() % span.as_millis() as u64),
+            target,
+            kind,
+            done: false,
+            told: None,
+        })
+    };
+    for target in VICTIMS.iter().chain(&[RECORDER]) {
         for _ in 0..per {
-            faults.push(Fault {
-                at: at(&mut rng),
-                target,
-                kind: FaultKind::Kill,
-                done: false,
-            });
+            add(&mut rng, target, FaultKind::Kill);
             let stopped = Duration::from_millis(300 + rng.next_u64() % 1700);
-            faults.push(Fault {
-                at: at(&mut rng),
-                target,
-                kind: FaultKind::Stop(stopped),
-                done: false,
-            });
+            add(&mut rng, target, FaultKind::Stop(stopped));
         }
     }
-    for target in ["titan.ctl", "minimaster.ctl"] {
+    for target in LINES {
         for _ in 0..per {
-            faults.push(Fault {
-                at: at(&mut rng),
-                target,
-                kind: FaultKind::Garbage,
-                done: false,
-            });
+            add(&mut rng, target, FaultKind::Garbage);
+            add(&mut rng, target, FaultKind::Truncate);
         }
     }
     faults.sort_by_key(|f| f.at);
     faults
 }
 
-/// Plays `faults` on lab `instance` (run directory `run`) from now; stops early when `until`
-/// says so. Returns them with `done` set.
+/// `hmctl record` in the storm: its files, and the windows (CLOCK_MONOTONIC ns) in which it
+/// was stopped, or dead until started again.
+struct Recorder {
+    instance: String,
+    dir: std::path::PathBuf,
+    proc: Option<Proc>,
+    files: Vec<std::path::PathBuf>,
+    blind: Vec<(u64, u64)>,
+}
+
+impl Recorder {
+    fn start(instance: &str, dir: &std::path::Path) -> Recorder {
+        let mut r = Recorder {
+            instance: instance.into(),
+            dir: dir.into(),
+            proc: None,
+            files: Vec::new(),
+            blind: Vec::new(),
+        };
+        r.spawn();
+        r
+    }
+
+    fn spawn(&mut self) {
+        let file = self.dir.join(format!("storm-{}.rec", self.files.len() + 1));
+        let path = file.to_string_lossy().into_owned();
+        self.proc = Some(hmctl(&self.instance, "hmctl-record", &["record", &path]));
+        self.files.push(file);
+    }
+
+    fn kill(&mut self) -> bool {
+        let t0 = monotonic_ns();
+        let Some(mut p) = self.proc.take() else {
+            return false;
+        };
+        p.signal(Signal::SIGKILL);
+        let _ = p.wait_exit(Duration::from_secs(10));
+        std::thread::sleep(Duration::from_secs(1));
+        self.spawn();
+        self.blind.push((t0, monotonic_ns()));
+        true
+    }
+
+    fn stop(&mut self, d: Duration) -> bool {
+        let Some(p) = &self.proc else { return false };
+        let t0 = monotonic_ns();
+        p.signal(Signal::SIGSTOP);
+        std::thread::sleep(d);
+        p.signal(Signal::SIGCONT);
+        self.blind.push((t0, monotonic_ns()));
+        true
+    }
+
+    /// Stops the recorder as Ctrl-C does; it must end cleanly.
+    fn finish(&mut self) -> Option<i32> {
+        let mut p = self.proc.take()?;
+        p.signal(Signal::SIGINT);
+        p.wait_exit(Duration::from_secs(10))
+    }
+}
+
+/// Whether `hmctl status` names `binary` as down now, and (for any process but the reader,
+/// whose screen it is) the mini-master's LCD too, within its census period and a render.
+fn told_down(instance: &str, run: &std::path::Path, binary: &str) -> bool {
+    let status = hmctl(instance, "hmctl-status", &["status", "--json"]);
+    let short = hmctr_ipc::liveness::ALL
+        .iter()
+        .find(|p| p.binary == binary)
+        .map(|p| p.short)
+        .expect("a lab process");
+    let lcd = binary == "hmctr-minimaster"
+        || (0..20).any(|_| {
+            std::thread::sleep(Duration::from_millis(50));
+            hmctr_system_tests::sim_ask(&run.join("minimaster.ctl"), "screen")
+                .lines()
+                .any(|l| l.trim_start().starts_with("DOWN:") && l.contains(short))
+        });
+    let mut status = status;
+    let _ = status.wait_exit(Duration::from_secs(10));
+    let json = status.lines_so_far().join("\n");
+    lcd && json.contains(&format!("\"process\":\"{binary}\""))
+}
+
+/// Plays `faults` on lab `instance` (run directory `run`) and its `recorder`, if it has one
+/// (else the recorder's faults are not played), from now; stops
+/// early when `until` says so. Returns them with `done` and `told` set.
 fn play_storm(
     instance: &str,
     run: &std::path::Path,
+    mut recorder: Option<&mut Recorder>,
     mut faults: Vec<Fault>,
     until: &dyn Fn() -> bool,
 ) -> Vec<Fault> {
@@ -166,10 +259,28 @@ fn play_storm(
             }
             std::thread::sleep(Duration::from_millis(10));
         }
-        if let FaultKind::Garbage = f.kind {
+        let line = |command: &str| {
             let sock = std::os::unix::net::UnixDatagram::unbound().unwrap();
-            f.done = sock.send_to(b"garbage 4096", run.join(f.target)).is_ok();
-            continue;
+            sock.send_to(command.as_bytes(), run.join(f.target)).is_ok()
+        };
+        match f.kind {
+            FaultKind::Garbage => {
+                f.done = line("garbage 4096");
+                continue;
+            }
+            FaultKind::Truncate => {
+                f.done = line("truncate 10");
+                continue;
+            }
+            _ if f.target == RECORDER => {
+                f.done = match (f.kind, recorder.as_deref_mut()) {
+                    (FaultKind::Kill, Some(r)) => r.kill(),
+                    (FaultKind::Stop(d), Some(r)) => r.stop(d),
+                    _ => false,
+                };
+                continue;
+            }
+            _ => {}
         }
         // A process killed a moment ago is restarting: wait for it (the lab's restart delay
         // is 1 s).
@@ -183,16 +294,68 @@ fn play_storm(
         };
         let Some(pid) = pid else { continue };
         match f.kind {
-            FaultKind::Kill => f.done = kill(pid, Signal::SIGKILL).is_ok(),
+            FaultKind::Kill => {
+                f.done = kill(pid, Signal::SIGKILL).is_ok();
+                f.told = Some(told_down(instance, run, f.target));
+            }
             FaultKind::Stop(d) => {
                 f.done = kill(pid, Signal::SIGSTOP).is_ok();
                 std::thread::sleep(d);
                 let _ = kill(pid, Signal::SIGCONT);
             }
-            FaultKind::Garbage => unreachable!(),
+            _ => unreachable!(),
         }
     }
     faults
+}
+
+/// The servo's state as `recorder` recorded it across its files: each file reads (a killed
+/// recorder's may end in a cut record, nothing else), and every gap in the servo's `seq`
+/// lies in a window where the recorder was stopped or dead (from a second before, the
+/// samples it had buffered, to two seconds after). Returns the samples and the gaps.
+fn assert_recorded_without_gaps(recorder: &Recorder, report: &str) -> (u64, u64) {
+    let mut stamps: Vec<(u64, u64)> = Vec::new();
+    for (k, file) in recorder.files.iter().enumerate() {
+        let rec = hmctr_record::Recording::load(file)
+            .unwrap_or_else(|e| panic!("recording {} unreadable: {e}\n{report}", file.display()));
+        let last = k + 1 == recorder.files.len();
+        assert!(
+            !(last && rec.truncated),
+            "{}: the recording Ctrl-C ended is cut short\n{report}",
+            file.display()
+        );
+        let servo = rec.samples::<shared_types::ServoState>().unwrap();
+        stamps.extend(servo.iter().map(|(_, s)| (s.seq, s.stamp_ns)));
+    }
+    stamps.sort_unstable();
+    stamps.dedup_by_key(|s| s.0);
+    assert!(
+        stamps.len() > 10_000,
+        "{} servo samples recorded\n{report}",
+        stamps.len()
+    );
+    let mut gaps = 0;
+    for w in stamps.windows(2) {
+        let ((sa, ta), (sb, tb)) = (w[0], w[1]);
+        if sb == sa + 1 {
+            continue;
+        }
+        gaps += 1;
+        let explained = recorder
+            .blind
+            .iter()
+            .any(|(s, e)| ta + 1_100_000_000 >= *s && tb <= e + 2_000_000_000);
+        assert!(
+            explained,
+            "the recording lost servo samples {}..{} ({:.1} ms) with the recorder running \
+             (its faults: {:?})\n{report}",
+            sa + 1,
+            sb - 1,
+            (tb - ta) as f64 / 1e6,
+            recorder.blind
+        );
+    }
+    (stamps.len() as u64, gaps)
 }
 
 fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
@@ -236,9 +399,12 @@ fn the_demo_finishes_through_kills_and_stops_of_every_process_but_the_servo() {
         let (instance, run, done) = (instance.clone(), run.0.clone(), demo_done.clone());
         let faults = plan_storm(seed, per, Duration::from_secs(45 * per as u64));
         std::thread::spawn(move || {
-            play_storm(&instance, &run, faults, &|| {
+            let mut recorder = Recorder::start(&instance, &run);
+            let faults = play_storm(&instance, &run, Some(&mut recorder), faults, &|| {
                 done.load(std::sync::atomic::Ordering::Relaxed)
-            })
+            });
+            let clean = recorder.finish();
+            (faults, recorder, clean)
         })
     };
     // Demos back to back until the storm has played out (one with the CI's few faults).
@@ -265,15 +431,15 @@ fn the_demo_finishes_through_kills_and_stops_of_every_process_but_the_servo() {
     }
     demo_done.store(true, std::sync::atomic::Ordering::Relaxed);
     let s1 = monotonic_ns();
-    let faults = storm.join().unwrap();
+    let (faults, recorder, recorder_exit) = storm.join().unwrap();
     std::thread::sleep(Duration::from_millis(1100));
     let baseline = watch.window(b0, b1);
     let stormy = watch.window(s0, s1);
     drop(watch);
 
     let injected: Vec<&Fault> = faults.iter().filter(|f| f.done).collect();
-    let mut table = String::from("process              kills  stops  garbage\n");
-    for target in VICTIMS.iter().chain(&["titan.ctl", "minimaster.ctl"]) {
+    let mut table = String::from("process              kills  stops  garbage  truncated\n");
+    for target in VICTIMS.iter().chain(&[RECORDER]).chain(&LINES) {
         let n = |k: fn(&FaultKind) -> bool| {
             injected
                 .iter()
@@ -281,10 +447,11 @@ fn the_demo_finishes_through_kills_and_stops_of_every_process_but_the_servo() {
                 .count()
         };
         table += &format!(
-            "{target:<20} {:>5}  {:>5}  {:>7}\n",
+            "{target:<20} {:>5}  {:>5}  {:>7}  {:>9}\n",
             n(|k| matches!(k, FaultKind::Kill)),
             n(|k| matches!(k, FaultKind::Stop(_))),
             n(|k| matches!(k, FaultKind::Garbage)),
+            n(|k| matches!(k, FaultKind::Truncate)),
         );
     }
     let report = format!(
@@ -306,8 +473,25 @@ fn the_demo_finishes_through_kills_and_stops_of_every_process_but_the_servo() {
         stormy.host_stalls,
         stormy.host_p999_ns as f64 / 1e3,
     );
+    let kills = injected.iter().filter(|f| f.told.is_some()).count();
+    let untold: Vec<&&Fault> = injected.iter().filter(|f| f.told == Some(false)).collect();
+    let report = format!(
+        "{report}the operator was told of {} of {kills} kills while the process was down\n",
+        kills - untold.len()
+    );
     println!("{report}");
     let report = format!("{report}{outputs}");
+    assert!(untold.is_empty(), "not told of {untold:?}\n{report}");
+    assert_eq!(
+        recorder_exit,
+        Some(0),
+        "the last recorder's Ctrl-C\n{report}"
+    );
+    let (recorded, gaps) = assert_recorded_without_gaps(&recorder, &report);
+    println!(
+        "recorded {recorded} servo samples in {} files, {gaps} gaps, each in a recorder fault",
+        recorder.files.len()
+    );
     assert!(
         injected.len() >= faults.len() / 2,
         "the storm ended before most of its faults: {report}"
@@ -337,10 +521,13 @@ fn the_demo_finishes_through_kills_and_stops_of_every_process_but_the_servo() {
 const P999_FLOOR_NS: f64 = 100_000.0;
 
 /// The servo under faults against its own baseline of the same run: late cycles at most the
-/// baseline's rate plus the host's own stalls in the window; p99.9 lateness at most 1.2× the
-/// baseline's, the baseline scaled by how much the host itself (the cyclictest thread beside
-/// the servo) got worse in the window, if it did, and at least [`P999_FLOOR_NS`]. What the host does to every thread on the CPU
-/// is the host's; what it does to the servo alone is a failure.
+/// baseline's rate plus the host's own stalls in the window. p99.9 lateness at most the
+/// largest of: 1.2× the baseline's, scaled by how much the host itself (the cyclictest thread
+/// beside the servo) got worse in the window, if it did; what the host thread itself saw in the
+/// window plus its own wake-up spacing (a stall that delays the servo, above it on the CPU, by
+/// L delays one of its wake-ups by at least L − a quarter period); and [`P999_FLOOR_NS`]. What
+/// the host does to every thread on the CPU is the host's; what it does to the servo alone
+/// (a lock, a page fault, a blocking call on the servo's thread) is a failure.
 fn assert_servo_unmoved(baseline: &Window, stormy: &Window, report: &str) {
     let expected_late =
         (baseline.late_cycles as f64 / baseline.seconds * stormy.seconds).ceil() as u64;
@@ -352,12 +539,117 @@ fn assert_servo_unmoved(baseline: &Window, stormy: &Window, report: &str) {
         stormy.host_stalls
     );
     let host_worse = (stormy.host_p999_ns as f64 / baseline.host_p999_ns.max(1) as f64).max(1.0);
-    let bound = (baseline.p999_ns as f64 * 1.2 * host_worse).max(P999_FLOOR_NS);
+    let scaled = baseline.p999_ns as f64 * 1.2 * host_worse;
+    let beside = (stormy.host_p999_ns as u64 + HOST_PERIOD_NS) as f64;
+    let bound = scaled.max(beside).max(P999_FLOOR_NS);
     assert!(
         (stormy.p999_ns as f64) <= bound,
-        "p99.9 lateness {:.1} µs under faults against {:.1} µs allowed (1.2 × the baseline's × {host_worse:.2}, the host's own change)\n{report}",
+        "p99.9 lateness {:.1} µs under faults against {:.1} µs allowed (1.2 × the baseline's × \
+         {host_worse:.2}, the host's own change, {:.1} µs; the host thread's own {:.1} µs + a \
+         quarter period)\n{report}",
         stormy.p999_ns as f64 / 1e3,
-        bound / 1e3
+        bound / 1e3,
+        scaled / 1e3,
+        stormy.host_p999_ns as f64 / 1e3,
+    );
+}
+
+/// The e-stop at the wire (issue #13) while every process but the servo is killed and stopped
+/// and the serial lines are garbled: no e-stop is lost or stuck (each reaches the arm's pty
+/// within 50 ms, as alone: `servo::the_estop_reaches_the_wire_within_a_bound`), measured
+/// against trials in the same lab before the storm. The goal, p99 under 2 ms, is the figure
+/// the soak prints (`scripts/soak.sh`, BENCHMARKS.md), not a timed bound on this shared host.
+#[test]
+fn the_estop_reaches_the_wire_through_the_storm() {
+    let per: usize = env_or("HMCTR_FAULTS", 1);
+    let seed: u64 = env_or("HMCTR_FAULT_SEED", monotonic_ns() % 1_000_000);
+    println!("e-stop storm: {per} of each fault per process, seed {seed}");
+    let instance = unique_instance("estopstorm");
+    let _files = hmctr_ipc::InstanceFiles::new(&instance);
+    let run = RunDir::of(&instance);
+    let mut up = hmctl(&instance, "hmctl-up", &["up"]);
+    up.wait_line("[lab] up", Duration::from_secs(90));
+    let ipc = hmctr_ipc::Ipc::open_instance("estop_storm_test", &instance).unwrap();
+    let mut bench =
+        estop_latency::EstopBench::new(&ipc, &run.0.join("titan.ctl"), Duration::from_secs(2))
+            .unwrap();
+    let quiet = bench.run(200).unwrap();
+    let storm = {
+        let (instance, dir) = (instance.clone(), run.0.clone());
+        let faults = plan_storm(seed, per, Duration::from_secs(15 * per as u64));
+        std::thread::spawn(move || play_storm(&instance, &dir, None, faults, &|| false))
+    };
+    let stormy = bench.run_while(|| !storm.is_finished()).unwrap();
+    let faults = storm.join().unwrap();
+    let injected = faults.iter().filter(|f| f.done).count();
+    let report = format!(
+        "seed {seed}, {injected} faults\nquiet: {quiet}\nstorm: {stormy}\n{}",
+        up.lines_so_far().join("\n")
+    );
+    println!("{report}");
+    assert!(injected >= faults.len() / 2, "{report}");
+    for run in [&quiet, &stormy] {
+        assert_eq!(run.timeouts, 0, "{report}");
+        assert!(
+            run.latencies_ns
+                .iter()
+                .all(|ns| (1..50_000_000).contains(ns)),
+            "{report}"
+        );
+    }
+    assert!(stormy.latencies_ns.len() >= 100, "{report}");
+    drop(up);
+}
+
+/// What a SIGKILLed process held in iceoryx2 (its node, its publisher's shared memory) stays
+/// behind until the next process of its lab opens a node: then it is removed, so a lab whose
+/// processes are killed again and again does not fill `/dev/shm` (issue #13), and nothing is
+/// left when the last one is gone and the instance's files are removed.
+#[test]
+fn a_sigkilled_process_leaves_iceoryx2_files_that_its_restart_removes() {
+    let instance = unique_instance("reap");
+    let files = hmctr_ipc::InstanceFiles::new(&instance);
+    let peer = || {
+        let mut cmd = Command::new(bin_path("hmctr-test-peer"));
+        cmd.args(["twist", "0", "0", "0", "0", "0", "0"])
+            .env(hmctr_ipc::INSTANCE_ENV, &instance);
+        let mut p = Proc::spawn("hmctr-test-peer", cmd);
+        p.wait_line("READY", Duration::from_secs(10));
+        p
+    };
+    let dead = |nodes: &[hmctr_ipc::NodeInfo]| {
+        nodes
+            .iter()
+            .filter(|n| n.state == hmctr_ipc::NodeLiveness::Dead)
+            .count()
+    };
+    let mut first = peer();
+    let running: Vec<_> = hmctr_ipc::instance_files(&instance);
+    assert!(!running.is_empty());
+    first.signal(Signal::SIGKILL);
+    first.wait_exit(Duration::from_secs(5));
+    // Left behind: the killed process cannot clean, and nothing else has looked.
+    let left = hmctr_ipc::instance_files(&instance);
+    assert_eq!(left.len(), running.len(), "{left:?}");
+    assert_eq!(dead(&hmctr_ipc::nodes(&instance).unwrap()), 1);
+
+    // Its restart removes them: the same number of files as one running process holds, none
+    // of the dead one's own (its node and its publisher's segment have ids of their own).
+    let mut second = peer();
+    let after = hmctr_ipc::instance_files(&instance);
+    assert_eq!(dead(&hmctr_ipc::nodes(&instance).unwrap()), 0);
+    assert_eq!(after.len(), running.len(), "{running:?}\n{after:?}");
+    let shared: Vec<_> = running.iter().filter(|f| after.contains(f)).collect();
+    assert!(
+        shared.len() < running.len(),
+        "nothing of the dead process was removed: {shared:?}"
+    );
+    second.signal(Signal::SIGKILL);
+    second.wait_exit(Duration::from_secs(5));
+    drop(files);
+    assert_eq!(
+        hmctr_ipc::instance_files(&instance),
+        Vec::<std::path::PathBuf>::new()
     );
 }
 
@@ -461,6 +753,195 @@ fn a_scan_flat_out_and_one_killed_midway_leave_the_servo_as_it_was() {
     println!("{report}");
     assert_servo_unmoved(&baseline, &flat_out, &report);
     assert_servo_unmoved(&baseline, &killed, &report);
+    drop(up);
+}
+
+/// A thread of `pid`: its name, the CPUs it may run on, the CPU it ran on last, and its CPU
+/// time so far (clock ticks).
+struct Task {
+    comm: String,
+    allowed: String,
+    cpu: usize,
+    ticks: u64,
+}
+
+fn tasks(pid: Pid) -> Vec<Task> {
+    let dir = format!("/proc/{pid}/task");
+    let Ok(entries) = std::fs::read_dir(&dir) else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .filter_map(|e| {
+            let status = std::fs::read_to_string(e.path().join("status")).ok()?;
+            let stat = std::fs::read_to_string(e.path().join("stat")).ok()?;
+            // After the name in parentheses: state is field 3, utime 14, stime 15, processor 39.
+            let fields: Vec<&str> = stat[stat.rfind(')')? + 2..].split(' ').collect();
+            let field = |n: usize| fields.get(n - 3).and_then(|f| f.parse::<u64>().ok());
+            Some(Task {
+                comm: std::fs::read_to_string(e.path().join("comm"))
+                    .ok()?
+                    .trim()
+                    .into(),
+                allowed: status_value(&status, "Cpus_allowed_list")?.to_string(),
+                cpu: field(39)? as usize,
+                ticks: field(14)? + field(15)?,
+            })
+        })
+        .collect()
+}
+
+/// A line's value in a /proc status file.
+fn status_value<'a>(status: &'a str, key: &str) -> Option<&'a str> {
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix(key)?.strip_prefix(':'))
+        .map(str::trim)
+}
+
+/// The anonymous memory `pid` holds resident, MiB.
+fn rss_anon_mib(pid: Pid) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let kb: u64 = status_value(&status, "RssAnon")?
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()?;
+    Some(kb >> 10)
+}
+
+/// A CPU hog and a memory hog inside the perception process (issue #13), injected into the
+/// real autoscan (`HMCTR_INJECT_FAULT`, `hmctr_runtime::fault`), stay inside the limits its
+/// unit and the lab file give it: the spinning threads run only on its CPUs, never the
+/// servo's, and together never take more than those CPUs; the memory stops at its cap, where
+/// the process ends and is started again. The servo measures nothing beyond its baseline.
+#[test]
+fn a_cpu_hog_and_a_memory_hog_inside_the_autoscan_stay_inside_its_limits() {
+    let lab = hmctr_system_tests::lab_file();
+    let limits = lab.member("hmctr-autoscan").unwrap().limits.clone();
+    let cap_mib = limits.memory_mb.expect("the autoscan has a memory cap");
+    let cpus: Vec<String> = limits.cpus.iter().map(|c| c.to_string()).collect();
+    assert!(
+        !limits.cpus.is_empty() && !limits.cpus.contains(&1),
+        "{limits:?}"
+    );
+    let instance = unique_instance("perchog");
+    let _files = hmctr_ipc::InstanceFiles::new(&instance);
+    let run = RunDir::of(&instance);
+    let mut cmd = Command::new(bin_path("hmctl"));
+    cmd.arg("up")
+        .env(hmctr_ipc::INSTANCE_ENV, &instance)
+        .env("HMCTR_CONFIG_DIR", config_dir())
+        .env(
+            hmctr_runtime::fault::ENV,
+            "hmctr-autoscan:hog-cpu@20+8,hmctr-autoscan:hog-memory@32",
+        );
+    let mut up = Proc::spawn("hmctl-up", cmd);
+    up.wait_line("[lab] up", Duration::from_secs(90));
+    let watch = ServoWatch::start(&instance);
+    let b0 = monotonic_ns();
+    let pid = member_pid(&instance, "hmctr-autoscan").expect("the autoscan runs");
+    let hogs = |pid| -> Vec<Task> {
+        tasks(pid)
+            .into_iter()
+            .filter(|t| t.comm == "hog-cpu")
+            .collect()
+    };
+
+    // The CPU hog: its threads, where they may run and where they ran, as long as they spin.
+    let started = hmctr_system_tests::eventually(Duration::from_secs(40), "the CPU hog", || {
+        let h = hogs(pid);
+        (h.len() == hmctr_runtime::fault::HOG_THREADS).then_some(h)
+    });
+    let h0 = monotonic_ns();
+    let b1 = h0 - 500_000_000;
+    assert!(
+        b1 - b0 >= 5_000_000_000,
+        "the lab took too long to come up: {:.1} s of baseline before the hog",
+        (b1 - b0) as f64 * 1e-9
+    );
+    let (mut samples, mut last) = (0u32, Vec::new());
+    loop {
+        let h = hogs(pid);
+        if h.is_empty() {
+            break;
+        }
+        for t in &h {
+            assert_eq!(
+                t.allowed,
+                cpus.join(","),
+                "a hog thread may run on {}",
+                t.allowed
+            );
+            assert!(
+                limits.cpus.contains(&t.cpu),
+                "a hog thread ran on CPU {}",
+                t.cpu
+            );
+        }
+        samples += 1;
+        last = h;
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let h1 = monotonic_ns();
+    let ticks_per_s = nix::unistd::sysconf(nix::unistd::SysconfVar::CLK_TCK)
+        .unwrap()
+        .unwrap() as f64;
+    let hog_cpu_s = (last.iter().map(|t| t.ticks).sum::<u64>()
+        - started.iter().map(|t| t.ticks).sum::<u64>()) as f64
+        / ticks_per_s;
+    let span_s = (h1 - h0) as f64 * 1e-9;
+
+    // The memory hog: its resident memory until the process ends at its cap.
+    let mut peak_mib = 0;
+    let m0 = monotonic_ns();
+    let ended = Instant::now() + Duration::from_secs(30);
+    while let Some(rss) = rss_anon_mib(pid) {
+        peak_mib = peak_mib.max(rss);
+        assert!(
+            Instant::now() < ended,
+            "the memory hog never ended the autoscan ({rss} MiB)"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let back = hmctr_system_tests::eventually(Duration::from_secs(30), "a new autoscan", || {
+        member_pid(&instance, "hmctr-autoscan").filter(|p| *p != pid)
+    });
+    let m1 = monotonic_ns();
+    let log = std::fs::read_to_string(run.0.join("hmctr-autoscan.log")).unwrap_or_default();
+    let refused = log
+        .lines()
+        .find_map(|l| l.strip_prefix("HOG_MEMORY_REFUSED "))
+        .map(|l| count_after(l, ""));
+    std::thread::sleep(Duration::from_millis(1100));
+    let baseline = watch.window(b0, b1);
+    let cpu_hog = watch.window(h0, h1);
+    let memory_hog = watch.window(m0, m1);
+    let report = format!(
+        "CPU hog: {} threads for {span_s:.1} s took {hog_cpu_s:.1} s of CPU on CPUs {}          ({samples} samples)
+memory hog: refused at {refused:?} MiB, {peak_mib} MiB resident at          most, cap {cap_mib} MiB; autoscan {pid} ended, {back} started
+         baseline   {baseline}
+CPU hog    {cpu_hog}
+memory hog {memory_hog}",
+        started.len(),
+        cpus.join(","),
+    );
+    println!("{report}");
+    assert!(samples >= 3, "{report}");
+    // It spun for real, and never on more than its CPUs.
+    assert!(hog_cpu_s >= 0.25 * span_s, "{report}");
+    assert!(
+        hog_cpu_s <= 1.1 * span_s * limits.cpus.len() as f64,
+        "{report}"
+    );
+    assert!(peak_mib <= cap_mib, "{report}");
+    // It took memory for real, up to its cap (or another thread met the cap first).
+    assert!(
+        peak_mib >= cap_mib / 2 || refused.is_some_and(|r| r >= cap_mib / 2),
+        "{report}"
+    );
+    assert_servo_unmoved(&baseline, &cpu_hog, &report);
+    assert_servo_unmoved(&baseline, &memory_hog, &report);
     drop(up);
 }
 

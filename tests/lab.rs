@@ -5,6 +5,9 @@
 
 mod assist;
 mod contract;
+/// The e-stop latency trials (`servo` and `faults` run them; so does the bench
+/// `hmctr-estop-latency`, tests/bin/estop_latency.rs).
+mod estop_latency;
 mod executive;
 mod faults;
 mod hmctl;

@@ -6,6 +6,7 @@
 //! tests/estop_latency.rs.
 
 #[path = "../estop_latency.rs"]
+#[allow(dead_code)] // the tests' `run_while`
 mod estop_latency;
 
 use std::path::PathBuf;

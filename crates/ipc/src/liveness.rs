@@ -62,6 +62,9 @@ pub const AUTOSCAN: Process = Process {
     essential: false,
 };
 
+/// Every process of the lab.
+pub const ALL: [Process; 6] = [SERVO, EXECUTIVE, MINIMASTER, ASSIST, SENSOR_HEAD, AUTOSCAN];
+
 /// The lab's nodes and registrations at one moment.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Census {
@@ -132,8 +135,6 @@ mod tests {
         let nodes: Vec<NodeInfo> = alive.iter().map(|n| node(n, NodeLiveness::Alive)).collect();
         Census::new(&nodes, registered.iter().map(|s| s.to_string()).collect())
     }
-
-    const ALL: [Process; 6] = [SERVO, EXECUTIVE, MINIMASTER, ASSIST, SENSOR_HEAD, AUTOSCAN];
 
     #[test]
     fn a_full_lab_has_nothing_down() {
