@@ -6,8 +6,10 @@
 # arm link loss; the servo's late cycles and p99.9 lateness under the storm are compared with
 # its own no-fault baseline of the same run; the operator is told of every kill; the
 # recording has no gap outside the recorder's own faults. Then the same storm (a third as
-# long) beside e-stop trials at the wire, against trials before it.
-# Prints the table of faults per process, the servo's timing and the e-stop latencies.
+# long) beside e-stop trials at the wire, against trials before it; then the time from the
+# death of the active command source to hold (the same test as in CI).
+# Prints the table of faults per process, the servo's timing, the e-stop latencies and the
+# times to hold.
 #
 #   scripts/soak.sh [FAULTS] [SEED]
 #
@@ -22,4 +24,4 @@ export HMCTR_FAULTS="${1:-50}"
 if [ -n "${2:-}" ]; then export HMCTR_FAULT_SEED="$2"; fi
 # The soak profile (.config/nextest.toml) lets the one test run for up to two hours.
 exec cargo nextest run --profile soak -p hmctr-system-tests --test lab --no-capture \
-  -E 'test(/faults::(the_demo_finishes_through_kills|the_estop_reaches_the_wire_through)/)'
+  -E 'test(/faults::(the_demo_finishes_through_kills|the_estop_reaches_the_wire_through|the_servo_holds_within)/)'

@@ -9,7 +9,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use hmctr_system_tests::servo_watch::{ServoWatch, Window, HOST_PERIOD_NS};
-use hmctr_system_tests::{bin_path, config_dir, member_pid, unique_instance, CpuHog, Proc};
+use hmctr_system_tests::{bin_path, config_dir, member_pid, unique_instance, Proc};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use shared_types::monotonic_ns;
@@ -80,26 +80,6 @@ impl Drop for RunDir {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.0);
     }
-}
-
-/// The simulated Titan II controller stands for hardware with its own CPU: at real-time
-/// priority below the servo's, a CPU hog at normal priority on every core never drops the
-/// arm link, and the demo runs to its end with no pause.
-#[test]
-fn the_demo_finishes_with_no_link_loss_under_a_cpu_hog_on_every_core() {
-    let instance = unique_instance("hog");
-    let _files = hmctr_ipc::InstanceFiles::new(&instance);
-    let run = RunDir::of(&instance);
-    let _hog = CpuHog::on_every_cpu();
-    let mut demo = hmctl(&instance, "hmctl-demo", &["demo"]);
-    let summary = demo.wait_line("[demo] summary:", Duration::from_secs(600));
-    let exit = demo.wait_exit(Duration::from_secs(30));
-    let output = demo.lines_so_far().join("\n");
-    assert_eq!(exit, Some(0), "{output}");
-    assert_eq!(count_after(&summary, "link losses "), 0, "{output}");
-    assert_eq!(count_after(&summary, "pauses "), 0, "{output}");
-    assert!(summary.contains("23 plan steps"), "{output}");
-    assert_each_step_once(&run.0, &output);
 }
 
 /// One fault: at `at` after the storm starts, `kind` to `target`.
@@ -662,7 +642,7 @@ fn a_scan_flat_out_and_one_killed_midway_leave_the_servo_as_it_was() {
     use shared_types::{AutoscanState, ScanStage};
     let instance = unique_instance("scanfault");
     let _files = hmctr_ipc::InstanceFiles::new(&instance);
-    let _run = RunDir::of(&instance);
+    let run = RunDir::of(&instance);
     let mut up = hmctl(&instance, "hmctl-up", &["up"]);
     up.wait_line("[lab] up", Duration::from_secs(90));
     let ipc = hmctr_ipc::Ipc::open_instance("scan_fault_test", &instance).unwrap();
@@ -710,12 +690,12 @@ fn a_scan_flat_out_and_one_killed_midway_leave_the_servo_as_it_was() {
 
     // Flat out: four full views ranged, fused and searched on every thread it has.
     let f0 = monotonic_ns();
-    let id = scan(&mut state);
+    let first = scan(&mut state);
     let end = hmctr_system_tests::eventually(Duration::from_secs(400), "the scan to end", || {
-        stage(&mut state, id).filter(|s| *s as u8 >= ScanStage::Done as u8)
+        stage(&mut state, first).filter(|s| *s as u8 >= ScanStage::Done as u8)
     });
     let f1 = monotonic_ns();
-    assert_eq!(end, ScanStage::Done, "scan {id} ended {end:?}");
+    assert_eq!(end, ScanStage::Done, "scan {first} ended {end:?}");
 
     // Killed midway, while it ranges or merges.
     let k0 = monotonic_ns();
@@ -745,6 +725,21 @@ fn a_scan_flat_out_and_one_killed_midway_leave_the_servo_as_it_was() {
         "scan {again} after the restart ({back}) ended {end:?}"
     );
     let k1 = monotonic_ns();
+    // Nothing the killed process wrote is corrupt: the new one took the library from its
+    // cache as it was (none rebuilt), and each finished scan's merged surface reads.
+    let log = std::fs::read_to_string(run.0.join("hmctr-autoscan.log")).unwrap_or_default();
+    assert!(
+        log.contains(": cached"),
+        "the library was not taken from its cache\n{log}"
+    );
+    assert!(!log.contains("unusable"), "{log}");
+    for scan in [first, again] {
+        let ply = run.0.join("autoscan").join(format!("scan-{scan}.ply"));
+        let bytes = std::fs::read(&ply).unwrap_or_else(|e| panic!("{}: {e}", ply.display()));
+        let mesh = hmctr_surface::ply::read_mesh(&mut bytes.as_slice())
+            .unwrap_or_else(|e| panic!("{}: {e}", ply.display()));
+        assert!(!mesh.vertices.is_empty(), "{}", ply.display());
+    }
     std::thread::sleep(Duration::from_millis(1100));
     let baseline = watch.window(b0, b1);
     let flat_out = watch.window(f0, f1);

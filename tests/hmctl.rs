@@ -529,21 +529,30 @@ fn estop_reset_stimuli_watch_replay_and_no_lab() {
 }
 
 /// README's first command: `hmctl demo` on a fresh lab runs B-14 to the end, one teleop
-/// episode with planar assist, and prints the summary with the assist deviation. The one run
-/// of B-14 in the suite: its journal shows every step issued and completed exactly once.
+/// episode with planar assist, and prints the summary with the assist deviation. It does so
+/// on a loaded host (issue #13): with a busy loop at normal priority on every core, the arm
+/// link never drops and the plan never pauses (the simulated controller stands for hardware
+/// with its own CPU: real-time below the servo). Its journal shows every step issued and
+/// completed exactly once.
 #[test]
-fn the_demo_runs_figure_b14_with_planar_assist_and_reports_the_deviation() {
+fn the_demo_runs_figure_b14_with_planar_assist_even_under_a_cpu_hog_on_every_core() {
     let instance = hmctr_system_tests::unique_instance("demo");
     let _files = hmctr_ipc::InstanceFiles::new(&instance);
+    let _hog = hmctr_system_tests::CpuHog::on_every_cpu();
     let mut demo = Command::new(bin_path("hmctl"));
     demo.arg("demo")
         .env(hmctr_ipc::INSTANCE_ENV, &instance)
         .env("HMCTR_CONFIG_DIR", hmctr_system_tests::config_dir());
     let mut demo = hmctr_system_tests::Proc::spawn("hmctl-demo", demo);
     let summary = demo.wait_line("[demo] summary:", Duration::from_secs(400));
-    assert!(summary.contains("23 plan steps"), "{summary}");
-    assert!(summary.contains("e-stop clear"), "{summary}");
     let dev = demo.wait_line("[demo] assist deviation", Duration::from_secs(10));
+    let exit = demo.wait_exit(Duration::from_secs(30));
+    let lines = demo.lines_so_far().join("\n");
+    assert_eq!(exit, Some(0), "{lines}");
+    assert!(summary.contains("23 plan steps"), "{lines}");
+    assert!(summary.contains("e-stop clear"), "{lines}");
+    assert!(summary.contains("link losses 0,"), "{lines}");
+    assert!(summary.contains("pauses 0,"), "{lines}");
     let mm: Vec<f64> = dev
         .split_whitespace()
         .filter_map(|w| w.parse::<f64>().ok())
@@ -556,8 +565,6 @@ fn the_demo_runs_figure_b14_with_planar_assist_and_reports_the_deviation() {
         "the operator barely moved across the plane: {dev}"
     );
     assert!(tool * 3.0 < operator, "{dev}");
-    assert_eq!(demo.wait_exit(Duration::from_secs(30)), Some(0));
-    let lines = demo.lines_so_far().join("\n");
     assert!(lines.contains("step 18  teleop with assist"), "{lines}");
     // The demo's own lab keeps its run directory (logs, journal) under /tmp/hmctr-<instance>.
     let run = std::env::temp_dir().join(format!("hmctr-{instance}"));

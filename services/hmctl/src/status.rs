@@ -420,6 +420,15 @@ fn executive_service(
 
 /// Looks at the lab for about `window`.
 pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
+    // The samples first, then the census: a process that started during the window is
+    // counted with the sample it sent (a census first would call it not running).
+    let servo = newest::<ServoState>(ipc, window);
+    let exec = newest::<ExecutiveMode>(ipc, window);
+    let master = newest::<MasterState>(ipc, window);
+    let twist = newest::<AssistedTwist>(ipc, window);
+    let config = newest::<AssistConfig>(ipc, Duration::from_millis(20));
+    let head = newest::<SensorHeadState>(ipc, window);
+    let scan = newest::<AutoscanState>(ipc, window);
     let nodes = hmctr_ipc::nodes(ipc.instance())?;
     let inaccessible = nodes
         .iter()
@@ -438,10 +447,8 @@ pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
     let alive = |p: &Process| census.alive(p);
     let down = |p: &Process| census.is_down(p, false);
 
-    let servo = newest::<ServoState>(ipc, window);
     services.push(servo_service(&census, servo));
 
-    let exec = newest::<ExecutiveMode>(ipc, window);
     let status = if alive(&liveness::EXECUTIVE) {
         crate::executive::status(ipc).ok()
     } else {
@@ -449,7 +456,6 @@ pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
     };
     services.push(executive_service(&census, exec, status));
 
-    let master = newest::<MasterState>(ipc, window);
     services.push(Service {
         name: "minimaster",
         process: liveness::MINIMASTER,
@@ -478,8 +484,6 @@ pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
         }),
     });
 
-    let twist = newest::<AssistedTwist>(ipc, window);
-    let config = newest::<AssistConfig>(ipc, Duration::from_millis(20));
     services.push(Service {
         name: "assist",
         process: liveness::ASSIST,
@@ -509,7 +513,6 @@ pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
         trouble: None,
     });
 
-    let head = newest::<SensorHeadState>(ipc, window);
     services.push(Service {
         name: "sensor-head",
         process: liveness::SENSOR_HEAD,
@@ -550,7 +553,6 @@ pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
         }),
     });
 
-    let scan = newest::<AutoscanState>(ipc, window);
     let stage = |s: &AutoscanState| name_of(s.stage, ScanStage::from_u8, |s| s.name());
     services.push(Service {
         name: "autoscan",
