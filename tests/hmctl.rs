@@ -608,6 +608,33 @@ fn a_killed_hmctl_up_takes_its_whole_lab_with_it() {
     let _ = std::fs::remove_dir_all(std::env::temp_dir().join(format!("hmctr-{instance}")));
 }
 
+/// A lab stopped as an operator stops it (Ctrl-C to `hmctl up`: SIGTERM to each member) leaves
+/// nothing in shared memory or in iceoryx2's directory: every process closes every node it
+/// opened, its threads' ones too, before it exits. Only iceoryx2's own management segment of
+/// the instance stays (`…global_mgmt`, one per instance, made by the first node and kept by
+/// design; a test instance's `InstanceFiles` removes it).
+#[test]
+fn a_lab_stopped_cleanly_leaves_no_iceoryx2_files() {
+    let instance = hmctr_system_tests::unique_instance("clean");
+    let _files = hmctr_ipc::InstanceFiles::new(&instance);
+    let mut up = hmctl_up(&instance);
+    // Up and talking: every member has opened its nodes and services.
+    let mut status = Command::new(bin_path("hmctl"));
+    status.arg("status").env(hmctr_ipc::INSTANCE_ENV, &instance);
+    hmctr_system_tests::eventually(Duration::from_secs(30), "a healthy lab", || {
+        status.output().unwrap().status.success().then_some(())
+    });
+    assert!(!hmctr_ipc::instance_files(&instance).is_empty());
+    up.signal(nix::sys::signal::Signal::SIGINT);
+    assert_eq!(up.wait_exit(Duration::from_secs(30)), Some(0));
+    let left: Vec<_> = hmctr_ipc::instance_files(&instance)
+        .into_iter()
+        .filter(|f| !f.to_string_lossy().ends_with(".global_mgmt"))
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:#?}");
+    let _ = std::fs::remove_dir_all(std::env::temp_dir().join(format!("hmctr-{instance}")));
+}
+
 /// The LCD's line naming the processes that are down (`DOWN: ASSIST 2s`), if it shows one.
 fn lcd_down(lab: &ArmLab) -> Option<String> {
     let lcd = lab.master.as_ref().expect("a mini-master").lcd();

@@ -51,19 +51,24 @@ fn run(args: Args) -> anyhow::Result<()> {
         ms(cfg.link.reply_timeout_ms),
         ms(cfg.link.reconnect_ms),
     );
-    let requests = spawn_requester(ipc.instance().to_string(), ms(cfg.request_timeout_ms));
+    let (asks, answers, requester) =
+        spawn_requester(ipc.instance().to_string(), ms(cfg.request_timeout_ms));
     let censuses = spawn_census(ipc.instance().to_string(), CENSUS_PERIOD);
     let reader_cfg = ReaderConfig {
         link_timeout: ms(cfg.link.timeout_ms),
         executive_timeout: ms(cfg.executive_timeout_ms),
         gripper_rate: cfg.gripper_rate,
     };
-    let mut reader = Reader::new(&ipc, link, arm, reader_cfg, requests, censuses)?;
+    let mut reader = Reader::new(&ipc, link, arm, reader_cfg, (asks, answers), censuses)?;
     tracing::info!(rate_hz = cfg.rate_hz, device = %cfg.link.device.display(), "mini-master reader running");
     reader.run(cfg.rate_hz);
     tracing::info!(
         bad_frames = reader.link.bad_frames(),
         "mini-master reader stopped"
     );
+    // The reader holds the request thread's sender: without it the thread ends, and its node
+    // with it.
+    drop(reader);
+    let _ = requester.join();
     Ok(())
 }

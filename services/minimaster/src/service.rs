@@ -67,14 +67,20 @@ pub enum Ask {
 }
 
 /// Runs requests to the executive on their own thread (a bounded wait there never delays a
-/// master sample). Answers come back as one line for the LCD.
+/// master sample). Answers come back as one line for the LCD. The thread ends once the
+/// sender is dropped (and its request in flight, if any, is answered or times out): join it
+/// before the process exits, so that its node leaves the lab as the process does.
 pub fn spawn_requester(
     instance: String,
     timeout: Duration,
-) -> (mpsc::Sender<Ask>, mpsc::Receiver<String>) {
+) -> (
+    mpsc::Sender<Ask>,
+    mpsc::Receiver<String>,
+    std::thread::JoinHandle<()>,
+) {
     let (ask_tx, ask_rx) = mpsc::channel::<Ask>();
     let (ans_tx, ans_rx) = mpsc::channel::<String>();
-    std::thread::Builder::new()
+    let thread = std::thread::Builder::new()
         .name("executive-requests".into())
         .spawn(move || {
             let ipc = match Ipc::open_instance("hmctr_minimaster_requests", &instance) {
@@ -120,7 +126,7 @@ pub fn spawn_requester(
             }
         })
         .expect("spawn request thread");
-    (ask_tx, ans_rx)
+    (ask_tx, ans_rx, thread)
 }
 
 fn short(s: &str) -> &str {
