@@ -22,6 +22,7 @@ cd "$(dirname "$0")/.."
 cargo build --workspace --exclude hmctr-benches --bins --tests
 export HMCTR_FAULTS="${1:-50}"
 if [ -n "${2:-}" ]; then export HMCTR_FAULT_SEED="$2"; fi
-# The soak profile (.config/nextest.toml) lets the one test run for up to two hours.
-exec cargo nextest run --profile soak -p hmctr-system-tests --test lab --no-capture \
+# The soak profile (.config/nextest.toml) lets the one test run for up to two hours. The whole
+# workspace, as the build above: `-p` alone would resolve features anew and rebuild.
+exec cargo nextest run --profile soak --workspace --exclude hmctr-benches --no-capture \
   -E 'test(/faults::(the_demo_finishes_through_kills|the_estop_reaches_the_wire_through|the_servo_holds_within)/)'

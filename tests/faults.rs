@@ -69,7 +69,8 @@ fn assert_each_step_once(run: &std::path::Path, output: &str) {
     assert_eq!(journal.completed, b14_steps(), "completed\n{output}");
 }
 
-/// A run directory removed at the end (`hmctl up` and `demo` keep theirs for the logs).
+/// A run directory removed at the end (`hmctl up` and `demo` keep theirs for the logs), or
+/// kept, and named, when the test fails: the lab's logs are what a failure is read from.
 struct RunDir(std::path::PathBuf);
 impl RunDir {
     fn of(instance: &str) -> RunDir {
@@ -78,7 +79,11 @@ impl RunDir {
 }
 impl Drop for RunDir {
     fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
+        if std::thread::panicking() {
+            eprintln!("the lab's logs are kept in {}", self.0.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
     }
 }
 

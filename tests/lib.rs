@@ -95,7 +95,8 @@ impl Proc {
         Pid::from_raw(self.child.id() as i32)
     }
 
-    /// Waits for a stdout line starting with `prefix`; returns it.
+    /// Waits for a stdout line starting with `prefix`; returns it. Panics, with what the
+    /// process printed, if it ends first or the timeout passes.
     pub fn wait_line(&mut self, prefix: &str, timeout: Duration) -> String {
         let rx = self.lines.as_ref().expect("stdout captured");
         let deadline = std::time::Instant::now() + timeout;
@@ -108,10 +109,17 @@ impl Proc {
                         return line;
                     }
                 }
-                Err(_) => panic!(
-                    "{}: no line starting with {prefix:?} within {timeout:?}",
-                    self.name
-                ),
+                Err(e) => {
+                    let why = match e {
+                        mpsc::RecvTimeoutError::Timeout => format!("within {timeout:?}"),
+                        mpsc::RecvTimeoutError::Disconnected => "before its output ended".into(),
+                    };
+                    panic!(
+                        "{}: no line starting with {prefix:?} {why}; it printed:\n{}",
+                        self.name,
+                        self.seen.join("\n")
+                    )
+                }
             }
         }
     }
