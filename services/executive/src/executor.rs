@@ -69,7 +69,23 @@ pub struct Executor {
     servo_q: Option<Joints>,
     /// Operator messages since start, newest last (B.3.2), for status.
     pub messages: Vec<String>,
+    /// The move's segment the servo has not shown yet: since when (the servo's stamp, ns).
+    segment_unseen_since: Option<u64>,
+    /// How often a segment was sent again because the servo had not taken it.
+    pub segment_resends: u64,
+    /// When a teleop action's assist definition was last published (the servo's stamp, ns).
+    assist_published_at: Option<u64>,
 }
+
+/// A segment the servo has not taken in this long is sent again: a sample lost between the
+/// two (a publish refused while a killed process's ports were being cleaned) must not leave
+/// the plan waiting for a move that never starts.
+pub const SEGMENT_RESEND_NS: u64 = 250_000_000;
+
+/// A teleop action's assist definition is published again this often: the assist service
+/// keeps an unchanged definition as it is (its approach and alignment go on), and one that a
+/// lost sample never brought it arrives after all.
+pub const ASSIST_REPUBLISH_NS: u64 = 1_000_000_000;
 
 impl Executor {
     /// Starts from the journal in `state_dir`, if any: a plan that was running comes back in
@@ -90,6 +106,9 @@ impl Executor {
             health: Health::default(),
             servo_q: None,
             messages: Vec::new(),
+            segment_unseen_since: None,
+            segment_resends: 0,
+            assist_published_at: None,
         };
         // The operator's assist first: the journal's note (a plan resumed in PAUSE) is the
         // last word, the one a client shows as the reason for the pause.
@@ -329,6 +348,30 @@ impl Executor {
         }
         if let (Some(s), Some(p)) = (servo, self.journal.in_progress) {
             let running = matches!(self.state.sub, SubchainState::Exec | SubchainState::EndPlan);
+            if running && p.segment_id != 0 && s.segment_id != p.segment_id {
+                let since = *self.segment_unseen_since.get_or_insert(s.stamp_ns);
+                if s.stamp_ns.saturating_sub(since) >= SEGMENT_RESEND_NS {
+                    self.segment_resends += 1;
+                    let n = self.step_number(p.index);
+                    self.say(format!(
+                        "step {n}: the servo has not taken its move in {} ms: sent again",
+                        SEGMENT_RESEND_NS / 1_000_000
+                    ));
+                    self.issue(p.index, p.segment_id, out);
+                    self.segment_unseen_since = Some(s.stamp_ns);
+                }
+            } else {
+                self.segment_unseen_since = None;
+            }
+            if running && p.segment_id == 0 {
+                let at = *self.assist_published_at.get_or_insert(s.stamp_ns);
+                if s.stamp_ns.saturating_sub(at) >= ASSIST_REPUBLISH_NS {
+                    self.issue(p.index, 0, out);
+                    self.assist_published_at = Some(s.stamp_ns);
+                }
+            } else {
+                self.assist_published_at = None;
+            }
             if running && p.segment_id != 0 && s.segment_id == p.segment_id && s.segment_done == 1 {
                 let _ = self.stimulus(Stimulus::Next, Source::Servo, out);
             }

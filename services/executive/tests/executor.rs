@@ -429,3 +429,97 @@ fn an_unwritable_journal_pauses_the_plan_before_the_next_action() {
     assert_eq!(disk.completed, (1..=10).collect::<Vec<_>>());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A move's segment that never reached the servo (its sample lost: a publish refused while a
+/// killed process's ports were being cleaned) is sent again, the same segment, once the servo
+/// has gone `SEGMENT_RESEND_NS` without taking it, and again each such time; once the servo
+/// shows it, no more. The step is still issued once.
+#[test]
+fn a_segment_the_servo_never_took_is_sent_again() {
+    use hmctr_executive::executor::SEGMENT_RESEND_NS;
+    let dir = state_dir("resend");
+    let (mut ex, _) = Executor::new(Titan2::nominal(), dir.clone(), 1.0);
+    let mut out = Record::default();
+    assert!(
+        ex.load_plan("fig3.plan", &fixture("fig3.plan"), false, true)
+            .accepted
+    );
+    start(&mut ex, &mut out);
+    assert_eq!(out.segments.len(), 1);
+    let first = out.segments[0];
+    // The servo still shows no segment, its clock running: nothing is sent before the bound.
+    let at = |ns: u64| ServoState {
+        stamp_ns: ns,
+        ..servo(None)
+    };
+    let t0 = 1_000_000_000;
+    ex.observe(Some(&at(t0)), true, &mut out);
+    ex.observe(Some(&at(t0 + SEGMENT_RESEND_NS - 1)), true, &mut out);
+    assert_eq!(out.segments.len(), 1);
+    ex.observe(Some(&at(t0 + SEGMENT_RESEND_NS)), true, &mut out);
+    assert_eq!(out.segments.len(), 2);
+    assert_eq!(out.segments[1], first, "the same segment, the same id");
+    ex.observe(Some(&at(t0 + 2 * SEGMENT_RESEND_NS)), true, &mut out);
+    assert_eq!(out.segments.len(), 3);
+    assert_eq!(ex.segment_resends, 2);
+    // Taken, and under way: no more.
+    let mut moving = at(t0 + 3 * SEGMENT_RESEND_NS);
+    moving.segment_id = first.segment_id;
+    ex.observe(Some(&moving), true, &mut out);
+    moving.stamp_ns += 10 * SEGMENT_RESEND_NS;
+    ex.observe(Some(&moving), true, &mut out);
+    assert_eq!(out.segments.len(), 3);
+    assert!(
+        ex.messages.iter().any(|m| m.contains("sent again")),
+        "{:?}",
+        ex.messages
+    );
+    assert_eq!(ex.journal().issued.len(), 1);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A teleop action's assist definition goes out again every `ASSIST_REPUBLISH_NS` while the
+/// action lasts (one a lost sample never brought arrives after all; the assist service keeps
+/// an unchanged one as it is), the same definition each time; not before, not after the step.
+#[test]
+fn a_teleop_steps_assist_definition_is_published_again_while_it_lasts() {
+    use hmctr_executive::executor::ASSIST_REPUBLISH_NS;
+    let dir = state_dir("assist-again");
+    let (mut ex, _) = Executor::new(Titan2::nominal(), dir.clone(), 1.0);
+    let mut out = Record::default();
+    let plan = "1 move x 1238.3 y -31.8 z 1080.7 roll -0.4 pitch -1.9 yaw 179.7 Gripper 70 TimeDur 15\n\
+                2 teleop_assist function planar gp 1288.3 -32.1 1082.3 p1 1238.3 -31.8 1080.7 p2 1238.3 -31.8 1180.7\n\
+                3 move x 1238.3 y -31.8 z 1080.7 roll -0.4 pitch -1.9 yaw 179.7 Gripper 70 TimeDur 15\n";
+    assert!(ex.load_plan("assist.plan", plan, false, true).accepted);
+    start(&mut ex, &mut out);
+    let first = *out.segments.last().unwrap();
+    let at = |ns: u64| ServoState {
+        stamp_ns: ns,
+        ..servo(Some(&first))
+    };
+    // The move is done: the teleop step is issued, its definition published once.
+    let t0 = 5_000_000_000;
+    ex.observe(Some(&at(t0)), true, &mut out);
+    let published = out.assists.len();
+    let cfg = *out.assists.last().unwrap();
+    // Counted from the first look at the servo during the step.
+    ex.observe(Some(&at(t0 + 1)), true, &mut out);
+    ex.observe(Some(&at(t0 + ASSIST_REPUBLISH_NS)), true, &mut out);
+    assert_eq!(out.assists.len(), published);
+    ex.observe(Some(&at(t0 + 1 + ASSIST_REPUBLISH_NS)), true, &mut out);
+    assert_eq!(out.assists.len(), published + 1);
+    assert_eq!(*out.assists.last().unwrap(), cfg);
+    assert_eq!(ex.mode().controller_mode, ControllerMode::Teleopas as u8);
+    assert!(
+        ex.stimulus(Stimulus::Next, Source::Operator, &mut out)
+            .accepted
+    );
+    let after = out.assists.len();
+    ex.observe(Some(&at(t0 + 5 * ASSIST_REPUBLISH_NS)), true, &mut out);
+    assert_eq!(
+        out.assists.len(),
+        after,
+        "the move after it publishes no definition"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
