@@ -4,13 +4,14 @@
 #
 #   scripts/bench.sh [NAME...]      (default: all, about 25 minutes on the 2-core lab VM)
 #
-# NAME is one of: servo ik reader chain assist estop linkhog idle stereo accuracy. Each runs the
-# command its BENCHMARKS.md section names; its output goes into the report under its name.
+# NAME is one of: servo ik reader chain assist estop linkhog idle stereo recognition accuracy.
+# Each runs the command its BENCHMARKS.md section names; its output goes into the report under
+# its name.
 # Exit status: non-zero if any bench failed (the report says which; the others still run).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 
-all=(servo ik reader chain assist estop linkhog idle stereo accuracy)
+all=(servo ik reader chain assist estop linkhog idle stereo recognition accuracy)
 names=("$@")
 [ ${#names[@]} -eq 0 ] && names=("${all[@]}")
 
@@ -25,6 +26,7 @@ command_of() {
     linkhog) echo "scripts/bench-link-hog.sh 25" ;;
     idle) echo "scripts/bench-idle.sh 30" ;;
     stereo) echo "scripts/bench-stereo.sh 10" ;;
+    recognition) echo "scripts/bench-recognition.sh 50" ;;
     accuracy) echo "cargo run --release -p hmctr-sensor-head --example accuracy" ;;
     *) return 1 ;;
   esac

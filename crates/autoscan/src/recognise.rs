@@ -55,7 +55,8 @@ impl Entry {
         .replace(' ', "")
     }
 
-    fn template(&self) -> Part {
+    /// The entry as a part at the origin of its own frame (a pipe of the models' length).
+    pub fn template(&self) -> Part {
         Part {
             kind: self.kind,
             size: self.size,

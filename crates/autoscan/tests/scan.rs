@@ -2,48 +2,22 @@
 //! with a 3 in tee and a 2 in 90° elbow on it, rendered by the simulated Bumblebee, fused,
 //! and the two parts found at their true poses — and no part of a kind that is not there.
 
+mod common;
+
+use common::noise;
 use hmctr_autoscan::{Entry, Recogniser, RecogniserConfig, ViewFusion};
 use hmctr_parts::{NominalSize, Part, PartKind, Schedule};
-use hmctr_scene::{Scene, Shape, Surface, Texture};
+use hmctr_scene::Scene;
 use hmctr_spin_images::add_s;
 use hmctr_stereo::{camera_looking_at, SimCamera, SimConfig, StereoRig};
 use hmctr_stereo_range::SgmConfig;
 use hmctr_surface::FusionConfig;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
-fn noise(seed: u32) -> Texture {
-    Texture::Noise {
-        scale: 0.006,
-        mean: 0.5,
-        amplitude: 0.35,
-        seed,
-    }
-}
-
 /// The tee's run along y lying on the table, its branch up; the elbow beside it.
 fn site() -> (Scene, Vec<Part>) {
     let table_top = 0.8;
-    let mut scene = Scene::new(vec![
-        Surface {
-            name: "floor".into(),
-            shape: Shape::plane(Point3::origin(), Vector3::z()).unwrap(),
-            texture: Texture::Checker {
-                cell: 0.25,
-                dark: 0.25,
-                light: 0.55,
-            },
-        },
-        Surface {
-            name: "table".into(),
-            shape: Shape::cuboid(
-                Point3::new(1.6, 0.0, table_top / 2.0),
-                UnitQuaternion::identity(),
-                Vector3::new(0.35, 0.6, table_top / 2.0),
-            )
-            .unwrap(),
-            texture: noise(3),
-        },
-    ]);
+    let mut scene = common::floor_and_table(1.6, table_top, [0.35, 0.6]);
     let tee = Part::fitting(
         PartKind::Tee,
         NominalSize::Nps3,

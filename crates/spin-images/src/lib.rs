@@ -34,5 +34,6 @@ pub use error::{LibraryError, MatchError};
 pub use icp::IcpConfig;
 pub use library::{LibraryConfig, SpinLibrary};
 pub use matching::{add_s, find, register, Match, MatchConfig};
+pub use rigid::XorShift;
 pub use similarity::{similarity, Similarity};
 pub use spin::{spin_images, SpinConfig, SpinImage};

@@ -43,9 +43,10 @@ pub(crate) fn fit(model: &[Point3<f64>], scene: &[Point3<f64>]) -> Option<Isomet
     Some(Isometry3::from_parts(Translation3::from(t), rotation))
 }
 
-/// xorshift64* (Vigna 2016): small, fast, and good enough to pick samples.
+/// xorshift64* (Vigna 2016): small, fast, and good enough to pick samples (and for benches
+/// that need a seeded sequence).
 #[derive(Debug, Clone)]
-pub(crate) struct XorShift(u64);
+pub struct XorShift(u64);
 
 impl XorShift {
     pub fn new(seed: u64) -> Self {
