@@ -420,15 +420,9 @@ fn executive_service(
 
 /// Looks at the lab for about `window`.
 pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
-    // The samples first, then the census: a process that started during the window is
-    // counted with the sample it sent (a census first would call it not running).
-    let servo = newest::<ServoState>(ipc, window);
-    let exec = newest::<ExecutiveMode>(ipc, window);
-    let master = newest::<MasterState>(ipc, window);
-    let twist = newest::<AssistedTwist>(ipc, window);
-    let config = newest::<AssistConfig>(ipc, Duration::from_millis(20));
-    let head = newest::<SensorHeadState>(ipc, window);
-    let scan = newest::<AutoscanState>(ipc, window);
+    // The census first: a process killed a moment ago is down, though the lab may have
+    // started it again by the end of the window. A second one after the samples: a process
+    // that started during the window runs, with the sample it sent.
     let nodes = hmctr_ipc::nodes(ipc.instance())?;
     let inaccessible = nodes
         .iter()
@@ -441,10 +435,18 @@ pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
              run hmctl as a member of the `hmctr` group (sudo usermod -aG hmctr $USER, then log in again)"
         ));
     }
+    let servo = newest::<ServoState>(ipc, window);
+    let exec = newest::<ExecutiveMode>(ipc, window);
+    let master = newest::<MasterState>(ipc, window);
+    let twist = newest::<AssistedTwist>(ipc, window);
+    let config = newest::<AssistConfig>(ipc, Duration::from_millis(20));
+    let head = newest::<SensorHeadState>(ipc, window);
+    let scan = newest::<AutoscanState>(ipc, window);
+    let later = Census::take(ipc.instance()).unwrap_or_default();
     let mut services = Vec::new();
 
     // Node liveness decides; a sample only says what the process last reported.
-    let alive = |p: &Process| census.alive(p);
+    let alive = |p: &Process| census.alive(p) || later.alive(p);
     let down = |p: &Process| census.is_down(p, false);
 
     services.push(servo_service(&census, servo));
@@ -576,6 +578,9 @@ pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
         trouble: None,
     });
 
+    for s in &mut services {
+        s.alive |= later.alive(&s.process);
+    }
     Ok(Report {
         services,
         servo: servo.map(|(s, _)| s),
