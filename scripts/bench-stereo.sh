@@ -6,16 +6,16 @@
 #
 #   scripts/bench-stereo.sh [FRAMES]      (default 10 mock-up pairs)
 #
-# Installs opencv-python-headless and scikit-image into its own venv (.bench-venv, reused).
+# Installs opencv-python-headless and scikit-image into its own venv (.bench-venv, shared with
+# bench-recognition.sh) if it lacks them.
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 FRAMES=${1:-10}
 cd "$ROOT"
 venv=$ROOT/.bench-venv
-if [ ! -x "$venv/bin/python" ]; then
-  python3 -m venv "$venv"
+[ -x "$venv/bin/python" ] || python3 -m venv "$venv"
+"$venv/bin/python" -c 'import cv2, skimage' 2>/dev/null ||
   "$venv/bin/pip" install -q opencv-python-headless scikit-image
-fi
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 cargo build --release -q -p hmctr-stereo-range --example disparity_bench

@@ -1015,13 +1015,21 @@ fn the_servo_holds_within_the_staleness_timeout_when_the_command_source_dies() {
     // cycle's lateness, stale → holding) and checks the deceleration on the way.
     let mut episode = |mode: ControllerMode, victim: Pid, timeout: Duration| {
         mode_tx.send(mode).unwrap();
+        // Following for a while, not for a cycle: a re-arm after the last episode (PAUSE, then
+        // the mode again) may still be under way.
+        let mut since: Option<Instant> = None;
         hmctr_system_tests::eventually(Duration::from_secs(15), "the servo to follow", || {
             let _ = config.publish(plane);
-            state
-                .latest(monotonic_ns())
-                .filter(|l| {
-                    l.sample.motion == MotionState::Following as u8 && l.sample.mode == mode as u8
-                })
+            let following = state.latest(monotonic_ns()).is_some_and(|l| {
+                l.sample.motion == MotionState::Following as u8 && l.sample.mode == mode as u8
+            });
+            since = if following {
+                since.or(Some(Instant::now()))
+            } else {
+                None
+            };
+            since
+                .filter(|t| t.elapsed() >= Duration::from_millis(300))
                 .map(|_| ())
         });
         // Every cycle from here on.
@@ -1030,22 +1038,35 @@ fn the_servo_holds_within_the_staleness_timeout_when_the_command_source_dies() {
         kill(victim, Signal::SIGKILL).unwrap();
         let mut seen: Vec<ServoState> = Vec::new();
         let end = Instant::now() + timeout + stop_time + Duration::from_secs(2);
+        // Until at rest after the input went stale: a still master can bring the arm to rest
+        // (holding the master's pose) before its input is stale.
+        let stale_fault = |s: &ServoState| {
+            ServoFaults::from_bits_retain(s.faults).contains(ServoFaults::SOURCE_STALE)
+        };
         while Instant::now() < end {
             state.drain(|s| seen.push(*s));
-            if seen
-                .last()
-                .is_some_and(|s| s.motion == MotionState::Holding as u8)
+            if seen.iter().any(stale_fault)
+                && seen
+                    .last()
+                    .is_some_and(|s| s.motion == MotionState::Holding as u8)
             {
                 break;
             }
             std::thread::sleep(Duration::from_millis(2));
         }
-        let stale = seen
-            .iter()
-            .position(|s| {
-                ServoFaults::from_bits_retain(s.faults).contains(ServoFaults::SOURCE_STALE)
-            })
-            .unwrap_or_else(|| panic!("{mode:?}: the input never went stale"));
+        let stale = seen.iter().position(stale_fault).unwrap_or_else(|| {
+            let trace: Vec<String> = seen
+                .iter()
+                .take(400)
+                .map(|s| format!("{}:{}/{}/{:#x}", s.seq, s.mode, s.motion, s.faults))
+                .collect();
+            panic!(
+                "{mode:?}: the input never went stale in {} cycles after the kill \
+                     (seq:mode/motion/faults {})",
+                seen.len(),
+                trace.join(" ")
+            )
+        });
         let noticed = &seen[stale];
         let to_stale = Duration::from_nanos(noticed.stamp_ns.saturating_sub(killed));
         let lateness = Duration::from_nanos(noticed.timing.period_error_ns.max(0) as u64);
