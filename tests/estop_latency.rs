@@ -112,6 +112,8 @@ pub struct EstopBench {
     timeout: Duration,
     /// State of the pauses' pseudo-random sequence.
     phase: u64,
+    /// When the last reset was seen done (the servo clear, the frames not braking).
+    cleared_ns: u64,
 }
 
 /// What a series of trials measured.
@@ -120,9 +122,20 @@ pub struct Run {
     /// Request's `stamp_ns` to the read of the first braking frame, ns, one per trial that
     /// saw it.
     pub latencies_ns: Vec<u64>,
-    /// Trials whose braking frame did not come within the timeout.
+    /// Trials whose braking frame did not come within the timeout: an e-stop lost or stuck.
     pub timeouts: usize,
+    /// Trials whose frames were already braking when the request went out, though they were
+    /// not when the reset before it was done: the servo latched an e-stop of its own in
+    /// between (no latency to measure; a spurious latch, not a lost e-stop).
+    pub braked_before: usize,
     pub elapsed: Duration,
+}
+
+/// What one trial saw.
+enum Trial {
+    Latency(u64),
+    TimedOut,
+    BrakedBefore,
 }
 
 impl EstopBench {
@@ -136,6 +149,7 @@ impl EstopBench {
             sim: SimControl::open(sim_control)?,
             timeout,
             phase: monotonic_ns(),
+            cleared_ns: 0,
         };
         // As `hmctl estop`: the servo's subscriber has to notice a new publisher first.
         std::thread::sleep(Duration::from_millis(50));
@@ -148,10 +162,7 @@ impl EstopBench {
         let start = Instant::now();
         let mut run = Run::default();
         for _ in 0..trials {
-            match self.trial()? {
-                Some(latency) => run.latencies_ns.push(latency),
-                None => run.timeouts += 1,
-            }
+            run.add(self.trial()?);
         }
         run.elapsed = start.elapsed();
         Ok(run)
@@ -162,17 +173,14 @@ impl EstopBench {
         let start = Instant::now();
         let mut run = Run::default();
         while more() {
-            match self.trial()? {
-                Some(latency) => run.latencies_ns.push(latency),
-                None => run.timeouts += 1,
-            }
+            run.add(self.trial()?);
         }
         run.elapsed = start.elapsed();
         Ok(run)
     }
 
-    /// One e-stop and its reset: the latency, or `None` if no braking frame came in time.
-    fn trial(&mut self) -> anyhow::Result<Option<u64>> {
+    /// One e-stop and its reset.
+    fn trial(&mut self) -> anyhow::Result<Trial> {
         let pause = splitmix64(&mut self.phase) % PHASE_SPREAD_NS;
         std::thread::sleep(Duration::from_nanos(pause));
         let stamp = self.publish(EstopAction::Stop)?;
@@ -180,8 +188,19 @@ impl EstopBench {
             let e = b.sim.brake_edges()?;
             Ok((e.rise_ns > stamp).then_some(e.rise_ns))
         })?;
+        let outcome = match rise {
+            Some(rise) => Trial::Latency(rise - stamp),
+            None => {
+                let e = self.sim.brake_edges()?;
+                if e.braking && e.rise_ns > self.cleared_ns {
+                    Trial::BrakedBefore
+                } else {
+                    Trial::TimedOut
+                }
+            }
+        };
         self.reset()?;
-        Ok(rise.map(|rise| rise - stamp))
+        Ok(outcome)
     }
 
     /// Resets the e-stop; waits until the servo reports it clear and the sim reads frames
@@ -195,6 +214,7 @@ impl EstopBench {
                 .is_some_and(|l| l.sample.stamp_ns > stamp && l.sample.estop_latched == 0);
             Ok((servo_clear && !b.sim.brake_edges()?.braking).then_some(()))
         })?;
+        self.cleared_ns = monotonic_ns();
         cleared.ok_or_else(|| {
             anyhow!(
                 "the e-stop is not clear {:?} after a reset (servo state or braking frames)",
@@ -257,12 +277,25 @@ fn percentile(v: &[u64], p: f64) -> u64 {
     v[rank.clamp(1, v.len()) - 1]
 }
 
+impl Run {
+    fn add(&mut self, t: Trial) {
+        match t {
+            Trial::Latency(ns) => self.latencies_ns.push(ns),
+            Trial::TimedOut => self.timeouts += 1,
+            Trial::BrakedBefore => self.braked_before += 1,
+        }
+    }
+}
+
 impl fmt::Display for Run {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let mut v = self.latencies_ns.clone();
         v.sort_unstable();
-        let trials = v.len() + self.timeouts;
+        let trials = v.len() + self.timeouts + self.braked_before;
         write!(f, "{} trials, {} timed out", trials, self.timeouts)?;
+        if self.braked_before > 0 {
+            write!(f, ", {} braked before the request", self.braked_before)?;
+        }
         if !v.is_empty() {
             let ms = |ns: u64| ns as f64 / 1e6;
             write!(

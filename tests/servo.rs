@@ -384,6 +384,46 @@ fn the_estop_reaches_the_wire_within_a_bound() {
     }
 }
 
+/// E-stops while the arm's line carries truncated replies, a run of them before every few
+/// trials: every e-stop reaches the wire (none lost or stuck). Returns the run.
+fn estops_through_truncated_replies() -> estop_latency::Run {
+    let lab = ArmLab::start("estoptrunc");
+    let ipc = lab.ipc("test_estop");
+    Exec::new(&ipc).wait_link();
+    let mut bench =
+        estop_latency::EstopBench::new(&ipc, &lab.dir.join("titan.ctl"), Duration::from_secs(2))
+            .unwrap();
+    let mut total = estop_latency::Run::default();
+    for _ in 0..40 {
+        lab.sim_control("truncate 10");
+        let run = bench.run(5).unwrap();
+        total.timeouts += run.timeouts;
+        total.braked_before += run.braked_before;
+        total.latencies_ns.extend(run.latencies_ns);
+        total.elapsed += run.elapsed;
+    }
+    eprintln!("{total}");
+    assert_eq!(total.timeouts, 0, "{total}\n{}", lab.servo_log());
+    total
+}
+
+#[test]
+fn the_estop_reaches_the_wire_through_truncated_replies() {
+    estops_through_truncated_replies();
+}
+
+/// Known bug, kept as a test (found by the fault storm, issue #13): with replies cut short on
+/// the arm's line around an e-stop reset, the servo sometimes latches an e-stop of its own
+/// just after the reset is done (the frames brake before the next request: a few trials in
+/// 200). The arm brakes — the safe side — but the operator gets an e-stop no one pressed. To
+/// look into: the controller-reset handshake (`ControllerReset`) against stale feedback.
+#[test]
+#[ignore = "known bug: truncated replies around an e-stop reset latch a spurious e-stop (issue #13)"]
+fn truncated_replies_around_a_reset_latch_no_estop_of_the_servos_own() {
+    let run = estops_through_truncated_replies();
+    assert_eq!(run.braked_before, 0, "{run}");
+}
+
 #[test]
 fn a_stalled_link_faults_and_holds() {
     let mut lab = ArmLab::start("stall");
