@@ -207,7 +207,7 @@ impl Recorder {
 /// Whether `hmctl status` names `binary` as down now, and (for any process but the reader,
 /// whose screen it is) the mini-master's LCD too, within its census period and a render.
 fn told_down(instance: &str, run: &std::path::Path, binary: &str) -> bool {
-    let status = hmctl(instance, "hmctl-status", &["status", "--json"]);
+    let mut status = hmctl(instance, "hmctl-status", &["status", "--json"]);
     let short = hmctr_ipc::liveness::ALL
         .iter()
         .find(|p| p.binary == binary)
@@ -220,7 +220,6 @@ fn told_down(instance: &str, run: &std::path::Path, binary: &str) -> bool {
                 .lines()
                 .any(|l| l.trim_start().starts_with("DOWN:") && l.contains(short))
         });
-    let mut status = status;
     let _ = status.wait_exit(Duration::from_secs(10));
     let json = status.lines_so_far().join("\n");
     lcd && json.contains(&format!("\"process\":\"{binary}\""))

@@ -445,8 +445,9 @@ pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
     let later = Census::take(ipc.instance()).unwrap_or_default();
     let mut services = Vec::new();
 
-    // Node liveness decides; a sample only says what the process last reported.
-    let alive = |p: &Process| census.alive(p) || later.alive(p);
+    // Node liveness decides; a sample only says what the process last reported. (Alive in
+    // the later census too: added to every service at the end.)
+    let alive = |p: &Process| census.alive(p);
     let down = |p: &Process| census.is_down(p, false);
 
     services.push(servo_service(&census, servo));
