@@ -574,6 +574,8 @@ fn the_estop_reaches_the_wire_through_the_storm() {
     assert!(injected >= faults.len() / 2, "{report}");
     for run in [&quiet, &stormy] {
         assert_eq!(run.timeouts, 0, "{report}");
+        // Nor an e-stop the servo latched on its own (truncated replies around a reset).
+        assert_eq!(run.braked_before, 0, "{report}");
         assert!(
             run.latencies_ns
                 .iter()

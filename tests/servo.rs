@@ -412,13 +412,12 @@ fn the_estop_reaches_the_wire_through_truncated_replies() {
     estops_through_truncated_replies();
 }
 
-/// Known bug, kept as a test (found by the fault storm, issue #13): with replies cut short on
-/// the arm's line around an e-stop reset, the servo sometimes latches an e-stop of its own
-/// just after the reset is done (the frames brake before the next request: a few trials in
-/// 200). The arm brakes — the safe side — but the operator gets an e-stop no one pressed. To
-/// look into: the controller-reset handshake (`ControllerReset`) against stale feedback.
+/// Found by the fault storm (issue #13): with replies cut short on the arm's line around an
+/// e-stop reset, the servo took the last reply kept from before the gap (no ESTOP in it) for
+/// the controller's confirmation, ended the reset early and then latched the controller's
+/// still-latched e-stop as one of its own (8 trials in 200). The reset now waits for a reply
+/// acknowledging its RESET_FAULT frame (`ControllerReset`).
 #[test]
-#[ignore = "known bug: truncated replies around an e-stop reset latch a spurious e-stop (issue #13)"]
 fn truncated_replies_around_a_reset_latch_no_estop_of_the_servos_own() {
     let run = estops_through_truncated_replies();
     assert_eq!(run.braked_before, 0, "{run}");

@@ -160,17 +160,32 @@ impl Safety {
 }
 
 /// The controller's half of an operator reset. It latched its own e-stop with ours, so
-/// RESET_FAULT goes to it until it confirms (no ESTOP in its feedback) or `link.reset_confirm_ms`
-/// runs out; meanwhile its ESTOP status does not re-latch ours. A controller still reporting
-/// ESTOP after that refused the reset, and latches ours again.
+/// RESET_FAULT goes to it until it confirms or `link.reset_confirm_ms` runs out; meanwhile its
+/// ESTOP status does not re-latch ours. A controller still reporting ESTOP after that refused
+/// the reset, and latches ours again.
+///
+/// Only feedback that arrived this cycle speaks, and before the deadline only a reply that
+/// acknowledges (`ack_seq`) a RESET_FAULT frame confirms: the last frame kept from before a gap
+/// in the replies, or a reply still in flight, may predate our e-stop, and taking its "no
+/// ESTOP" for a confirmation stopped the reset early, so the controller's e-stop came back as a
+/// spurious one of ours (issue #13: replies cut short around a reset).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum ControllerReset {
     /// Nothing to clear.
     Idle,
     /// Ours was reset; the next cycle starts sending.
     Requested,
-    /// Sending RESET_FAULT this cycle, at most until this time (ns).
-    Sending { until_ns: u64 },
+    /// Sending RESET_FAULT this cycle, at most until this time (ns); `first_seq` is the link's
+    /// sequence number of the first RESET_FAULT frame written (None: none written yet).
+    Sending {
+        until_ns: u64,
+        first_seq: Option<u16>,
+    },
+}
+
+/// Whether sequence number `a` is `b` or later (16-bit, wrapping).
+fn seq_at_or_after(a: u16, b: u16) -> bool {
+    (a.wrapping_sub(b) as i16) >= 0
 }
 
 /// Limits, gains and timeouts in the units the cycle uses (SI, ns).
@@ -363,6 +378,20 @@ impl ServoCore {
         core::mem::replace(&mut self.events, ServoEvents::empty())
     }
 
+    /// The link wrote `sp` to the controller as frame `seq`: the reset handshake waits for a
+    /// reply acknowledging its first RESET_FAULT frame.
+    pub fn sent(&mut self, sp: &Setpoint, seq: u16) {
+        if let ControllerReset::Sending {
+            first_seq: first @ None,
+            ..
+        } = &mut self.controller_reset
+        {
+            if sp.flags.contains(SetpointFlags::RESET_FAULT) {
+                *first = Some(seq);
+            }
+        }
+    }
+
     /// One cycle: decide the setpoint to send.
     pub fn step(&mut self, inp: &Inputs) -> Setpoint {
         self.faults = ServoFaults::empty();
@@ -421,11 +450,22 @@ impl ServoCore {
         if self.controller_reset == ControllerReset::Requested {
             self.controller_reset = ControllerReset::Sending {
                 until_ns: now.saturating_add(self.p.reset_confirm_ns),
+                first_seq: None,
             };
         }
-        if let ControllerReset::Sending { until_ns } = self.controller_reset {
-            // Until the controller confirms (no ESTOP in its feedback) or gives up.
-            if !(now < until_ns && its_estop) {
+        if let ControllerReset::Sending {
+            until_ns,
+            first_seq,
+        } = self.controller_reset
+        {
+            let fresh = self.fb_stamp_ns == Some(now);
+            let acked = first_seq.is_some_and(|s| seq_at_or_after(self.fb.ack_seq, s));
+            let decided = if now < until_ns {
+                acked && !its_estop
+            } else {
+                true
+            };
+            if fresh && decided {
                 self.controller_reset = ControllerReset::Idle;
             }
         }

@@ -83,7 +83,9 @@ impl Servo {
             segment: input(self.segment.latest(now_ns)),
         };
         let setpoint = self.core.step(&inputs);
-        self.link.send(&setpoint);
+        if let Some(seq) = self.link.send(&setpoint) {
+            self.core.sent(&setpoint, seq);
+        }
 
         let mut s = ServoState::default();
         self.core.fill_state(&mut s);

@@ -113,26 +113,25 @@ impl TitanLink {
 
     /// Sends one setpoint without blocking. A non-finite value never leaves the host. While the
     /// tail of an earlier frame is still unwritten (the controller is not reading), this
-    /// setpoint is dropped: a stale command is worth less than an intact stream.
-    pub fn send(&mut self, sp: &Setpoint) -> bool {
-        let Some(fd) = self.fd.as_ref().map(|f| f.as_raw_fd()) else {
-            return false;
-        };
+    /// setpoint is dropped: a stale command is worth less than an intact stream. Returns the
+    /// frame's sequence number when it was written.
+    pub fn send(&mut self, sp: &Setpoint) -> Option<u16> {
+        let fd = self.fd.as_ref()?.as_raw_fd();
         let finite = sp.q.iter().chain(&sp.qd).all(|v| v.is_finite()) && sp.gripper.is_finite();
         if !finite {
             self.stats.refused += 1;
-            return false;
+            return None;
         }
         if !self.flush(fd) {
             self.stats.writes_dropped += 1;
-            return false;
+            return None;
         }
         self.seq = self.seq.wrapping_add(1);
         let n = encode_setpoint(sp, self.seq, &mut self.tx);
         self.tx_pending = 0..n;
         self.flush(fd);
         self.stats.frames_sent += 1;
-        true
+        Some(self.seq)
     }
 
     /// Writes what is pending; true when nothing is left.

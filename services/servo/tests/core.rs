@@ -508,6 +508,56 @@ fn the_controllers_own_estop_latches_ours_and_a_reset_clears_both() {
     );
 }
 
+/// Issue #13: replies cut short on the arm's line around an e-stop reset. The last reply kept
+/// from before the gap predates the e-stop (no ESTOP in it), and a reply still in flight when
+/// the reset goes out carries the controller's ESTOP: neither is the controller's answer to
+/// RESET_FAULT, so the reset goes on until a reply acknowledges it, and no e-stop of the
+/// servo's own is latched.
+#[test]
+fn a_reset_waits_for_the_reply_to_its_reset_frame_not_for_a_stale_one() {
+    use hmctr_titan_link::StatusFlags;
+    let mut b = Bench::new(home(&Titan2::nominal()));
+    for _ in 0..10 {
+        b.step(Inputs::default());
+    }
+    // The e-stop; the controller latches it, but its replies are lost from here on.
+    b.core.estop_request(EstopAction::Stop as u8);
+    for _ in 0..3 {
+        let sp = b.step_without_reply(Inputs::default());
+        assert!(sp.flags.contains(SetpointFlags::ESTOP));
+    }
+    let estop_acked = b.seq;
+    b.core.estop_request(EstopAction::Reset as u8);
+    for _ in 0..3 {
+        let sp = b.step_without_reply(Inputs::default());
+        assert!(
+            sp.flags.contains(SetpointFlags::RESET_FAULT),
+            "the reset stopped on the stale pre-e-stop reply"
+        );
+    }
+    // A late reply to an ESTOP frame: the controller's e-stop, not a refusal, not ours.
+    let late = hmctr_titan_link::Feedback {
+        status: StatusFlags::ESTOP,
+        ack_seq: estop_acked,
+        ..b.fb
+    };
+    let sp = b.step(Inputs {
+        feedback: Some(late),
+        ..Default::default()
+    });
+    assert!(
+        !b.core.estop_latched(),
+        "a spurious e-stop of the servo's own"
+    );
+    assert!(sp.flags.contains(SetpointFlags::RESET_FAULT));
+    // The reply to a RESET_FAULT frame without ESTOP: confirmed, the reset ends.
+    b.fb.status = StatusFlags::HYDRAULICS_ON;
+    b.step(Inputs::default());
+    let sp = b.step(Inputs::default());
+    assert!(!b.core.estop_latched());
+    assert!(!sp.flags.contains(SetpointFlags::RESET_FAULT));
+}
+
 // ---- The safety state machine -------------------------------------------------------------
 
 fn req(mode: ControllerMode, segment_id: u64) -> ModeRequest {

@@ -18,6 +18,8 @@ pub struct Bench {
     pub now: u64,
     pub fb: Feedback,
     pub last: Setpoint,
+    /// Sequence number of the last setpoint "written"; the plant acknowledges it at once.
+    pub seq: u16,
 }
 
 impl Bench {
@@ -34,17 +36,32 @@ impl Bench {
             now: 1_000_000_000,
             fb,
             last: Setpoint::default(),
+            seq: 0,
         }
     }
 
     /// One cycle with `inputs` (now and feedback filled in); the plant follows the setpoint.
     pub fn step(&mut self, mut inputs: Inputs) -> Setpoint {
-        self.now += DT_NS;
-        inputs.now_ns = self.now;
         if inputs.feedback.is_none() {
             inputs.feedback = Some(self.fb);
         }
+        self.step_as_given(inputs)
+    }
+
+    /// One cycle in which no reply reaches the host (lost or cut short on the line); the plant
+    /// still follows the setpoint.
+    pub fn step_without_reply(&mut self, mut inputs: Inputs) -> Setpoint {
+        inputs.feedback = None;
+        self.step_as_given(inputs)
+    }
+
+    fn step_as_given(&mut self, mut inputs: Inputs) -> Setpoint {
+        self.now += DT_NS;
+        inputs.now_ns = self.now;
         let sp = self.core.step(&inputs);
+        self.seq = self.seq.wrapping_add(1);
+        self.core.sent(&sp, self.seq);
+        self.fb.ack_seq = self.seq;
         if sp.flags.contains(SetpointFlags::DRIVE) {
             self.fb.q = sp.q;
             self.fb.qd = sp.qd;
