@@ -332,3 +332,174 @@ fn planar_assist_keeps_the_tool_near_the_plane_and_the_run_plots() {
     let svg = std::fs::read_to_string(out.join("distance.svg")).unwrap();
     assert!(svg.contains("constraint plane"));
 }
+
+/// `hmctl ARGS` against `lab`: exit code and stdout.
+fn hmctl(lab: &ArmLab, args: &[&str]) -> (i32, String) {
+    let out = std::process::Command::new(hmctr_system_tests::bin_path("hmctl"))
+        .args(args)
+        .env(hmctr_ipc::INSTANCE_ENV, &lab.instance)
+        .env("HMCTR_CONFIG_DIR", hmctr_system_tests::config_dir())
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+    )
+}
+
+/// Plays the executive: TELEOPAS with `cfg` in force, every 20 ms, until `done`.
+fn teleopas_until(
+    ipc: &hmctr_ipc::Ipc,
+    cfg: AssistConfig,
+    d: Duration,
+    mut done: impl FnMut() -> bool,
+) -> bool {
+    let mut mode = ipc.publisher::<ExecutiveMode>().unwrap();
+    let mut config = ipc.publisher::<AssistConfig>().unwrap();
+    let teleopas = ExecutiveMode {
+        controller_mode: ControllerMode::Teleopas as u8,
+        fsm_state: FsmState::ManualTeleop as u8,
+        ..Default::default()
+    };
+    let end = Instant::now() + d;
+    while Instant::now() < end {
+        mode.publish(teleopas).unwrap();
+        config.publish(cfg).unwrap();
+        if done() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    false
+}
+
+/// Issue #17, assisted teleop as a newcomer found it. The master's handle jumps (as the
+/// interactive simulator's arrow keys made it, 2° between two polls): the reader scales those
+/// twists down to its limit and counts them, and the servo rejects none. The tool starts 30 mm
+/// off the plane: `hmctl status` and the mini-master's LCD say what the approach waits for.
+#[test]
+fn a_jumping_master_is_clipped_not_rejected_and_the_operator_sees_what_the_assist_waits_for() {
+    let mut lab = ArmLab::start("assistnote");
+    lab.start_master("0.0 joints 0 45 -90 45 0 0\n600 end\n");
+    lab.start_assist();
+    let ipc = lab.ipc("test_exec");
+    let mut state = ipc.subscriber::<ServoState>().unwrap();
+    let mut masters = ipc.subscriber::<shared_types::MasterState>().unwrap();
+    let tool = hmctr_system_tests::eventually(Duration::from_secs(5), "servo state", || {
+        state
+            .latest(monotonic_ns())
+            .filter(|l| l.sample.link_healthy == 1)
+            .map(|l| l.sample)
+    });
+    // A plane 30 mm beside the tool (normal along y).
+    let p = tool.tool_position;
+    let cfg = AssistConfig {
+        p1: [p[0], p[1] + 0.03, p[2]],
+        p2: [p[0], p[1] + 0.03, p[2] + 0.3],
+        goal: [p[0] + 0.3, p[1] + 0.03, p[2]],
+        ..hmctr_system_tests::cutting_plane_near_home()
+    };
+    let rejected_before = tool.rejected_inputs;
+    let master = lab.master.as_ref().unwrap();
+    let mut clipped = 0;
+    // Jumps back and forth, a degree at a time: fast, but going nowhere.
+    for k in 0..20 {
+        let shoulder = if k % 2 == 0 { 46 } else { 45 };
+        master.sim_control(&format!("joints 0 {shoulder} -90 45 0 0"));
+        teleopas_until(&ipc, cfg, Duration::from_millis(100), || {
+            masters.drain(|m| clipped = clipped.max(m.twists_clipped));
+            false
+        });
+    }
+    assert!(clipped >= 10, "{clipped} twists clipped of 20 jumps");
+    let now = state.latest(monotonic_ns()).unwrap().sample;
+    assert_eq!(
+        now.rejected_inputs, rejected_before,
+        "the servo rejected operator twists"
+    );
+
+    // The approach says how far the plane still is, on the status line and the LCD.
+    let mut last = (0, String::new());
+    let said = teleopas_until(&ipc, cfg, Duration::from_secs(5), || {
+        last = hmctl(&lab, &["status"]);
+        last.1
+            .lines()
+            .any(|l| l.contains("assist") && l.contains("APPROACH") && l.contains(" mm > 5.0 mm"))
+    });
+    assert!(said, "status: {}", last.1);
+    let mut lcd = String::new();
+    let shown = teleopas_until(&ipc, cfg, Duration::from_secs(5), || {
+        lcd = master.lcd();
+        lcd.lines()
+            .any(|l| l.contains("APPROACH") && l.trim_end().ends_with("mm>5.0 mm"))
+    });
+    assert!(shown, "LCD:\n{lcd}");
+}
+
+/// Issue #17: a burst of rejected inputs is a degraded state the operator sees, with the rate
+/// and the reason: `hmctl status` (exit 2) and the LCD. Here assisted twists of 5 m/s reach the
+/// servo (past its 1 m/s limit) while TELEOPAS is requested.
+#[test]
+fn a_servo_rejecting_inputs_shows_on_status_and_the_lcd_with_the_rate_and_the_reason() {
+    let mut lab = ArmLab::start("rejects");
+    lab.start_master("0.0 joints 0 45 -90 45 0 0\n600 end\n");
+    // The flood runs beside the checks: a status call takes a second or more, and the
+    // servo would pause on a stale mode meanwhile.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flood = {
+        let (instance, stop) = (lab.instance.clone(), stop.clone());
+        std::thread::spawn(move || {
+            let ipc = hmctr_ipc::Ipc::open_instance("test_exec", &instance).unwrap();
+            let mut mode = ipc.publisher::<ExecutiveMode>().unwrap();
+            let mut twist = ipc.publisher::<AssistedTwist>().unwrap();
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                mode.publish(ExecutiveMode {
+                    controller_mode: ControllerMode::Teleopas as u8,
+                    fsm_state: FsmState::ManualTeleop as u8,
+                    ..Default::default()
+                })
+                .unwrap();
+                twist
+                    .publish(AssistedTwist {
+                        twist: [5.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                        scales: [1.0; 6],
+                        ..Default::default()
+                    })
+                    .unwrap();
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        })
+    };
+    let end = Instant::now() + Duration::from_secs(10);
+    let mut last = (0, String::new());
+    while Instant::now() < end {
+        last = hmctl(&lab, &["status"]);
+        if last.0 == 2
+            && last.1.contains("rejecting inputs")
+            && last.1.contains("faster than the servo's speed limit")
+        {
+            break;
+        }
+    }
+    let master = lab.master.as_ref().unwrap();
+    let mut lcd = String::new();
+    while Instant::now() < end + Duration::from_secs(5) {
+        lcd = master.lcd();
+        if lcd.contains("REJECTS") && lcd.contains("/s TWIST FAST") {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    flood.join().unwrap();
+    assert!(
+        last.0 == 2 && last.1.contains("rejecting inputs"),
+        "status (exit {}):\n{}",
+        last.0,
+        last.1
+    );
+    assert!(
+        lcd.contains("REJECTS") && lcd.contains("/s TWIST FAST"),
+        "LCD:\n{lcd}"
+    );
+}

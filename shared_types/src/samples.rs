@@ -49,7 +49,7 @@ impl<const N: usize> Text<N> {
 // The plain definitions (`hmctr-domain`, no iceoryx2) that the samples use, re-exported here
 // so that `shared_types::assist_fn` and the others name the one definition.
 use hmctr_domain::wire_enum;
-pub use hmctr_domain::{assist_fn, AssistDefinition, AssistPhase};
+pub use hmctr_domain::{assist_fn, phase_progress, AssistDefinition, AssistPhase, PhaseAxis};
 
 wire_enum!(
     /// The controller modes of seed B.2.2 (ActivateMode).
@@ -128,6 +128,44 @@ wire_enum!(
         Reset = 2,
     }
 );
+
+wire_enum!(
+    /// Which input the servo rejected last (`ServoState::last_rejection`), so the operator
+    /// reads why and not only how many.
+    Rejection {
+        None = 0,
+        /// A controller feedback frame with a non-finite value.
+        Feedback = 1,
+        /// An executive mode request with an unknown mode.
+        Mode = 2,
+        /// A master sample with non-finite joints (TELEOP).
+        MasterJoints = 3,
+        /// An assisted twist with a non-finite component (TELEOPAS).
+        TwistNotFinite = 4,
+        /// An assisted twist faster than `motion.max_linear_speed` / `max_angular_speed`.
+        TwistTooFast = 5,
+        /// A segment the servo cannot run (non-finite, out of the joint range, too long).
+        Segment = 6,
+        /// An unreadable e-stop request (treated as a stop).
+        Estop = 7,
+    }
+);
+
+impl Rejection {
+    /// What the operator reads.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Rejection::None => "none",
+            Rejection::Feedback => "non-finite controller feedback",
+            Rejection::Mode => "an unknown mode request",
+            Rejection::MasterJoints => "non-finite master joints",
+            Rejection::TwistNotFinite => "a non-finite assisted twist",
+            Rejection::TwistTooFast => "an assisted twist faster than the servo's speed limit",
+            Rejection::Segment => "a segment it cannot run",
+            Rejection::Estop => "an unreadable e-stop request (taken as a stop)",
+        }
+    }
+}
 
 wire_enum!(
     /// Who sent an e-stop request.
@@ -239,7 +277,7 @@ impl MasterButtons {
 
 /// `hmctr/master/state`: the mini-master as the host reads it.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
-#[type_name("hmctr.MasterState.v1")]
+#[type_name("hmctr.MasterState.v2")]
 #[repr(C)]
 #[derive(FromBytes, IntoBytes, Immutable)]
 pub struct MasterState {
@@ -253,6 +291,10 @@ pub struct MasterState {
     pub gripper: f64,
     /// Master frames that failed their checksum or framing, since start.
     pub bad_frames: u64,
+    /// Samples whose handle twist was faster than the reader's bound (`twist_limit` in
+    /// `minimaster.toml`) and was scaled down to it, since start: motion no hand makes (a
+    /// glitch, a jump of the encoders) never reaches the servo as a command.
+    pub twists_clipped: u64,
     /// Function keys held, bit per key ([`MasterButtons`] bits).
     pub buttons: u16,
     /// 1 while the handle's freeze button is held.
@@ -264,7 +306,7 @@ pub struct MasterState {
 
 /// `hmctr/assist/twist`: the operator's twist after the assist chain.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
-#[type_name("hmctr.AssistedTwist.v1")]
+#[type_name("hmctr.AssistedTwist.v2")]
 #[repr(C)]
 #[derive(FromBytes, IntoBytes, Immutable)]
 pub struct AssistedTwist {
@@ -276,11 +318,19 @@ pub struct AssistedTwist {
     pub twist: [f64; 6],
     /// Per-axis scales applied, constraint frame `[x, y, z, rx, ry, rz]`.
     pub scales: [f64; 6],
+    /// How far the phase is from its goal on `phase_axis`: m for the approach's distance to
+    /// the plane or line, rad for an angle being aligned (magnitude); 0 when it waits for
+    /// nothing.
+    pub phase_error: f64,
+    /// The accuracy that ends the phase, in the same unit.
+    pub phase_tolerance: f64,
     /// Active functions ([`assist_fn`] bits).
     pub active: u8,
     /// [`AssistPhase`] as u8.
     pub phase: u8,
-    pub _pad: [u8; 6],
+    /// [`PhaseAxis`] as u8: what the phase waits for.
+    pub phase_axis: u8,
+    pub _pad: [u8; 5],
 }
 
 /// `hmctr/assist/config`: the active assist definition (latched).
@@ -441,7 +491,9 @@ pub struct ServoState {
     pub segment_done: u8,
     /// 1 while controller feedback is fresh.
     pub link_healthy: u8,
-    pub _pad: [u8; 3],
+    /// [`Rejection`] as u8: the last input rejected (kind of `rejected_inputs`' last one).
+    pub last_rejection: u8,
+    pub _pad: [u8; 2],
 }
 
 /// `hmctr/safety/estop`: an e-stop or reset request; skips the executive.

@@ -229,10 +229,10 @@ contract! {
     topics {
         MasterState => "hmctr/master/state" {
             history: 1, buffer: 4, max_publishers: 2, event: true,
-        } pinned("hmctr.MasterState.v1", 136, 8),
+        } pinned("hmctr.MasterState.v2", 144, 8),
         AssistedTwist => "hmctr/assist/twist" {
             history: 1, buffer: 4, max_publishers: 2, event: true,
-        } pinned("hmctr.AssistedTwist.v1", 128, 8),
+        } pinned("hmctr.AssistedTwist.v2", 144, 8),
         AssistConfig => "hmctr/assist/config" {
             history: 1, buffer: 4, max_publishers: 4, event: true,
         } pinned("hmctr.AssistConfig.v1", 184, 8),

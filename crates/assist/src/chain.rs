@@ -1,4 +1,4 @@
-use hmctr_domain::{assist_fn, AssistDefinition, AssistPhase};
+use hmctr_domain::{assist_fn, AssistDefinition, AssistPhase, PhaseAxis};
 use hmctr_kinematics::Rpy;
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -26,6 +26,38 @@ pub enum Angle {
     Roll = 0,
     Pitch = 1,
     Yaw = 2,
+}
+
+impl Angle {
+    /// The wire value for `AssistedTwist::phase_axis`.
+    pub fn axis(self) -> PhaseAxis {
+        match self {
+            Angle::Roll => PhaseAxis::Roll,
+            Angle::Pitch => PhaseAxis::Pitch,
+            Angle::Yaw => PhaseAxis::Yaw,
+        }
+    }
+}
+
+/// How far the phase is from its goal, so the operator can be told what is still out of
+/// tolerance and by how much (the seed's loops wait silently: an operator sweeping in the
+/// alignment phase cannot see which angle holds it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Progress {
+    pub axis: PhaseAxis,
+    /// The distance to the plane or line (m) or the angle's error (rad), a magnitude.
+    pub error: f64,
+    /// The accuracy that ends the phase, same unit.
+    pub tolerance: f64,
+}
+
+impl Progress {
+    /// Waiting for nothing: the task phase, or no plane or line.
+    pub const NONE: Progress = Progress {
+        axis: PhaseAxis::None,
+        error: 0.0,
+        tolerance: 0.0,
+    };
 }
 
 impl Phase {
@@ -56,6 +88,7 @@ pub struct AssistOutput {
     /// product is exact.
     pub scales: [f64; 6],
     pub phase: Phase,
+    pub progress: Progress,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -260,6 +293,19 @@ impl AssistChain {
             };
             self.phase = next;
         }
+        let progress = match self.phase {
+            Phase::Approach if position_ok => Progress {
+                axis: PhaseAxis::Distance,
+                error: self.off_by(tool_position),
+                tolerance: self.position_accuracy,
+            },
+            Phase::Align(a) if rotation_ok => Progress {
+                axis: a.axis(),
+                error: self.angle_error(a, orientation).abs(),
+                tolerance: self.rotation_accuracy,
+            },
+            _ => Progress::NONE,
+        };
         match self.phase {
             Phase::Task => self.scaling(twist, tool_position, sensed_wrench),
             Phase::Approach => {
@@ -296,6 +342,7 @@ impl AssistChain {
                     twist: out,
                     scales,
                     phase: self.phase,
+                    progress,
                 }
             }
             Phase::Align(a) => {
@@ -320,6 +367,7 @@ impl AssistChain {
                     twist: out,
                     scales,
                     phase: self.phase,
+                    progress,
                 }
             }
         }
@@ -435,6 +483,7 @@ impl AssistChain {
             twist: t,
             scales,
             phase: Phase::Task,
+            progress: Progress::NONE,
         }
     }
 }

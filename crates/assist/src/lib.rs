@@ -25,7 +25,7 @@ mod planar;
 mod velocity;
 
 pub use chain::{
-    Angle, AssistChain, AssistOutput, Phase, APPROACH_FAR_FACTOR, APPROACH_NEAR_FACTOR,
+    Angle, AssistChain, AssistOutput, Phase, Progress, APPROACH_FAR_FACTOR, APPROACH_NEAR_FACTOR,
 };
 pub use error::AssistError;
 pub use force::{

@@ -3,8 +3,10 @@
 
 use std::f64::consts::PI;
 
-use hmctr_assist::{Angle, AssistChain, Phase, APPROACH_FAR_FACTOR, APPROACH_NEAR_FACTOR};
-use hmctr_domain::{assist_fn, AssistDefinition};
+use hmctr_assist::{
+    Angle, AssistChain, Phase, Progress, APPROACH_FAR_FACTOR, APPROACH_NEAR_FACTOR,
+};
+use hmctr_domain::{assist_fn, AssistDefinition, PhaseAxis};
 use hmctr_kinematics::Rpy;
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -324,4 +326,40 @@ fn zero_accuracies_with_a_plane_are_refused() {
     cfg.rotation_accuracy = 0.0;
     let e = AssistChain::from_config(cfg, [1.0, 0.0, 1.6]).unwrap_err();
     assert_eq!(e.field, "rotation_accuracy", "{e}");
+}
+
+/// Issue #17: the operator is told what the phase waits for. Off the plane, the approach
+/// reports the distance against the position accuracy; on it, with roll right and pitch off,
+/// the alignment reports pitch and its error against the rotation accuracy; in the task phase,
+/// nothing.
+#[test]
+fn each_phase_reports_what_it_waits_for_and_by_how_much() {
+    let cfg = planar();
+    let start = [1.0, 0.0, 1.6];
+    let mut chain = AssistChain::from_config(cfg, start).unwrap();
+    let pa = *chain.planar().unwrap();
+    let want = chain.right_rotation();
+    let right = Rpy::new(want.roll, want.pitch, want.yaw).to_quaternion();
+    let still = [0.0; 6];
+
+    let o = chain.apply(still, start, &right, [0.0; 6]);
+    assert_eq!(o.phase, Phase::Approach);
+    assert_eq!(o.progress.axis, PhaseAxis::Distance);
+    assert!((o.progress.error - pa.signed_distance(start).abs()).abs() < 1e-12);
+    assert_eq!(o.progress.tolerance, cfg.position_accuracy);
+
+    let off_pitch = Rpy::new(want.roll, want.pitch + 0.2, want.yaw).to_quaternion();
+    let o = chain.apply(still, pa.projection(), &off_pitch, [0.0; 6]);
+    assert_eq!(
+        o.phase,
+        Phase::Align(Angle::Pitch),
+        "roll was right already"
+    );
+    assert_eq!(o.progress.axis, PhaseAxis::Pitch);
+    assert!((o.progress.error - 0.2).abs() < 1e-9, "{:?}", o.progress);
+    assert_eq!(o.progress.tolerance, cfg.rotation_accuracy);
+
+    let o = chain.apply(still, pa.projection(), &right, [0.0; 6]);
+    assert_eq!(o.phase, Phase::Task);
+    assert_eq!(o.progress, Progress::NONE);
 }

@@ -3,7 +3,8 @@
 //!
 //! - [`units`]: conversions at the file and wire boundaries (inside, everything is SI);
 //! - [`assist_fn`]: the assist function bits;
-//! - [`AssistPhase`]: the phase of a position assist;
+//! - [`AssistPhase`]: the phase of a position assist, and [`PhaseAxis`] with
+//!   [`phase_progress`]: what it is waiting for, in the words the operator reads;
 //! - [`AssistDefinition`]: an assist definition as the assist math reads it.
 //!
 //! This crate has no dependencies, and must not gain iceoryx2: `shared_types` depends on it
@@ -46,6 +47,31 @@ wire_enum!(
     AssistPhase { Off = 0, Approach = 1, Align = 2, Task = 3 }
 );
 
+wire_enum!(
+    /// What a position assist's phase waits for (`AssistedTwist::phase_axis`): the approach,
+    /// the tool's distance to the plane or line (m); the alignment, the angle being turned
+    /// (rad), in the seed's order roll, pitch, yaw. `None` in the task phase and without a
+    /// plane or line.
+    PhaseAxis { None = 0, Distance = 1, Roll = 2, Pitch = 3, Yaw = 4 }
+);
+
+/// The operator's line for a phase that waits: `APPROACH 42.0 mm > 5.0 mm`,
+/// `ALIGN pitch 7.3° > 3.4°`; the phase's name alone when it waits for nothing (`TASK`).
+/// `error` and `tolerance` are in the axis's SI unit (m or rad).
+pub fn phase_progress(phase: AssistPhase, axis: PhaseAxis, error: f64, tolerance: f64) -> String {
+    let name = phase.name().to_uppercase();
+    match axis {
+        PhaseAxis::None => name,
+        PhaseAxis::Distance => format!("{name} {:.1} mm > {:.1} mm", error * 1e3, tolerance * 1e3),
+        angle => format!(
+            "{name} {} {:.1}° > {:.1}°",
+            angle.name().to_lowercase(),
+            units::rad_to_deg(error),
+            units::rad_to_deg(tolerance)
+        ),
+    }
+}
+
 /// Bits of the assist functions (`AssistedTwist::active`, `AssistConfig::functions`,
 /// [`AssistDefinition::functions`]).
 pub mod assist_fn {
@@ -53,6 +79,36 @@ pub mod assist_fn {
     pub const PLANAR: u8 = 1 << 1;
     pub const LINEAR: u8 = 1 << 2;
     pub const VELOCITY: u8 = 1 << 3;
+
+    /// Each bit and the name an operator reads, in the seed's order of application.
+    pub const NAMES: [(u8, &str); 4] = [
+        (FORCE, "force"),
+        (PLANAR, "planar"),
+        (LINEAR, "linear"),
+        (VELOCITY, "velocity"),
+    ];
+
+    /// The names of the bits set in `bits`.
+    pub fn list(bits: u8) -> impl Iterator<Item = &'static str> {
+        NAMES
+            .into_iter()
+            .filter(move |(bit, _)| bits & bit != 0)
+            .map(|(_, n)| n)
+    }
+
+    /// `planar+velocity`; `none` for no bit. Unknown bits are named by their value.
+    pub fn names(bits: u8) -> String {
+        let mut s: Vec<String> = list(bits).map(str::to_string).collect();
+        let unknown = bits & !NAMES.iter().fold(0, |a, (b, _)| a | b);
+        if unknown != 0 {
+            s.push(format!("{unknown:#04x}"));
+        }
+        if s.is_empty() {
+            "none".into()
+        } else {
+            s.join("+")
+        }
+    }
 }
 
 /// An assist definition as the assist math reads it (`hmctr_assist::AssistChain`): the
@@ -100,5 +156,31 @@ mod tests {
         }
         assert_eq!(AssistPhase::from_u8(4), None);
         assert_eq!(AssistPhase::Task.name(), "Task");
+    }
+
+    #[test]
+    fn function_bits_read_as_names() {
+        assert_eq!(assist_fn::names(0), "none");
+        assert_eq!(
+            assist_fn::names(assist_fn::PLANAR | assist_fn::VELOCITY),
+            "planar+velocity"
+        );
+        assert_eq!(assist_fn::names(assist_fn::FORCE | 0x40), "force+0x40");
+    }
+
+    #[test]
+    fn a_waiting_phase_says_what_it_waits_for_in_mm_and_degrees() {
+        assert_eq!(
+            phase_progress(AssistPhase::Align, PhaseAxis::Pitch, 0.1274, 0.0593),
+            "ALIGN pitch 7.3° > 3.4°"
+        );
+        assert_eq!(
+            phase_progress(AssistPhase::Approach, PhaseAxis::Distance, 0.042, 0.005),
+            "APPROACH 42.0 mm > 5.0 mm"
+        );
+        assert_eq!(
+            phase_progress(AssistPhase::Task, PhaseAxis::None, 0.0, 0.0),
+            "TASK"
+        );
     }
 }

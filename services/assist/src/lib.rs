@@ -191,6 +191,9 @@ impl AssistService {
             t.twist = o.twist;
             t.scales = o.scales;
             t.phase = o.phase.wire() as u8;
+            t.phase_axis = o.progress.axis as u8;
+            t.phase_error = o.progress.error;
+            t.phase_tolerance = o.progress.tolerance;
             if o.phase != self.phase {
                 tracing::info!(from = ?self.phase, to = ?o.phase, "assist phase");
                 self.phase = o.phase;

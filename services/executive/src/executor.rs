@@ -217,8 +217,8 @@ impl Executor {
                 self.operator_assist = choice;
                 notes.push(format!(
                     "the operator's assist restored: {} defined, {} chosen",
-                    function_names(cfg.functions),
-                    function_names(choice)
+                    assist_fn::names(cfg.functions),
+                    assist_fn::names(choice)
                 ));
             }
             Some(Err(e)) => notes.push(format!(
@@ -308,6 +308,11 @@ impl Executor {
         master_healthy: bool,
         out: &mut dyn Outputs,
     ) {
+        self.watch(servo, master_healthy, out);
+        self.withdraw_assist_outside_teleop(out);
+    }
+
+    fn watch(&mut self, servo: Option<&ServoState>, master_healthy: bool, out: &mut dyn Outputs) {
         self.health.servo = servo.is_some_and(|s| s.link_healthy == 1);
         self.health.servo_estop = servo.is_some_and(|s| s.estop_latched == 1);
         self.health.master = master_healthy;
@@ -402,6 +407,12 @@ impl Executor {
     }
 
     fn enter(&mut self, next: State, effect: Effect, out: &mut dyn Outputs) -> String {
+        let m = self.enter_with(next, effect, out);
+        self.withdraw_assist_outside_teleop(out);
+        m
+    }
+
+    fn enter_with(&mut self, next: State, effect: Effect, out: &mut dyn Outputs) -> String {
         self.state = next;
         match effect {
             Effect::Estop => {
@@ -526,7 +537,7 @@ impl Executor {
                 self.controller_mode = ControllerMode::Traj;
             }
             Action::TeleopManual => {
-                out.assist(AssistConfig::default());
+                self.publish_assist(AssistConfig::default(), out);
                 self.controller_mode = ControllerMode::Teleop;
             }
             Action::TeleopAssist(def) => {
@@ -539,8 +550,7 @@ impl Executor {
                     (None, Some((c, _))) => *c,
                     (None, None) => AssistConfig::default(),
                 };
-                self.published_assist = cfg;
-                out.assist(cfg);
+                self.publish_assist(cfg, out);
                 self.controller_mode = if cfg.functions == 0 {
                     ControllerMode::Teleop
                 } else {
@@ -567,8 +577,28 @@ impl Executor {
             functions: self.operator_assist,
             ..base
         };
+        self.publish_assist(cfg, out);
+    }
+
+    /// The one way a definition goes out: what is published is what `assist show` and the
+    /// status call in force.
+    fn publish_assist(&mut self, cfg: AssistConfig, out: &mut dyn Outputs) {
         self.published_assist = cfg;
         out.assist(cfg);
+    }
+
+    /// Outside teleoperation no assist is in force: once the controller mode is neither
+    /// TELEOP nor TELEOPAS, a definition still published is withdrawn, so the assist service
+    /// applies nothing and `assist show` says so at once (issue #17: `assist off` in IDLE
+    /// left planar "in force" until the next teleop). Entering teleop publishes it again.
+    fn withdraw_assist_outside_teleop(&mut self, out: &mut dyn Outputs) {
+        let teleop = matches!(
+            self.controller_mode,
+            ControllerMode::Teleop | ControllerMode::Teleopas
+        );
+        if !teleop && self.published_assist.functions != 0 {
+            self.publish_assist(AssistConfig::default(), out);
+        }
     }
 
     fn in_operator_teleop(&self) -> bool {
@@ -604,8 +634,8 @@ impl Executor {
             self.publish_operator_assist(out);
         }
         Answer::ok(format!(
-            "assist {:#06b}{}",
-            self.operator_assist,
+            "assist {}{}",
+            assist_fn::names(self.operator_assist),
             if teleop { "" } else { " (applies in teleop)" }
         ))
     }
@@ -632,14 +662,14 @@ impl Executor {
         let a = self.select_assist(cfg.functions, out);
         Answer::ok(format!(
             "assist defined: {}; {}",
-            function_names(cfg.functions),
+            assist_fn::names(cfg.functions),
             a.message
         ))
     }
 
     /// The operator's definition, the choice, and what the assist service was last given.
     pub fn show_assist(&self) -> Answer {
-        let names = function_names;
+        let names = assist_fn::names;
         let mm = |p: [f64; 3]| format!("{:.1} {:.1} {:.1}", p[0] * 1e3, p[1] * 1e3, p[2] * 1e3);
         let c = &self.published_assist;
         let body = format!(
@@ -869,25 +899,6 @@ fn scale_durations(plan: &mut Plan, scale: f64, model: &Titan2, start: &Joints) 
         m.duration_s = (m.duration_s * scale)
             .max(floor)
             .min(m.duration_s.max(floor));
-    }
-}
-
-/// `planar+velocity`, or `none`.
-fn function_names(f: u8) -> String {
-    let v: Vec<&str> = [
-        (assist_fn::FORCE, "force"),
-        (assist_fn::PLANAR, "planar"),
-        (assist_fn::LINEAR, "linear"),
-        (assist_fn::VELOCITY, "velocity"),
-    ]
-    .into_iter()
-    .filter(|(bit, _)| f & bit != 0)
-    .map(|(_, n)| n)
-    .collect();
-    if v.is_empty() {
-        "none".into()
-    } else {
-        v.join("+")
     }
 }
 

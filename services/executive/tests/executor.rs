@@ -523,3 +523,55 @@ fn a_teleop_steps_assist_definition_is_published_again_while_it_lasts() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Issue #17: `hmctl assist off` in IDLE left planar "in force" until the next teleop. What is
+/// in force is what the assist service is sent: leaving teleop withdraws the definition, a
+/// choice made outside teleop is only a choice, and entering teleop publishes it again.
+#[test]
+fn no_assist_is_in_force_outside_teleop_and_assist_show_says_so_at_once() {
+    use shared_types::assist_fn::PLANAR;
+    let (mut ex, _) = Executor::new(Titan2::nominal(), state_dir("inforce"), 1.0);
+    let mut out = Record::default();
+    ex.observe(Some(&servo(None)), true, &mut out);
+    let def =
+        "function planar gp 1288.3 -32.1 1082.3 p1 1238.3 -31.8 1080.7 p2 1238.3 -31.8 1180.7";
+    assert!(ex.define_assist(def, &mut out).accepted);
+    assert!(
+        ex.stimulus(Stimulus::ManualTeleop, Source::Operator, &mut out)
+            .accepted
+    );
+    assert!(ex.select_assist(PLANAR, &mut out).accepted);
+    ex.observe(Some(&servo(None)), true, &mut out);
+    assert_eq!(out.assists.last().unwrap().functions, PLANAR);
+    assert!(ex.show_assist().message.ends_with("planar"));
+
+    // Back to IDLE: withdrawn at once, not at the next teleop.
+    assert!(
+        ex.stimulus(Stimulus::Idle, Source::Operator, &mut out)
+            .accepted
+    );
+    assert_eq!(out.assists.last().unwrap().functions, 0);
+    assert!(
+        ex.show_assist().message.ends_with("none"),
+        "{}",
+        ex.show_assist().message
+    );
+    let sent = out.assists.len();
+    ex.observe(Some(&servo(None)), true, &mut out);
+    assert_eq!(out.assists.len(), sent, "withdrawn once, not every cycle");
+
+    // Off in IDLE is a choice for the next teleop; nothing is in force either way.
+    let a = ex.select_assist(0, &mut out);
+    assert!(a.accepted && a.message.contains("none"), "{}", a.message);
+    assert!(ex.select_assist(PLANAR, &mut out).accepted);
+    assert!(ex.show_assist().message.ends_with("none"));
+    assert!(
+        ex.stimulus(Stimulus::ManualTeleop, Source::Operator, &mut out)
+            .accepted
+    );
+    assert_eq!(
+        out.assists.last().unwrap().functions,
+        PLANAR,
+        "teleop publishes it again"
+    );
+}

@@ -243,16 +243,7 @@ fn state_word(s: u8) -> &'static str {
 
 /// `["planar", "velocity"]` from assist bits.
 pub fn function_names(f: u8) -> Vec<&'static str> {
-    [
-        (assist_fn::FORCE, "force"),
-        (assist_fn::PLANAR, "planar"),
-        (assist_fn::LINEAR, "linear"),
-        (assist_fn::VELOCITY, "velocity"),
-    ]
-    .into_iter()
-    .filter(|(bit, _)| f & bit != 0)
-    .map(|(_, n)| n)
-    .collect()
+    assist_fn::list(f).collect()
 }
 
 fn name_of<E: Copy>(

@@ -69,6 +69,21 @@ pub struct ServoSummary {
     pub estop_latched: bool,
     pub faults: Vec<&'static str>,
     pub overruns: u64,
+    /// Inputs rejected since start, and per second while the status looked.
+    pub rejected_inputs: u64,
+    pub rejected_per_s: f64,
+    /// The kind of the last one ([`Rejection`] name).
+    pub last_rejection: &'static str,
+}
+
+/// The servo's rejected inputs per second between two of its samples (0 when they are too
+/// close to tell).
+fn rejection_rate(first: &ServoState, last: &ServoState) -> f64 {
+    let dt = last.stamp_ns.saturating_sub(first.stamp_ns) as f64 * 1e-9;
+    if dt < 0.05 {
+        return 0.0;
+    }
+    last.rejected_inputs.saturating_sub(first.rejected_inputs) as f64 / dt
 }
 
 /// The executive: what it publishes on `hmctr/executive/mode`, and its answer to a status
@@ -88,11 +103,20 @@ pub struct MasterSummary {
     pub link_healthy: bool,
     pub bad_frames: u64,
     pub freeze: bool,
+    /// Samples whose twist the reader scaled down to its limit, since start.
+    pub twists_clipped: u64,
 }
 
 #[derive(Debug, Clone, Serialize)]
 pub struct AssistSummary {
     pub phase: &'static str,
+    /// What the phase waits for, as the operator reads it: `ALIGN pitch 7.3° > 3.4°`.
+    pub progress: String,
+    /// `Distance` (m), `Roll`, `Pitch`, `Yaw` (rad), or `None`.
+    pub phase_axis: &'static str,
+    /// The error on that axis and the accuracy that ends the phase, in its unit.
+    pub phase_error: f64,
+    pub phase_tolerance: f64,
     pub active: Vec<&'static str>,
     /// Per-axis scales in the constraint frame `[x, y, z, rx, ry, rz]`.
     pub scales: [f64; 6],
@@ -321,6 +345,17 @@ fn newest<T: Topic + Copy>(ipc: &Ipc, window: Duration) -> Option<(T, f64)> {
     best
 }
 
+/// The assist's phase and what it waits for: `ALIGN pitch 7.3° > 3.4°`.
+fn assist_progress(t: &AssistedTwist) -> String {
+    match (
+        AssistPhase::from_u8(t.phase),
+        PhaseAxis::from_u8(t.phase_axis),
+    ) {
+        (Some(phase), Some(axis)) => phase_progress(phase, axis, t.phase_error, t.phase_tolerance),
+        _ => format!("phase {}?", t.phase),
+    }
+}
+
 fn name_of<E: Copy>(
     v: u8,
     f: impl Fn(u8) -> Option<E>,
@@ -329,9 +364,10 @@ fn name_of<E: Copy>(
     f(v).map(n).unwrap_or("?")
 }
 
-/// The servo's line.
-fn servo_service(census: &Census, servo: Option<(ServoState, f64)>) -> Service {
+/// The servo's line; `rate`, its rejected inputs per second while the status looked.
+fn servo_service(census: &Census, servo: Option<(ServoState, f64)>, rate: f64) -> Service {
     let p = liveness::SERVO;
+    let why = |s: &ServoState| Rejection::from_u8(s.last_rejection).unwrap_or(Rejection::None);
     Service {
         name: "servo",
         process: p,
@@ -357,6 +393,9 @@ fn servo_service(census: &Census, servo: Option<(ServoState, f64)>) -> Service {
                 estop_latched: s.estop_latched == 1,
                 faults: ServoFaults::from_bits_retain(s.faults).names().collect(),
                 overruns: s.timing.overruns,
+                rejected_inputs: s.rejected_inputs,
+                rejected_per_s: rate,
+                last_rejection: why(&s).name(),
             })
         }),
         trouble: servo.and_then(|(s, _)| {
@@ -364,6 +403,13 @@ fn servo_service(census: &Census, servo: Option<(ServoState, f64)>) -> Service {
                 Some("the Titan II controller link is down".into())
             } else if s.estop_latched == 1 {
                 Some("e-stop latched (`hmctl reset` clears it)".into())
+            } else if rate > 0.0 {
+                // A burst of rejected inputs: the arm holds instead of following (issue #17).
+                Some(format!(
+                    "rejecting inputs, {rate:.0}/s ({} in all); the last: {}",
+                    s.rejected_inputs,
+                    why(&s).describe()
+                ))
             } else {
                 None
             }
@@ -435,6 +481,7 @@ pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
              run hmctl as a member of the `hmctr` group (sudo usermod -aG hmctr $USER, then log in again)"
         ));
     }
+    let started = Instant::now();
     let servo = newest::<ServoState>(ipc, window);
     let exec = newest::<ExecutiveMode>(ipc, window);
     let master = newest::<MasterState>(ipc, window);
@@ -442,6 +489,17 @@ pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
     let config = newest::<AssistConfig>(ipc, Duration::from_millis(20));
     let head = newest::<SensorHeadState>(ipc, window);
     let scan = newest::<AutoscanState>(ipc, window);
+    // A second servo sample at least a fifth of a second after the first: the rate at which
+    // it rejects inputs now.
+    let servo_later = servo.and_then(|_| {
+        std::thread::sleep(Duration::from_millis(200).saturating_sub(started.elapsed()));
+        newest::<ServoState>(ipc, window)
+    });
+    let rate = match (servo, servo_later) {
+        (Some((a, _)), Some((b, _))) => rejection_rate(&a, &b),
+        _ => 0.0,
+    };
+    let servo = servo_later.or(servo);
     let later = Census::take(ipc.instance()).unwrap_or_default();
     let mut services = Vec::new();
 
@@ -450,7 +508,7 @@ pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
     let alive = |p: &Process| census.alive(p);
     let down = |p: &Process| census.is_down(p, false);
 
-    services.push(servo_service(&census, servo));
+    services.push(servo_service(&census, servo, rate));
 
     let status = if alive(&liveness::EXECUTIVE) {
         crate::executive::status(ipc).ok()
@@ -469,9 +527,10 @@ pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
         essential: false,
         text: master.map_or("no samples".into(), |(m, _)| {
             format!(
-                "master link {}, {} bad frames{}",
+                "master link {}, {} bad frames, {} twists clipped to the limit{}",
                 if m.link_healthy == 1 { "up" } else { "DOWN" },
                 m.bad_frames,
+                m.twists_clipped,
                 if m.freeze == 1 { ", frozen" } else { "" }
             )
         }),
@@ -480,6 +539,7 @@ pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
                 link_healthy: m.link_healthy == 1,
                 bad_frames: m.bad_frames,
                 freeze: m.freeze == 1,
+                twists_clipped: m.twists_clipped,
             })
         }),
         trouble: master.and_then(|(m, _)| {
@@ -497,18 +557,22 @@ pub fn gather(ipc: &Ipc, window: Duration) -> anyhow::Result<Report> {
         essential: false,
         text: match twist {
             Some((t, _)) => format!(
-                "phase {}, functions {:#06b}",
-                name_of(t.phase, AssistPhase::from_u8, |p| p.name()),
-                t.active
+                "{}, functions {}",
+                assist_progress(&t),
+                assist_fn::names(t.active)
             ),
             None => format!(
-                "no twists (definition {:#06b})",
-                config.map_or(0, |(c, _)| c.functions)
+                "no twists (definition {})",
+                assist_fn::names(config.map_or(0, |(c, _)| c.functions))
             ),
         },
         state: twist.map(|(t, _)| {
             ServiceState::Assist(AssistSummary {
                 phase: name_of(t.phase, AssistPhase::from_u8, |p| p.name()),
+                progress: assist_progress(&t),
+                phase_axis: name_of(t.phase_axis, PhaseAxis::from_u8, |a| a.name()),
+                phase_error: t.phase_error,
+                phase_tolerance: t.phase_tolerance,
                 active: function_names(t.active),
                 scales: t.scales,
             })
@@ -630,13 +694,50 @@ mod tests {
         };
         Report {
             services: vec![
-                servo_service(census, Some((servo, 0.5))),
+                servo_service(census, Some((servo, 0.5)), 0.0),
                 executive_service(census, None, None),
                 line(census, "minimaster", liveness::MINIMASTER, None),
                 line(census, "assist", liveness::ASSIST, assist_age_ms),
             ],
             servo: Some(servo),
         }
+    }
+
+    /// Issue #17: the servo rejecting 158 inputs while `status` said "ok". A servo that
+    /// rejects inputs while the status looks is in trouble, with the rate and the reason.
+    #[test]
+    fn a_servo_rejecting_inputs_is_degraded_with_the_rate_and_the_reason() {
+        let census = running(&["hmctr_servo", "hmctr_executive"], &[]);
+        let first = ServoState {
+            link_healthy: 1,
+            stamp_ns: 1_000_000_000,
+            rejected_inputs: 10,
+            ..Default::default()
+        };
+        let last = ServoState {
+            stamp_ns: 1_250_000_000,
+            rejected_inputs: 23,
+            last_rejection: Rejection::TwistTooFast as u8,
+            ..first
+        };
+        let rate = rejection_rate(&first, &last);
+        assert!((rate - 52.0).abs() < 1e-9, "{rate}");
+        let mut report = lab(&census, None);
+        report.services[0] = servo_service(&census, Some((last, 0.5)), rate);
+        let text = report.text();
+        assert!(
+            text.contains("rejecting inputs, 52/s (23 in all); the last: an assisted twist faster than the servo's speed limit"),
+            "{text}"
+        );
+        assert_eq!(report.exit_code(), 2, "{text}");
+        let v: serde_json::Value = serde_json::from_str(&report.json().unwrap()).unwrap();
+        assert_eq!(
+            v["services"]["servo"]["state"]["last_rejection"],
+            "TwistTooFast"
+        );
+        // A count that stands still is history, not trouble.
+        let quiet = servo_service(&census, Some((last, 0.5)), rejection_rate(&last, &last));
+        assert!(quiet.trouble.is_none());
     }
 
     #[test]
@@ -708,7 +809,7 @@ mod tests {
         s.q[2] = -1.25;
         let nasty = "arm \"link\"\n\tdown \u{1b}[31m\u{7}\\ end";
         let census = running(&["hmctr_servo", "hmctr_executive"], &[]);
-        let mut servo = servo_service(&census, Some((s, 1.5)));
+        let mut servo = servo_service(&census, Some((s, 1.5)), 0.0);
         servo.trouble = Some(nasty.into());
         let mode = ExecutiveMode {
             fsm_state: FsmState::Autoexec as u8,

@@ -74,6 +74,22 @@ pub struct MasterArm {
     prev: Option<(Isometry3<f64>, u64)>,
     frozen: bool,
     min_dt: f64,
+    limit: TwistLimit,
+}
+
+/// The fastest twist the reader publishes (slave scale): m/s and rad/s.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TwistLimit {
+    pub linear: f64,
+    pub angular: f64,
+}
+
+impl TwistLimit {
+    pub const NONE: TwistLimit = TwistLimit {
+        linear: f64::INFINITY,
+        angular: f64::INFINITY,
+    };
 }
 
 /// One master sample, interpreted.
@@ -82,6 +98,8 @@ pub struct Handle {
     pub joints: [f64; 6],
     /// `[vx, vy, vz, wx, wy, wz]`, world frame, slave scale.
     pub twist: [f64; 6],
+    /// The twist was faster than the limit and was scaled down to it.
+    pub clipped: bool,
 }
 
 impl MasterArm {
@@ -101,7 +119,16 @@ impl MasterArm {
             prev: None,
             frozen: false,
             min_dt: 0.0,
+            limit: TwistLimit::NONE,
         }
+    }
+
+    /// Twists faster than `limit` are scaled down to it as a whole (linear and angular by
+    /// one factor, so the motion keeps its direction): no hand moves the master that fast,
+    /// so such a sample is a glitch or a jump, and the servo would reject it.
+    pub fn with_twist_limit(mut self, limit: TwistLimit) -> Self {
+        self.limit = limit;
+        self
     }
 
     /// Never differentiate over less than `dt` seconds (the poll period): a cycle run late
@@ -145,7 +172,12 @@ impl MasterArm {
             self.frozen = false;
             self.prev = Some((pose, stamp_ns));
         }
-        Handle { joints, twist }
+        let clipped = clip(&mut twist, &self.limit);
+        Handle {
+            joints,
+            twist,
+            clipped,
+        }
     }
 
     /// The link was lost: forget the last pose so the next sample re-indexes.
@@ -162,6 +194,19 @@ impl MasterArm {
         let v = self.to_world * (v * self.workspace_scale);
         let w = self.to_world * w;
         [v.x, v.y, v.z, w.x, w.y, w.z]
+    }
+}
+
+/// Scales `t` down as a whole to within `limit`; true when it had to.
+fn clip(t: &mut [f64; 6], limit: &TwistLimit) -> bool {
+    let lin = (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt();
+    let ang = (t[3] * t[3] + t[4] * t[4] + t[5] * t[5]).sqrt();
+    let k = (limit.linear / lin).min(limit.angular / ang);
+    if k < 1.0 {
+        t.iter_mut().for_each(|c| *c *= k);
+        true
+    } else {
+        false
     }
 }
 
@@ -211,6 +256,51 @@ mod tests {
         }
         let lag = (base[0] + 1.0) - out[0];
         assert!(lag <= 0.01 + 1.5 / 651.9 + 1e-9, "lag {lag} rad");
+    }
+
+    /// Issue #17: an interactive arrow key moved a master joint 2° between two polls, a
+    /// twist of metres per second that the servo rejected sample after sample. The reader
+    /// scales such a twist down to its limit as a whole, keeps its direction, and says so.
+    #[test]
+    fn a_twist_no_hand_makes_is_scaled_down_to_the_limit_keeping_its_direction() {
+        let limit = TwistLimit {
+            linear: 0.5,
+            angular: 1.0,
+        };
+        let mut free = arm();
+        let mut bounded = arm().with_twist_limit(limit);
+        let q0 = [0.0, 45.0, -90.0, 45.0, 0.0, 0.0];
+        let mut q1 = q0;
+        q1[1] += 2.0;
+        q1[3] += 2.0;
+        for a in [&mut free, &mut bounded] {
+            a.step(&counts(q0), false, 0);
+        }
+        let raw = free.step(&counts(q1), false, 5_000_000);
+        let h = bounded.step(&counts(q1), false, 5_000_000);
+        let norm = |t: &[f64]| t.iter().map(|c| c * c).sum::<f64>().sqrt();
+        assert!(
+            norm(&raw.twist[..3]) > 1.0,
+            "the jump is fast: {:?}",
+            raw.twist
+        );
+        assert!(!raw.clipped && h.clipped);
+        assert!(norm(&h.twist[..3]) <= limit.linear + 1e-9);
+        assert!(norm(&h.twist[3..]) <= limit.angular + 1e-9);
+        let k = h.twist[0] / raw.twist[0];
+        for i in 0..6 {
+            assert!(
+                (h.twist[i] - k * raw.twist[i]).abs() < 1e-9,
+                "direction kept: {:?} vs {:?}",
+                h.twist,
+                raw.twist
+            );
+        }
+        // A slow motion passes untouched.
+        let mut q2 = q1;
+        q2[1] += 0.05;
+        let slow = bounded.step(&counts(q2), false, 10_000_000);
+        assert!(!slow.clipped, "{:?}", slow.twist);
     }
 
     #[test]

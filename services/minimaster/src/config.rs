@@ -6,7 +6,7 @@ use serde::Deserialize;
 
 use hmctr_runtime::config::{beside, load_toml, ConfigError};
 
-use crate::arm::{Encoder, JointFilter};
+use crate::arm::{Encoder, JointFilter, TwistLimit};
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -28,6 +28,9 @@ pub struct MinimasterConfig {
     pub executive_timeout_ms: f64,
     /// How long a stimulus request may wait for the executive's answer.
     pub request_timeout_ms: f64,
+    /// The fastest handle twist published, slave scale (m/s, rad/s): within the servo's
+    /// `motion.max_linear_speed` / `max_angular_speed`, so no master sample is rejected.
+    pub twist_limit: TwistLimit,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -111,6 +114,8 @@ impl MinimasterConfig {
         pos("gripper_rate", self.gripper_rate)?;
         pos("executive_timeout_ms", self.executive_timeout_ms)?;
         pos("request_timeout_ms", self.request_timeout_ms)?;
+        pos("twist_limit.linear", self.twist_limit.linear)?;
+        pos("twist_limit.angular", self.twist_limit.angular)?;
         pos("link.reply_timeout_ms", self.link.reply_timeout_ms)?;
         pos("link.timeout_ms", self.link.timeout_ms)?;
         pos("link.reconnect_ms", self.link.reconnect_ms)?;
@@ -141,6 +146,23 @@ mod tests {
             &Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/minimaster.toml"),
         )
         .unwrap()
+    }
+
+    /// The reader's twist bound is what keeps the servo from rejecting operator twists (issue
+    /// #17): the shipped one must be within the shipped servo's speed limits.
+    #[test]
+    fn the_twist_limit_is_within_the_servos_speed_limits() {
+        let servo: toml::Value = toml::from_str(
+            &std::fs::read_to_string(
+                Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/servo.toml"),
+            )
+            .unwrap(),
+        )
+        .unwrap();
+        let limit = |k: &str| servo["motion"][k].as_float().unwrap();
+        let ours = shipped().twist_limit;
+        assert!(ours.linear <= limit("max_linear_speed"), "{ours:?}");
+        assert!(ours.angular <= limit("max_angular_speed"), "{ours:?}");
     }
 
     #[test]

@@ -43,7 +43,8 @@ fn run(args: Args) -> anyhow::Result<()> {
         cfg.workspace_scale,
         slave.mount.rotation,
     )
-    .with_min_dt(1.0 / cfg.rate_hz);
+    .with_min_dt(1.0 / cfg.rate_hz)
+    .with_twist_limit(cfg.twist_limit);
     let ms = |v: f64| Duration::from_secs_f64(v / 1000.0);
     let link = MasterLink::new(
         cfg.link.device.clone(),

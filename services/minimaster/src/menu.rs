@@ -23,6 +23,11 @@ pub const KEYS: usize = 12;
 pub const ESTOP_KEY: usize = 11;
 /// The line that names the processes that are down: beside keys 4 and 10, which no screen uses.
 pub const DOWN_LINE: usize = 6;
+/// Lines whose right half (keys 8 and 9) no screen uses: notes that hold while their cause
+/// lasts — the servo rejecting inputs ([`SERVO_NOTE_LINE`]), what the assist phase waits for
+/// ([`ASSIST_NOTE_LINE`]).
+pub const SERVO_NOTE_LINE: usize = 4;
+pub const ASSIST_NOTE_LINE: usize = 5;
 
 /// What pressing a key asks for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -195,6 +200,48 @@ fn since(d: Duration) -> String {
     }
 }
 
+/// `line` with `note` on its right half (the line's own text kept on the left).
+pub fn with_note(line: &str, note: &str) -> String {
+    two_sided(line.trim_end(), note)
+}
+
+/// The servo's note: `REJECTS 52/s TWIST TOO FAST`; blank when it rejects nothing.
+pub fn servo_note(rejected_per_s: f64, why: shared_types::Rejection) -> String {
+    if rejected_per_s > 0.0 {
+        format!("REJECTS {rejected_per_s:.0}/s {}", short(why))
+    } else {
+        String::new()
+    }
+}
+
+fn short(why: shared_types::Rejection) -> &'static str {
+    use shared_types::Rejection as R;
+    match why {
+        R::None => "",
+        R::Feedback => "FEEDBACK",
+        R::Mode => "MODE",
+        R::MasterJoints => "JOINTS",
+        R::TwistNotFinite => "TWIST NAN",
+        R::TwistTooFast => "TWIST FAST",
+        R::Segment => "SEGMENT",
+        R::Estop => "ESTOP MSG",
+    }
+}
+
+/// The assist's note in ASCII: `ALIGN pitch 7.3deg>3.4deg`, `APPROACH 42.0 mm>5.0 mm`;
+/// blank in the task phase or without a plane or line.
+pub fn assist_note(phase: u8, axis: u8, error: f64, tolerance: f64) -> String {
+    use shared_types::{AssistPhase, PhaseAxis};
+    match (AssistPhase::from_u8(phase), PhaseAxis::from_u8(axis)) {
+        (Some(p), Some(a)) if a != PhaseAxis::None => {
+            shared_types::phase_progress(p, a, error, tolerance)
+                .replace('°', "deg")
+                .replace(" > ", ">")
+        }
+        _ => String::new(),
+    }
+}
+
 fn fit(s: &str) -> String {
     let mut t: String = s.chars().take(COLUMNS).collect();
     while t.chars().count() < COLUMNS {
@@ -302,6 +349,51 @@ mod tests {
                 "{screen:?}"
             );
         }
+    }
+
+    #[test]
+    fn no_screen_has_a_key_beside_the_notes() {
+        for screen in [
+            Screen::Welcome,
+            Screen::Autoexec,
+            Screen::Teleop { in_plan: true },
+            Screen::Teleop { in_plan: false },
+            Screen::Estop,
+            Screen::NoExecutive,
+        ] {
+            let keys = screen.keys();
+            assert!(keys[SERVO_NOTE_LINE + 4].is_none() && keys[ASSIST_NOTE_LINE + 4].is_none());
+        }
+    }
+
+    /// Issue #17: the LCD shows what the alignment waits for and the servo's rejections, beside
+    /// the teleop screen's own labels, within 40 columns.
+    #[test]
+    fn the_notes_fit_beside_the_teleop_labels() {
+        let lines = Screen::Teleop { in_plan: true }.render(0xf, "");
+        let assist = assist_note(
+            shared_types::AssistPhase::Align as u8,
+            shared_types::PhaseAxis::Pitch as u8,
+            0.1274,
+            0.0593,
+        );
+        assert_eq!(assist, "ALIGN pitch 7.3deg>3.4deg");
+        let l = with_note(&lines[ASSIST_NOTE_LINE], &assist);
+        assert_eq!(l.chars().count(), COLUMNS);
+        assert!(l.starts_with("<-Force [on]") && l.ends_with(&assist), "{l}");
+        let servo = servo_note(52.4, shared_types::Rejection::TwistTooFast);
+        assert_eq!(servo, "REJECTS 52/s TWIST FAST");
+        let l = with_note(&lines[SERVO_NOTE_LINE], &servo);
+        assert!(
+            l.starts_with("<-Velocity [on]") && l.ends_with(&servo),
+            "{l}"
+        );
+        assert_eq!(servo_note(0.0, shared_types::Rejection::TwistTooFast), "");
+        assert_eq!(
+            assist_note(3, 0, 0.0, 0.0),
+            "",
+            "the task phase waits for nothing"
+        );
     }
 
     #[test]

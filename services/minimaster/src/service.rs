@@ -8,14 +8,19 @@ use std::time::{Duration, Instant};
 use hmctr_ipc::liveness::{self, Census, Process};
 use hmctr_ipc::{Ipc, TopicPublisher, TopicSubscriber};
 use shared_types::{
-    monotonic_ns, ControlKind, ControllerMode, EstopAction, EstopRequest, EstopSource,
-    ExecutiveControl, ExecutiveMode, ExecutiveRequest, FsmState, MasterState, RequestSource,
-    SubchainState, Text,
+    monotonic_ns, AssistedTwist, ControlKind, ControllerMode, EstopAction, EstopRequest,
+    EstopSource, ExecutiveControl, ExecutiveMode, ExecutiveRequest, FsmState, MasterState,
+    Rejection, RequestSource, ServoState, SubchainState, Text,
 };
 
 use crate::arm::MasterArm;
 use crate::link::MasterLink;
-use crate::menu::{KeyAction, Screen, DOWN_LINE};
+use crate::menu::{KeyAction, Screen, ASSIST_NOTE_LINE, DOWN_LINE, SERVO_NOTE_LINE};
+
+/// The servo's rejected inputs are counted over windows this long for the LCD's rate.
+const REJECTION_WINDOW_NS: u64 = 1_000_000_000;
+/// An assisted twist older than this says nothing about the assist now.
+const ASSIST_NOTE_AGE_NS: u64 = 200_000_000;
 
 /// The processes the operator depends on whose loss the LCD names (seed B.3.3's screens say
 /// nothing of them: without this, a dead assist only shows as an arm that will not move).
@@ -143,6 +148,8 @@ pub struct Reader {
     state: TopicPublisher<MasterState>,
     estop: TopicPublisher<EstopRequest>,
     mode: TopicSubscriber<ExecutiveMode>,
+    servo: TopicSubscriber<ServoState>,
+    assisted: TopicSubscriber<AssistedTwist>,
     asks: mpsc::Sender<Ask>,
     answers: mpsc::Receiver<String>,
     censuses: mpsc::Receiver<Census>,
@@ -164,6 +171,12 @@ pub struct Reader {
     census: Option<Census>,
     /// Since when each of [`WATCHED`] has been down.
     down_since: [Option<Instant>; WATCHED.len()],
+    /// Samples whose twist was scaled down to the limit, since start.
+    twists_clipped: u64,
+    /// The servo's rejected-input count at the start of the current window (stamp, count),
+    /// and the rate and kind over the last whole window.
+    rejections: Option<(u64, u64)>,
+    servo_note: String,
 }
 
 /// How long a new screen must have been up before its keys act (Estop always acts).
@@ -191,6 +204,8 @@ impl Reader {
             state: ipc.publisher()?,
             estop: ipc.publisher()?,
             mode: ipc.subscriber()?,
+            servo: ipc.subscriber()?,
+            assisted: ipc.subscriber()?,
             asks,
             answers,
             censuses,
@@ -207,7 +222,44 @@ impl Reader {
             shown: None,
             census: None,
             down_since: [None; WATCHED.len()],
+            twists_clipped: 0,
+            rejections: None,
+            servo_note: String::new(),
         })
+    }
+
+    /// The servo's note: its rejected inputs per second over the last whole window, and the
+    /// kind of the last one (blank while it rejects none, or is silent).
+    fn servo_note(&mut self, now: u64) -> String {
+        match self.servo.latest(now) {
+            Some(l) if l.age_ns <= REJECTION_WINDOW_NS => {
+                let (stamp, count) = (l.sample.stamp_ns, l.sample.rejected_inputs);
+                let (t0, n0) = *self.rejections.get_or_insert((stamp, count));
+                if stamp.saturating_sub(t0) >= REJECTION_WINDOW_NS {
+                    let rate = count.saturating_sub(n0) as f64 / ((stamp - t0) as f64 * 1e-9);
+                    let why =
+                        Rejection::from_u8(l.sample.last_rejection).unwrap_or(Rejection::None);
+                    self.servo_note = crate::menu::servo_note(rate, why);
+                    self.rejections = Some((stamp, count));
+                }
+            }
+            _ => {
+                self.rejections = None;
+                self.servo_note.clear();
+            }
+        }
+        self.servo_note.clone()
+    }
+
+    /// What the assist phase waits for, while a fresh assisted twist says so.
+    fn assist_note(&mut self, now: u64) -> String {
+        self.assisted
+            .latest(now)
+            .filter(|l| l.age_ns <= ASSIST_NOTE_AGE_NS)
+            .map_or_else(String::new, |l| {
+                let t = l.sample;
+                crate::menu::assist_note(t.phase, t.phase_axis, t.phase_error, t.phase_tolerance)
+            })
     }
 
     /// The screen the executive's state calls for, and whether its mode is fresh.
@@ -272,6 +324,9 @@ impl Reader {
             self.healthy = true;
             self.last_sample_ns = now;
             let handle = self.arm.step(&s.counts, s.freeze, self.link.polled_ns());
+            if handle.clipped {
+                self.twists_clipped += 1;
+            }
             self.joints = handle.joints;
             let squeeze = s.squeeze as f64 / 100.0;
             self.gripper = (self.gripper + squeeze * self.gripper_rate * dt).clamp(0.0, 1.0);
@@ -288,6 +343,7 @@ impl Reader {
                 twist: handle.twist,
                 gripper: self.gripper,
                 bad_frames: self.link.bad_frames(),
+                twists_clipped: self.twists_clipped,
                 buttons: s.keys,
                 freeze: s.freeze as u8,
                 link_healthy: 1,
@@ -308,6 +364,7 @@ impl Reader {
                 joints: self.joints,
                 gripper: self.gripper,
                 bad_frames: self.link.bad_frames(),
+                twists_clipped: self.twists_clipped,
                 link_healthy: 0,
                 ..Default::default()
             });
@@ -318,6 +375,10 @@ impl Reader {
         }
         let mut lines = screen.render(self.assist, &self.message);
         lines[DOWN_LINE] = self.down_line(executive_fresh);
+        let servo = self.servo_note(now);
+        lines[SERVO_NOTE_LINE] = crate::menu::with_note(&lines[SERVO_NOTE_LINE], &servo);
+        let assist = self.assist_note(now);
+        lines[ASSIST_NOTE_LINE] = crate::menu::with_note(&lines[ASSIST_NOTE_LINE], &assist);
         self.link.show(&lines);
     }
 

@@ -26,7 +26,7 @@ use hmctr_kinematics::{DlsParams, Joints, Titan2};
 use hmctr_titan_link::{Feedback, Setpoint, SetpointFlags, StatusFlags};
 use shared_types::{
     AssistedTwist, ControllerMode, EstopAction, ExecutiveMode, MasterButtons, MasterState,
-    MotionState, Segment, ServoFaults, ServoState,
+    MotionState, Rejection, Segment, ServoFaults, ServoState,
 };
 
 use crate::config::ServoConfig;
@@ -274,6 +274,7 @@ pub struct ServoCore {
     faults: ServoFaults,
     events: ServoEvents,
     rejected_inputs: u64,
+    last_rejection: Rejection,
 }
 
 /// Closer than this to a still target counts as there (rad).
@@ -328,6 +329,7 @@ impl ServoCore {
             faults: ServoFaults::empty(),
             events: ServoEvents::empty(),
             rejected_inputs: 0,
+            last_rejection: Rejection::None,
         }
     }
 
@@ -342,7 +344,7 @@ impl ServoCore {
             Some(EstopAction::Reset) => self.on(SafetyEvent::Reset),
             Some(EstopAction::Stop) => self.estop(),
             None => {
-                self.reject();
+                self.reject(Rejection::Estop);
                 self.estop();
             }
         }
@@ -367,8 +369,9 @@ impl ServoCore {
         }
     }
 
-    fn reject(&mut self) {
+    fn reject(&mut self, why: Rejection) {
         self.rejected_inputs += 1;
+        self.last_rejection = why;
         self.faults |= ServoFaults::INPUT_REJECTED;
         self.events |= ServoEvents::INPUT_REJECTED;
     }
@@ -424,7 +427,7 @@ impl ServoCore {
                 self.fb = fb;
                 self.fb_stamp_ns = Some(now);
             } else {
-                self.reject();
+                self.reject(Rejection::Feedback);
             }
         }
         let link_ok = self
@@ -506,7 +509,7 @@ impl ServoCore {
                 Some(self.requested)
             }
             None => {
-                self.reject();
+                self.reject(Rejection::Mode);
                 None
             }
         }
@@ -611,7 +614,7 @@ impl ServoCore {
     fn teleop_desire(&mut self, master: Option<Input<MasterState>>) -> Desire {
         let Some(m) = master.filter(|m| finite6(&m.sample.joints)) else {
             if master.is_some() {
-                self.reject();
+                self.reject(Rejection::MasterJoints);
             }
             if self.teleop.indexed {
                 self.faults |= ServoFaults::SOURCE_STALE;
@@ -659,7 +662,11 @@ impl ServoCore {
         let lin = (tw[0] * tw[0] + tw[1] * tw[1] + tw[2] * tw[2]).sqrt();
         let ang = (tw[3] * tw[3] + tw[4] * tw[4] + tw[5] * tw[5]).sqrt();
         if !finite6(&tw) || lin > self.p.max_lin || ang > self.p.max_ang {
-            self.reject();
+            self.reject(if finite6(&tw) {
+                Rejection::TwistTooFast
+            } else {
+                Rejection::TwistNotFinite
+            });
             return Desire::Hold;
         }
         if let Some(m) = master {
@@ -702,7 +709,7 @@ impl ServoCore {
             }
             if !self.segment_valid(&seg) {
                 self.rejected_segment = seg.segment_id;
-                self.reject();
+                self.reject(Rejection::Segment);
                 self.faults |= ServoFaults::SEGMENT_REJECTED;
                 self.events |= ServoEvents::SEGMENT_REJECTED;
                 return Desire::Hold;
@@ -989,6 +996,7 @@ impl ServoCore {
         s.link_healthy = self.link_healthy as u8;
         s.link_losses = self.link_losses;
         s.rejected_inputs = self.rejected_inputs;
+        s.last_rejection = self.last_rejection as u8;
     }
 
     pub fn estop_latched(&self) -> bool {

@@ -209,10 +209,19 @@ fn nan_and_implausible_twists_are_rejected_and_counted() {
     let model = Titan2::nominal();
     let q0 = home(&model);
     let mut b = Bench::new(q0);
-    for bad in [
-        [f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0],
-        [0.0, f64::INFINITY, 0.0, 0.0, 0.0, 0.0],
-        [5.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    for (bad, why) in [
+        (
+            [f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0],
+            shared_types::Rejection::TwistNotFinite,
+        ),
+        (
+            [0.0, f64::INFINITY, 0.0, 0.0, 0.0, 0.0],
+            shared_types::Rejection::TwistNotFinite,
+        ),
+        (
+            [5.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            shared_types::Rejection::TwistTooFast,
+        ),
     ] {
         let m = b.mode(ControllerMode::Teleopas, 0);
         let sp = b.step(Inputs {
@@ -222,6 +231,10 @@ fn nan_and_implausible_twists_are_rejected_and_counted() {
         });
         assert!(sp.q.iter().chain(&sp.qd).all(|v| v.is_finite()));
         assert_eq!(sp.q, q0);
+        // The state says why, not only how many.
+        let mut s = shared_types::ServoState::default();
+        b.core.fill_state(&mut s);
+        assert_eq!(s.last_rejection, why as u8, "{bad:?}");
     }
     assert_eq!(b.core.rejected_inputs(), 3);
 }

@@ -14,8 +14,16 @@ pub struct MiniMasterConfig {
     pub encoder_noise_counts: u32,
     /// Start-up pose, degrees.
     pub home_deg: [f64; JOINTS],
+    /// How fast a joint follows the interactive keys, degrees per second: a key moves the
+    /// handle a step as a hand would, not in one jump between two polls.
+    #[serde(default = "default_key_joint_rate")]
+    pub key_joint_rate_deg_s: f64,
     /// Exactly six joints, base to wrist.
     pub joints: Vec<MasterJointConfig>,
+}
+
+fn default_key_joint_rate() -> f64 {
+    20.0
 }
 
 /// One joint of the master.
@@ -49,6 +57,8 @@ pub enum ConfigError {
 pub enum Invalid {
     #[error("joints: expected {JOINTS} [[joints]] tables, found {0}")]
     JointCount(usize),
+    #[error("key_joint_rate_deg_s must be a positive number, got {0}")]
+    KeyJointRate(f64),
     #[error("encoder_noise_counts must be at most 1000, got {0}")]
     EncoderNoise(u32),
     #[error("{joint}: counts_per_rad must be > 0")]
@@ -94,6 +104,9 @@ impl MiniMasterConfig {
         }
         if self.encoder_noise_counts > 1000 {
             return Err(Invalid::EncoderNoise(self.encoder_noise_counts));
+        }
+        if !(self.key_joint_rate_deg_s.is_finite() && self.key_joint_rate_deg_s > 0.0) {
+            return Err(Invalid::KeyJointRate(self.key_joint_rate_deg_s));
         }
         for (i, j) in self.joints.iter().enumerate() {
             let joint = format!("joints[{i}] ({})", j.name);

@@ -112,6 +112,9 @@ pub struct MasterModel {
     ranges_deg: [(f64, f64); JOINTS],
     noise_counts: u32,
     joints_deg: [f64; JOINTS],
+    /// Where the interactive keys have asked the hand to go, and how fast it goes there.
+    hand_target_deg: [f64; JOINTS],
+    hand_rate_deg_s: f64,
     /// When each key releases (None = not held).
     key_release: [Option<Duration>; FUNCTION_KEYS as usize],
     freeze: bool,
@@ -127,6 +130,8 @@ impl MasterModel {
             ranges_deg: cfg.ranges_deg(),
             noise_counts: cfg.encoder_noise_counts,
             joints_deg: cfg.home_deg,
+            hand_target_deg: cfg.home_deg,
+            hand_rate_deg_s: cfg.key_joint_rate_deg_s,
             key_release: [None; FUNCTION_KEYS as usize],
             freeze: false,
             squeeze: Squeeze::None,
@@ -151,6 +156,31 @@ impl MasterModel {
                 self.joints_deg[i] = d.clamp(lo, hi);
             }
         }
+        self.hand_target_deg = self.joints_deg;
+    }
+
+    /// An interactive key: joint `j` is to move by `step_deg`; the hand gets there at its rate
+    /// ([`follow_hand`](Self::follow_hand)), within the joint's range.
+    pub fn nudge_joint(&mut self, j: usize, step_deg: f64) {
+        if let (Some(t), true) = (self.hand_target_deg.get_mut(j), step_deg.is_finite()) {
+            let (lo, hi) = self.ranges_deg[j];
+            *t = (*t + step_deg).clamp(lo, hi);
+        }
+    }
+
+    /// Moves the joints toward the keys' target for `dt`, at most the hand's rate each; true
+    /// while any joint moved.
+    pub fn follow_hand(&mut self, dt: Duration) -> bool {
+        let max = self.hand_rate_deg_s * dt.as_secs_f64();
+        let mut moved = false;
+        for (q, t) in self.joints_deg.iter_mut().zip(self.hand_target_deg) {
+            let d = (t - *q).clamp(-max, max);
+            if d != 0.0 {
+                *q += d;
+                moved = true;
+            }
+        }
+        moved
     }
 
     /// Press key `k` at `now` for `hold` (re-pressing extends the hold).
@@ -273,6 +303,30 @@ mod tests {
         let mut m = model(0);
         m.set_joints_deg([500.0, -500.0, 0.0, f64::NAN, 10.0, 10.0]);
         assert_eq!(m.joints_deg(), [100.0, 0.0, -20.0, 45.0, 10.0, 10.0]);
+    }
+
+    /// Issue #17: an arrow key moved a joint 2° between two polls (metres per second at the
+    /// slave). Now the hand follows the key at its rate.
+    #[test]
+    fn a_key_moves_the_joint_at_the_hands_rate() {
+        let mut m = model(0);
+        let q0 = m.joints_deg()[1];
+        m.nudge_joint(1, 2.0);
+        m.nudge_joint(1, 2.0);
+        assert_eq!(m.joints_deg()[1], q0, "no jump");
+        let poll = Duration::from_millis(5);
+        assert!(m.follow_hand(poll));
+        assert!((m.joints_deg()[1] - (q0 + 20.0 * 0.005)).abs() < 1e-9);
+        let mut polls = 1;
+        while m.follow_hand(poll) {
+            polls += 1;
+        }
+        assert!((m.joints_deg()[1] - (q0 + 4.0)).abs() < 1e-9);
+        assert_eq!(polls, 40, "4° at 20°/s is 0.2 s");
+        // Against the stop: the target is clamped to the range.
+        m.nudge_joint(1, 1000.0);
+        while m.follow_hand(Duration::from_secs(1)) {}
+        assert_eq!(m.joints_deg()[1], m.ranges_deg()[1].1);
     }
 
     #[test]

@@ -106,6 +106,8 @@ struct Server {
     /// `REDRAW_EVERY`), so a scripted demo shows what the host wrote.
     logged_lcd: String,
     quit: bool,
+    /// When [`Server::advance`] last ran (since `start`).
+    advanced: Duration,
 }
 
 /// Run until SIGTERM/SIGINT/SIGHUP (or `q` in interactive mode). Prints
@@ -140,6 +142,7 @@ pub fn run(opts: &MiniMasterOptions) -> Result<Counters, BoxError> {
         last_draw: None,
         logged_lcd: String::new(),
         quit: false,
+        advanced: Duration::ZERO,
     };
     let result = server.run_loop();
     // Restore the terminal before logging.
@@ -225,6 +228,10 @@ impl Server {
     /// Bring the state to now: play the script, release keys.
     fn advance(&mut self) {
         let now = self.now();
+        // The hand follows the interactive keys at its own rate.
+        let dt = now.saturating_sub(self.advanced);
+        self.advanced = now;
+        self.dirty |= self.model.follow_hand(dt);
         if let Some(p) = &mut self.player {
             self.dirty |= p.step(now, &mut self.model);
         }
@@ -403,11 +410,7 @@ impl Server {
                     self.model
                         .press_key(k, Duration::from_secs_f64(DEFAULT_KEY_HOLD_S), now)
                 }
-                UiKey::Joint(j, step) => {
-                    let mut q = self.model.joints_deg();
-                    q[j] += step;
-                    self.model.set_joints_deg(q);
-                }
+                UiKey::Joint(j, step) => self.model.nudge_joint(j, step),
                 UiKey::ToggleFreeze => self.model.set_freeze(!self.model.freeze()),
                 UiKey::Squeeze(s) => self.model.set_squeeze(s),
                 UiKey::Quit => self.quit = true,
