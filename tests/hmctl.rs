@@ -80,6 +80,33 @@ fn topics_echo_hz_and_status_describe_a_running_lab() {
     assert_eq!(v["services"]["executive"]["alive"], true, "{out}");
     // The executive's own state, as data.
     assert_eq!(v["services"]["executive"]["state"]["status"]["fsm"], "Idle");
+
+    // Issue #17: `hmctl … | head -1` aborted (SIGABRT, "internal error … Broken pipe"). A
+    // reader that closes the pipe at once ends the command quietly, as any Unix tool.
+    for args in [
+        &["topics"][..],
+        &["plan", "show"],
+        &["assist", "show"],
+        &["status"],
+        &["echo", "hmctr/servo/state", "--count", "50"],
+    ] {
+        use std::os::unix::process::ExitStatusExt;
+        let mut child = Command::new(bin_path("hmctl"))
+            .args(args)
+            .env(hmctr_ipc::INSTANCE_ENV, &lab.instance)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(child.stdout.take());
+        let out = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !err.contains("internal error") && out.status.signal() != Some(6),
+            "{args:?}: {:?} {err}",
+            out.status
+        );
+    }
 }
 
 #[test]
@@ -458,6 +485,18 @@ fn estop_reset_stimuli_watch_replay_and_no_lab() {
     let (code, out, _) = hmctl(&lab, &["reset"]);
     assert_eq!(code, 0, "{out}");
     assert!(out.contains("e-stop clear"), "{out}");
+    // Reset, but the executive is still in ESTOP: the lab cannot move yet, and status says
+    // what it needs (issue #17: it exited 0 here).
+    let (code, out, _) = hmctl(&lab, &["status"]);
+    assert_eq!(code, 2, "still in ESTOP: {out}");
+    assert!(
+        out.contains("`hmctl idle` lets the arm move again"),
+        "{out}"
+    );
+    let (code, out, _) = hmctl(&lab, &["idle"]);
+    assert_eq!(code, 0, "{out}");
+    let (code, out, _) = hmctl(&lab, &["status"]);
+    assert_eq!(code, 0, "IDLE again: {out}");
 
     // watch redraws until Ctrl-C.
     let mut watch = Command::new(bin_path("hmctl"));
@@ -525,7 +564,17 @@ fn estop_reset_stimuli_watch_replay_and_no_lab() {
         .unwrap();
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("Is hmctr-executive running?"), "{err}");
+    assert!(
+        err.contains("no lab is running") && err.contains("hmctl up"),
+        "{err}"
+    );
+    // A client that finds no lab creates nothing (it left a world-writable iceoryx2
+    // management file in /dev/shm, issue #17).
+    assert_eq!(
+        hmctr_ipc::instance_files(&nothing),
+        Vec::<std::path::PathBuf>::new(),
+        "files left by clients of no lab"
+    );
 }
 
 /// README's first command: `hmctl demo` on a fresh lab runs B-14 to the end, one teleop

@@ -99,6 +99,7 @@ pub enum ModelCmd {
     /// Insert parts of the temporary list (by id, from `hmctl scan parts`) into the master
     /// part list: all of them, or none if one collides with a part already there.
     Accept {
+        /// Part ids from `hmctl scan parts`.
         #[arg(required = true)]
         ids: Vec<u32>,
         /// The scan the ids are from (default: the latest).

@@ -18,17 +18,22 @@ pub enum HeadCmd {
     Status,
     /// Point the head (degrees; positive pan looks left, positive tilt up).
     Point {
+        /// Pan, degrees (positive looks left).
         #[arg(allow_negative_numbers = true)]
         pan_deg: f64,
+        /// Tilt, degrees (positive looks up).
         #[arg(allow_negative_numbers = true)]
         tilt_deg: f64,
     },
     /// Aim the laser at a world point (mm), with the calibrated geometry.
     Aim {
+        /// World x, mm.
         #[arg(allow_negative_numbers = true)]
         x_mm: f64,
+        /// World y, mm.
         #[arg(allow_negative_numbers = true)]
         y_mm: f64,
+        /// World z, mm.
         #[arg(allow_negative_numbers = true)]
         z_mm: f64,
     },
@@ -42,21 +47,40 @@ pub enum HeadCmd {
     /// Model a part from the marked spots and add it to the master part list:
     /// KIND pipe|tee|elbow90|elbow45, SIZE nominal inches (1, 2, 2.5, 3, 4; "3in" too).
     Model {
+        /// pipe, tee, elbow90 or elbow45.
         kind: String,
+        /// Nominal size, inches: 1, 2, 2.5, 3, 4 ("3in" too).
         size: String,
         /// Pipe schedule.
-        #[arg(default_value_t = 40)]
+        #[arg(long, default_value_t = 40)]
         schedule: u8,
     },
     /// The master part list (model file format).
     Parts,
-    /// Save the master part list to a model file (a relative path is in the service's state
-    /// directory).
-    Save { file: String },
-    /// Load a model file; it replaces the list only if all of it is good.
-    Load { file: String },
+    /// Save the master part list to a model file (a relative path is from here).
+    Save {
+        /// The model file to write.
+        file: String,
+    },
+    /// Load a model file (a relative path is from here); it replaces the list only if all of
+    /// it is good.
+    Load {
+        /// The model file to read.
+        file: String,
+    },
     /// Run the calibration procedure (about a minute) and store the result.
     Calibrate,
+}
+
+/// `file` as an absolute path, a relative one taken from the working directory.
+fn from_here(file: &str) -> anyhow::Result<String> {
+    let p = std::path::Path::new(file);
+    if p.is_absolute() {
+        return Ok(file.to_string());
+    }
+    let here = std::env::current_dir()
+        .map_err(|e| anyhow!("{file}: cannot tell the working directory: {e}"))?;
+    Ok(here.join(p).to_string_lossy().into_owned())
 }
 
 /// Sends `r` and returns the reply with its whole body (a long one, such as a big part list,
@@ -170,6 +194,17 @@ fn print_state(ipc: &Ipc) -> anyhow::Result<()> {
 
 /// Runs one `hmctl head` command; Ok(false) when the service refused it.
 pub fn run(ipc: &Ipc, cmd: HeadCmd) -> anyhow::Result<bool> {
+    // The service has its own working directory: a relative path is the caller's (issue #17:
+    // `hmctl head load config/models/mockup.model` from the checkout was refused).
+    let cmd = match cmd {
+        HeadCmd::Save { file } => HeadCmd::Save {
+            file: from_here(&file)?,
+        },
+        HeadCmd::Load { file } => HeadCmd::Load {
+            file: from_here(&file)?,
+        },
+        other => other,
+    };
     const SHORT: Duration = Duration::from_secs(5);
     let (r, timeout) = match cmd {
         HeadCmd::Status => {

@@ -50,6 +50,7 @@ enum Cmd {
     },
     /// Latch the e-stop (goes straight to the servo).
     Estop {
+        /// Why, for the servo's log and the recording.
         #[arg(long, default_value = "operator e-stop (hmctl)")]
         reason: String,
     },
@@ -57,9 +58,24 @@ enum Cmd {
     Reset,
     /// Move the arm to a joint goal, in degrees (stands in for the executive).
     Goto {
-        /// Six joint angles, degrees.
-        #[arg(num_args = 6, allow_negative_numbers = true)]
-        joints_deg: Vec<f64>,
+        /// Azimuth, degrees.
+        #[arg(allow_negative_numbers = true, value_name = "AZIMUTH")]
+        azimuth: f64,
+        /// Shoulder, degrees.
+        #[arg(allow_negative_numbers = true, value_name = "SHOULDER")]
+        shoulder: f64,
+        /// Elbow, degrees.
+        #[arg(allow_negative_numbers = true, value_name = "ELBOW")]
+        elbow: f64,
+        /// Wrist pitch, degrees.
+        #[arg(allow_negative_numbers = true, value_name = "PITCH")]
+        pitch: f64,
+        /// Wrist yaw, degrees.
+        #[arg(allow_negative_numbers = true, value_name = "YAW")]
+        yaw: f64,
+        /// Wrist roll, degrees.
+        #[arg(allow_negative_numbers = true, value_name = "ROLL")]
+        roll: f64,
         /// Move duration, s.
         #[arg(long, default_value_t = 4.0)]
         duration: f64,
@@ -68,6 +84,7 @@ enum Cmd {
     Topics,
     /// Print decoded samples of a topic as they arrive.
     Echo {
+        /// The topic's name (`hmctl topics` lists them).
         topic: String,
         /// Stop after this many samples.
         #[arg(long, default_value_t = 1)]
@@ -75,6 +92,7 @@ enum Cmd {
     },
     /// Measure a topic's rate and the age of its samples.
     Hz {
+        /// The topic's name (`hmctl topics` lists them).
         topic: String,
         /// Measuring window, s.
         #[arg(long, default_value_t = 2.0)]
@@ -82,16 +100,25 @@ enum Cmd {
     },
     /// `status`, refreshed twice a second until Ctrl-C.
     Watch,
-    /// FSM stimuli (seed B.2.3): the executive answers accepted or refused, and why.
+    /// Stimulus AUTOEXEC: from IDLE, the plan executor (then `execute`). The executive
+    /// answers each stimulus accepted or refused, and why (seed B.2.3).
     Autoexec,
+    /// Stimulus TELEOP: from IDLE, manual teleoperation; in AUTOEXEC, an unplanned teleop
+    /// episode.
     Teleop,
+    /// Stimulus IDLE: back to IDLE (from teleoperation, or from ESTOP after `reset`).
     Idle,
+    /// Stimulus EXECUTE: in AUTOEXEC, run the loaded plan from its next step.
     Execute,
+    /// Stimulus PAUSE: hold the plan where it is (or end an unplanned teleop episode).
     Pause,
+    /// Stimulus CONTINUE: go on with a paused plan.
     Continue,
+    /// Stimulus QUIT: abandon the plan and return to IDLE.
     Quit,
+    /// Stimulus NEXT: end a planned teleop step (as the mini-master's Next key).
     Next,
-    /// Task plans: check, load, show.
+    /// Task plans: check, load, show, edit.
     Plan {
         #[command(subcommand)]
         command: PlanCmd,
@@ -103,6 +130,7 @@ enum Cmd {
     },
     /// Record every topic's samples to FILE until Ctrl-C (or --duration).
     Record {
+        /// The recording to write (`hmctr-record`'s format; `hmctl replay` and `plot` read it).
         file: std::path::PathBuf,
         /// Stop after this many seconds.
         #[arg(long)]
@@ -114,6 +142,7 @@ enum Cmd {
     /// Publish a recording's samples again with their timing (into an instance with no
     /// lab running, e.g. `HMCTR_INSTANCE=replay`).
     Replay {
+        /// A recording made by `hmctl record`.
         file: std::path::PathBuf,
         /// Play this many times faster.
         #[arg(long, default_value_t = 1.0)]
@@ -121,6 +150,7 @@ enum Cmd {
     },
     /// Render a recording's scaled against non-scaled velocity plots (SVG).
     Plot {
+        /// A recording made by `hmctl record`.
         file: std::path::PathBuf,
         /// Directory for the SVG files.
         #[arg(long, default_value = ".")]
@@ -166,6 +196,7 @@ enum Cmd {
 enum PlanCmd {
     /// Check a plan file against the arm (reach, branch, speeds); loads nothing.
     Check {
+        /// The plan file (the seed's format, poses in mm and degrees).
         file: std::path::PathBuf,
         /// Accept the seed's known typos (`teleoop_assist`).
         #[arg(long)]
@@ -173,7 +204,9 @@ enum PlanCmd {
     },
     /// Check and load a plan file; the loaded plan stays if this one fails.
     Load {
+        /// The plan file (the seed's format, poses in mm and degrees).
         file: std::path::PathBuf,
+        /// Accept the seed's known typos (`teleoop_assist`).
         #[arg(long)]
         legacy: bool,
     },
@@ -181,6 +214,7 @@ enum PlanCmd {
     Show,
     /// Open the loaded plan in $VISUAL/$EDITOR; load the result only if it passes the check.
     Edit {
+        /// Accept the seed's known typos (`teleoop_assist`).
         #[arg(long)]
         legacy: bool,
     },
@@ -192,6 +226,7 @@ enum AssistCmd {
     /// FUNCTIONS: planar, linear, velocity, force, or several joined by `+`.
     /// planar needs --gp --p1 --p2; linear --p1 --p2; velocity --gp --safe; force --wrench.
     Set {
+        /// planar, linear, velocity, force, or several joined by `+`.
         functions: String,
         /// Goal point GP (planar, velocity), mm.
         #[arg(long, num_args = 3, allow_negative_numbers = true, value_names = ["X", "Y", "Z"])]
@@ -262,9 +297,24 @@ fn main() -> ExitCode {
             .map(|s| s.to_string())
             .or_else(|| info.payload().downcast_ref::<String>().cloned())
             .unwrap_or_default();
+        // Output into a pipe that was closed (`hmctl up | head -1`) ends the command quietly.
+        if what.contains("failed printing to stdout") {
+            return;
+        }
         eprintln!("hmctl: internal error ({what}{at}); please report it with the command you ran");
     }));
     let cli = Cli::parse();
+    // A closed pipe ends the command quietly, as with every Unix tool (`hmctl topics | head
+    // -1`): Rust ignores SIGPIPE, so printing would fail and panic. The commands that own a
+    // lab or a recording keep ignoring it and stop through their own clean-up.
+    if !matches!(
+        cli.command,
+        Cmd::Up { .. } | Cmd::Demo { .. } | Cmd::Record { .. }
+    ) {
+        use nix::sys::signal::{signal, SigHandler, Signal};
+        // SAFETY: restoring the default disposition installs no handler code.
+        let _ = unsafe { signal(Signal::SIGPIPE, SigHandler::SigDfl) };
+    }
     match run(cli.command) {
         Ok(code) => code,
         // `{e}`: the message alone, as the operator has always seen it; `{e:#}` would append
@@ -276,7 +326,30 @@ fn main() -> ExitCode {
     }
 }
 
+/// Whether this lab has left anything at all in shared memory or the iceoryx2 directory.
+/// A client that finds nothing has no lab to talk to, and opening a node would leave a
+/// management file behind (world-writable, issue #17), so it says so and creates nothing.
+fn lab_exists() -> bool {
+    !hmctr_ipc::instance_files(&hmctr_ipc::instance()).is_empty()
+}
+
+fn no_lab() -> anyhow::Error {
+    anyhow!(
+        "no lab is running (instance {:?}): start one with `hmctl up`",
+        hmctr_ipc::instance()
+    )
+}
+
+/// A connection to the running lab (none: [`no_lab`]).
 fn open() -> anyhow::Result<Ipc> {
+    if !lab_exists() {
+        return Err(no_lab());
+    }
+    open_anyway()
+}
+
+/// A connection even where no lab runs (`replay` fills an empty instance).
+fn open_anyway() -> anyhow::Result<Ipc> {
     Ipc::open("hmctl").map_err(|e| {
         anyhow!(hmctr_ipc::access_problem(&hmctr_ipc::instance())
             .unwrap_or_else(|| format!("cannot reach the lab: {e}")))
@@ -286,8 +359,11 @@ fn open() -> anyhow::Result<Ipc> {
 fn run(cmd: Cmd) -> anyhow::Result<ExitCode> {
     match cmd {
         Cmd::Status { json } => {
-            let ipc = open()?;
-            let report = status::gather(&ipc, Duration::from_millis(300))?;
+            let report = if lab_exists() {
+                status::gather(&open_anyway()?, Duration::from_millis(300))?
+            } else {
+                status::Report::nothing()
+            };
             if json {
                 println!("{}", report.json()?);
             } else {
@@ -295,7 +371,7 @@ fn run(cmd: Cmd) -> anyhow::Result<ExitCode> {
                 if report.servo.is_none() {
                     println!(
                         "no servo is running in this lab (instance {:?}): start one with `hmctl up`",
-                        ipc.instance()
+                        hmctr_ipc::instance()
                     );
                 }
             }
@@ -330,15 +406,17 @@ fn run(cmd: Cmd) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Goto {
-            joints_deg,
+            azimuth,
+            shoulder,
+            elbow,
+            pitch,
+            yaw,
+            roll,
             duration,
         } => {
             let ipc = open()?;
             servo::wait_state(&ipc, Duration::from_millis(500))?;
-            let mut q = [0.0; 6];
-            for (qi, d) in q.iter_mut().zip(&joints_deg) {
-                *qi = d.to_radians();
-            }
+            let q = [azimuth, shoulder, elbow, pitch, yaw, roll].map(f64::to_radians);
             let id = shared_types::monotonic_ns();
             let timeout = Duration::from_secs_f64(duration * 3.0 + 10.0);
             let r = servo::run_segment(&ipc, id, q, duration, timeout, &mut |s| {
@@ -489,7 +567,7 @@ fn run(cmd: Cmd) -> anyhow::Result<ExitCode> {
                 return Err(anyhow!("--speed {speed}: must be a positive number"));
             }
             hmctr_runtime::signals::install()?;
-            record::replay(&open()?, &file, speed)?;
+            record::replay(&open_anyway()?, &file, speed)?;
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Plot { file, out } => {
@@ -529,4 +607,48 @@ fn fmt_deg(q: &[f64]) -> String {
         .map(|x| format!("{:7.2}", x.to_degrees()))
         .collect::<Vec<_>>()
         .join(" ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    /// Issue #17: `hmctl help` listed `teleop`, `idle`, … with no description, and `plan load
+    /// --legacy` had none. Every command, argument and option says what it is.
+    #[test]
+    fn every_command_and_argument_has_a_description() {
+        fn walk(c: &clap::Command, path: &str, missing: &mut Vec<String>) {
+            for sub in c.get_subcommands() {
+                let here = format!("{path} {}", sub.get_name());
+                if sub.get_about().is_none() {
+                    missing.push(here.clone());
+                }
+                for a in sub.get_arguments() {
+                    let builtin = matches!(a.get_id().as_str(), "help" | "version");
+                    if !builtin && a.get_help().is_none() && a.get_long_help().is_none() {
+                        missing.push(format!("{here} <{}>", a.get_id()));
+                    }
+                }
+                walk(sub, &here, missing);
+            }
+        }
+        let mut missing = Vec::new();
+        walk(&Cli::command(), "hmctl", &mut missing);
+        assert!(missing.is_empty(), "without a description: {missing:#?}");
+    }
+
+    #[test]
+    fn goto_names_its_six_joints_once() {
+        let usage = Cli::command()
+            .find_subcommand_mut("goto")
+            .unwrap()
+            .render_usage()
+            .to_string();
+        assert!(
+            usage.contains("<AZIMUTH> <SHOULDER> <ELBOW> <PITCH> <YAW> <ROLL>")
+                && !usage.contains("..."),
+            "{usage}"
+        );
+    }
 }

@@ -221,6 +221,20 @@ pub struct Report {
     pub servo: Option<ServoState>,
 }
 
+impl Report {
+    /// A lab with nothing running in it: the essential services, not running.
+    pub fn nothing() -> Report {
+        let census = Census::default();
+        Report {
+            services: vec![
+                servo_service(&census, None, 0.0),
+                executive_service(&census, None, None),
+            ],
+            servo: None,
+        }
+    }
+}
+
 /// `hmctl status --json`: the report as one object.
 #[derive(Serialize)]
 struct JsonReport<'a> {
@@ -460,7 +474,13 @@ fn executive_service(
                 status,
             }))
         }),
-        trouble: None,
+        // The lab cannot move while the FSM is in ESTOP, even once the servo's latch is
+        // reset (issue #17: status said "ok" after `hmctl reset`).
+        trouble: mode
+            .filter(|(m, _)| m.fsm_state == FsmState::Estop as u8)
+            .map(|_| {
+                "in ESTOP: after `hmctl reset` clears the servo's latch, `hmctl idle` lets the arm move again".to_string()
+            }),
     }
 }
 
@@ -738,6 +758,31 @@ mod tests {
         // A count that stands still is history, not trouble.
         let quiet = servo_service(&census, Some((last, 0.5)), rejection_rate(&last, &last));
         assert!(quiet.trouble.is_none());
+    }
+
+    /// Issue #17: after `hmctl reset` the servo's latch is clear but the executive is still in
+    /// ESTOP: the lab cannot move, status exits 2 and says what is needed.
+    #[test]
+    fn an_executive_in_estop_is_degraded_and_says_idle_moves_again() {
+        let census = running(&["hmctr_servo", "hmctr_executive"], &[]);
+        let mode = ExecutiveMode {
+            fsm_state: FsmState::Estop as u8,
+            ..Default::default()
+        };
+        let mut report = lab(&census, None);
+        report.services[1] = executive_service(&census, Some((mode, 3.0)), None);
+        let text = report.text();
+        assert_eq!(report.exit_code(), 2, "{text}");
+        assert!(
+            text.contains("`hmctl idle` lets the arm move again"),
+            "{text}"
+        );
+        let idle = ExecutiveMode {
+            fsm_state: FsmState::Idle as u8,
+            ..mode
+        };
+        report.services[1] = executive_service(&census, Some((idle, 3.0)), None);
+        assert_eq!(report.exit_code(), 0, "{}", report.text());
     }
 
     #[test]
