@@ -331,6 +331,21 @@ fn planar_assist_keeps_the_tool_near_the_plane_and_the_run_plots() {
     assert!(svg.matches("<polyline").count() >= 12, "two lines per axis");
     let svg = std::fs::read_to_string(out.join("distance.svg")).unwrap();
     assert!(svg.contains("constraint plane"));
+    // The unassisted run has no plane to measure from: plot says so (issue #17: it fell
+    // back to the world frame silently).
+    let out = Command::new(hmctr_system_tests::bin_path("hmctl"))
+        .arg("plot")
+        .arg(&plain)
+        .arg("--out")
+        .arg(lab.dir.join("plain-plots"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    assert!(
+        text.contains("note:") && text.contains("distance.svg is not drawn"),
+        "{text}"
+    );
 }
 
 /// `hmctl ARGS` against `lab`: exit code and stdout.

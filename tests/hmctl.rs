@@ -319,6 +319,17 @@ fn assist_set_show_and_off() {
         out.contains("in force: planar") && out.contains("goal 1300.0 200.0 1200.0 mm"),
         "{out}"
     );
+    // The topic is latched (DESIGN.md §3): a subscriber that starts after the definition went
+    // out still gets it (issue #17: `echo` timed out, and a recording started later had none).
+    let (code, out, err) = hmctl(&lab, &["echo", "hmctr/assist/config"]);
+    assert_eq!(code, 0, "{out} {err}");
+    assert!(out.contains("AssistConfig") && out.contains("1.3"), "{out}");
+    let (_, out, _) = hmctl(&lab, &["topics"]);
+    let line = out
+        .lines()
+        .find(|l| l.starts_with("hmctr/assist/config"))
+        .unwrap();
+    assert!(line.contains("latched"), "{out}");
     let (code, out, _) = hmctl(&lab, &["assist", "off"]);
     assert_eq!(code, 0, "{out}");
     let (_, out, _) = hmctl(&lab, &["assist", "show"]);

@@ -28,6 +28,19 @@ pub struct TopicQos {
     /// [`EVENT_QOS`]), so waiters can sleep instead of polling (DESIGN.md §6: a subscriber
     /// cannot join a WaitSet).
     pub event: bool,
+    /// How often samples come (DESIGN.md §3's rate column): what "live" means for it.
+    pub cadence: Cadence,
+}
+
+/// How a topic's samples come.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Cadence {
+    /// Steadily while its publisher runs: never more than this many ms apart.
+    Stream { max_gap_ms: u32 },
+    /// On change, latched: the last sample stays for late subscribers however old it is.
+    Latched,
+    /// Events (e-stop requests): nothing is sent while nothing happens.
+    Event,
 }
 
 impl TopicQos {
@@ -41,6 +54,7 @@ impl TopicQos {
         max_subscribers: 16,
         max_nodes: 24,
         event: false,
+        cadence: Cadence::Stream { max_gap_ms: 1000 },
     };
 }
 
@@ -229,38 +243,44 @@ contract! {
     topics {
         MasterState => "hmctr/master/state" {
             history: 1, buffer: 4, max_publishers: 2, event: true,
+            cadence: Cadence::Stream { max_gap_ms: 100 },
         } pinned("hmctr.MasterState.v2", 144, 8),
         AssistedTwist => "hmctr/assist/twist" {
             history: 1, buffer: 4, max_publishers: 2, event: true,
+            cadence: Cadence::Stream { max_gap_ms: 100 },
         } pinned("hmctr.AssistedTwist.v2", 144, 8),
         AssistConfig => "hmctr/assist/config" {
-            history: 1, buffer: 4, max_publishers: 4, event: true,
+            history: 1, buffer: 4, max_publishers: 4, event: true, cadence: Cadence::Latched,
         } pinned("hmctr.AssistConfig.v1", 184, 8),
         ExecutiveMode => "hmctr/executive/mode" {
             history: 1, buffer: 4, max_publishers: 4, event: true,
+            cadence: Cadence::Stream { max_gap_ms: 500 },
         } pinned("hmctr.ExecutiveMode.v1", 32, 8),
         Segment => "hmctr/executive/segment" {
-            history: 1, buffer: 4, max_publishers: 4, event: true,
+            history: 1, buffer: 4, max_publishers: 4, event: true, cadence: Cadence::Latched,
         } pinned("hmctr.Segment.v1", 96, 8),
         // The servo publishes every cycle and never notifies: no extra syscall in the
         // hard-real-time loop. Its readers poll (at 1 kHz there is always a fresh sample).
         ServoState => "hmctr/servo/state" {
             history: 1, buffer: 8, record_buffer: 1000, max_publishers: 1, event: false,
+            cadence: Cadence::Stream { max_gap_ms: 100 },
         } pinned("hmctr.ServoState.v2", 376, 8),
         // E-stop buffers deep so no request is overwritten between two servo cycles, and
         // allows several publishers (master, hmctl, executive).
         EstopRequest => "hmctr/safety/estop" {
-            history: 0, buffer: 16, max_publishers: 8, event: true,
+            history: 0, buffer: 16, max_publishers: 8, event: true, cadence: Cadence::Event,
         } pinned("hmctr.EstopRequest.v1", 72, 8),
         SensorHeadState => "hmctr/sensor_head/state" {
             history: 1, buffer: 4, max_publishers: 1, event: true,
         } pinned("hmctr.SensorHeadState.v1", 72, 8),
-        // 600 kB a pair: a recorder gets no deeper buffer than anyone.
+        // 600 kB a pair: a recorder gets no deeper buffer than anyone. Pairs are made only
+        // while someone subscribes, at 2 fps: the first may take a while.
         StereoFrame => "hmctr/sensor_head/stereo" {
             history: 0, buffer: 2, record_buffer: 2, max_publishers: 1, event: true,
+            cadence: Cadence::Stream { max_gap_ms: 2000 },
         } pinned("hmctr.StereoFrame.v2", 614_496, 8),
         PartList => "hmctr/autoscan/parts" {
-            history: 1, buffer: 2, max_publishers: 1, event: true,
+            history: 1, buffer: 2, max_publishers: 1, event: true, cadence: Cadence::Latched,
         } pinned("hmctr.PartList.v2", 3_104, 8),
         AutoscanState => "hmctr/autoscan/state" {
             history: 1, buffer: 4, max_publishers: 1, event: true,
@@ -430,7 +450,8 @@ mod tests {
                 max_publishers: 1,
                 max_subscribers: 16,
                 max_nodes: 24,
-                event: false
+                event: false,
+                cadence: Cadence::Stream { max_gap_ms: 100 },
             }
         );
         assert_eq!(EstopRequest::QOS.buffer, 16);

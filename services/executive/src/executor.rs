@@ -580,6 +580,11 @@ impl Executor {
         self.publish_assist(cfg, out);
     }
 
+    /// The assist definition in force (what was last published).
+    pub fn assist_in_force(&self) -> AssistConfig {
+        self.published_assist
+    }
+
     /// The one way a definition goes out: what is published is what `assist show` and the
     /// status call in force.
     fn publish_assist(&mut self, cfg: AssistConfig, out: &mut dyn Outputs) {

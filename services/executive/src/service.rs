@@ -82,6 +82,14 @@ impl Service {
 
     /// One pass: observe, serve, publish.
     pub fn cycle(&mut self, last_mode: &mut Option<(ExecutiveMode, Instant)>) {
+        // The latched topics (DESIGN.md §3): the definition in force exists from the start,
+        // and a subscriber that arrives later gets the last sample (iceoryx2 hands history
+        // over only when the publisher sends or updates its connections).
+        if self.ports.assist.last_seq() == 0 {
+            let _ = self.ports.assist.publish(self.executor.assist_in_force());
+        }
+        self.ports.assist.deliver_history();
+        self.ports.segment.deliver_history();
         let now = monotonic_ns();
         let servo = self
             .servo

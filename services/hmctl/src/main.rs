@@ -571,8 +571,12 @@ fn run(cmd: Cmd) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Plot { file, out } => {
-            for p in plot::plot(&file, &out)? {
+            let plotted = plot::plot(&file, &out)?;
+            for p in &plotted.written {
                 println!("wrote {}", p.display());
+            }
+            for n in &plotted.notes {
+                println!("note: {n}");
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -23,8 +23,15 @@ fn err<E: std::fmt::Display>(what: &str) -> impl FnOnce(E) -> anyhow::Error + '_
     move |e| anyhow!("{what}: {e}")
 }
 
-/// Renders the plots of `file` into `out`; returns the files written.
-pub fn plot(file: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
+/// What `plot` made, and what it could not make for want of data (each note says what is
+/// missing and how to record it).
+pub struct Plotted {
+    pub written: Vec<PathBuf>,
+    pub notes: Vec<String>,
+}
+
+/// Renders the plots of `file` into `out`.
+pub fn plot(file: &Path, out: &Path) -> anyhow::Result<Plotted> {
     let rec = Recording::load(file)?;
     let master = rec.samples::<MasterState>()?;
     let assisted = rec.samples::<AssistedTwist>()?;
@@ -82,10 +89,24 @@ pub fn plot(file: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         "world frame"
     };
     let mut written = Vec::new();
+    let mut notes = Vec::new();
+    if constraint.is_none() {
+        notes.push(format!(
+            "{}: no planar or linear assist definition recorded (hmctr/assist/config): \
+             velocity.svg is in the world frame and distance.svg is not drawn; record while \
+             a plane or line is in force",
+            file.display()
+        ));
+    } else if servo.is_empty() {
+        notes.push(format!(
+            "{}: no servo state recorded (hmctr/servo/state): distance.svg is not drawn",
+            file.display()
+        ));
+    }
     let velocity = out.join("velocity.svg");
     velocity_figure(&velocity, frame, &non_scaled, &scaled)?;
     written.push(velocity);
-    if let Some((cfg, chain)) = &constraint {
+    if let (Some((cfg, chain)), false) = (&constraint, servo.is_empty()) {
         let mut d: Series = Vec::new();
         for (t, s) in servo.iter().step_by(10) {
             let p = s.tool_position;
@@ -108,10 +129,14 @@ pub fn plot(file: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         line_figure(&distance, what, "mm", &d)?;
         written.push(distance);
     }
-    Ok(written)
+    Ok(Plotted { written, notes })
 }
 
-fn range(series: &[&Series]) -> (f64, f64, f64, f64) {
+/// The axes' ranges for `series`: time as recorded; values padded by a twelfth of their
+/// span below and `headroom` of it above (room for a legend that then covers no data). A flat
+/// signal gets a span of its own (a tenth of its value, at least 0.01) so its ticks read as
+/// numbers, not as 1e-6 steps around it (issue #17).
+fn range(series: &[&Series], headroom: f64) -> (f64, f64, f64, f64) {
     let (mut t0, mut t1, mut lo, mut hi) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
     for s in series {
         for &(t, v) in s.iter() {
@@ -124,9 +149,20 @@ fn range(series: &[&Series]) -> (f64, f64, f64, f64) {
     if t0 > t1 {
         return (0.0, 1.0, -1.0, 1.0);
     }
-    let pad = ((hi - lo) * 0.08).max(1e-6);
-    (t0, t1.max(t0 + 1e-3), lo - pad, hi + pad)
+    let span = hi - lo;
+    let (below, above) = if span > 1e-9 {
+        (span / 12.0, span * headroom.max(1.0 / 12.0))
+    } else {
+        let half = (hi.abs() * 0.1).max(0.01);
+        (half, half * (1.0 + 2.0 * headroom))
+    };
+    (t0, t1.max(t0 + 1e-3), lo - below, hi + above)
 }
+
+/// Headroom above the data for the velocity panels' legend (upper right).
+const LEGEND_HEADROOM: f64 = 0.45;
+/// Room under a chart for the tick labels and the `t (s)` caption below them.
+const X_LABEL_AREA: u32 = 44;
 
 fn velocity_figure(
     path: &Path,
@@ -154,11 +190,11 @@ fn velocity_figure(
     for (i, panel) in panels.iter().enumerate() {
         // Left column linear, right column angular.
         let axis = (i % 2) * 3 + i / 2;
-        let (t0, t1, lo, hi) = range(&[&non_scaled[axis], &scaled[axis]]);
+        let (t0, t1, lo, hi) = range(&[&non_scaled[axis], &scaled[axis]], LEGEND_HEADROOM);
         let mut chart = ChartBuilder::on(panel)
             .caption(names[axis], ("sans-serif", 16))
             .margin(8)
-            .x_label_area_size(28)
+            .x_label_area_size(X_LABEL_AREA)
             .y_label_area_size(56)
             .build_cartesian_2d(t0..t1, lo..hi)
             .map_err(err("plot"))?;
@@ -194,11 +230,11 @@ fn velocity_figure(
 fn line_figure(path: &Path, title: &str, unit: &str, s: &Series) -> anyhow::Result<()> {
     let root = SVGBackend::new(path, (1000, 400)).into_drawing_area();
     root.fill(&WHITE).map_err(err("plot"))?;
-    let (t0, t1, lo, hi) = range(&[s]);
+    let (t0, t1, lo, hi) = range(&[s], 0.0);
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 20))
         .margin(10)
-        .x_label_area_size(30)
+        .x_label_area_size(X_LABEL_AREA)
         .y_label_area_size(60)
         .build_cartesian_2d(t0..t1, lo..hi)
         .map_err(err("plot"))?;
@@ -212,4 +248,23 @@ fn line_figure(path: &Path, title: &str, unit: &str, s: &Series) -> anyhow::Resu
         .draw_series(LineSeries::new(s.iter().copied(), RED.stroke_width(2)))
         .map_err(err("plot"))?;
     root.present().map_err(err(&path.display().to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_flat_signal_gets_a_readable_span_and_the_legend_room_above_the_data() {
+        let flat: Series = (0..10).map(|i| (i as f64, 0.0)).collect();
+        let (_, _, lo, hi) = range(&[&flat], 0.0);
+        assert!(hi - lo >= 0.02, "{lo}..{hi}");
+        let flat_at: Series = (0..10).map(|i| (i as f64, 3.0)).collect();
+        let (_, _, lo, hi) = range(&[&flat_at], 0.0);
+        assert!(lo < 3.0 && hi > 3.0 && hi - lo >= 0.5, "{lo}..{hi}");
+        let ramp: Series = (0..=10).map(|i| (i as f64, i as f64)).collect();
+        let (_, _, lo, hi) = range(&[&ramp], LEGEND_HEADROOM);
+        // The data fill the lower part only: the upper right holds the legend.
+        assert!((10.0 - lo) / (hi - lo) < 0.75, "{lo}..{hi}");
+    }
 }

@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::anyhow;
 use hmctr_ipc::{Ipc, TopicSubscriber};
-use shared_types::{monotonic_ns, topic_table, StereoFrame, Topic};
+use shared_types::{monotonic_ns, topic_table, Cadence, StereoFrame, Topic};
 
 /// Calls `$f::<Type>($args)` for the topic named `$name`, or evaluates `$none`. The topics
 /// come from the contract table (`shared_types::for_each_topic!`): a new topic is echoable
@@ -30,19 +30,51 @@ fn unknown(name: &str) -> anyhow::Error {
     anyhow!("no topic {name:?}; the topics are: {}", names.join(", "))
 }
 
-/// Whether a topic has a sample younger than `fresh` right now.
-fn live<T: Topic + Copy>(ipc: &Ipc, fresh: Duration) -> anyhow::Result<Option<u64>> {
+/// The age of the newest sample of `T` that arrives within `wait` (a latched topic's last
+/// sample arrives at once on connecting; a stream's next one within its gap).
+fn newest_age<T: Topic>(ipc: &Ipc, wait: Duration) -> anyhow::Result<Option<u64>> {
     let mut sub: TopicSubscriber<T> = ipc.subscriber()?;
-    let end = Instant::now() + Duration::from_millis(150);
-    while Instant::now() < end {
-        if let Some(l) = sub.latest(monotonic_ns()) {
-            if l.age_ns <= fresh.as_nanos() as u64 {
-                return Ok(Some(l.age_ns));
-            }
+    let end = Instant::now() + wait;
+    loop {
+        // By reference: a stereo pair is 600 kB.
+        let mut age = None;
+        sub.drain_ref(|s| age = Some(monotonic_ns().saturating_sub(s.stamp_ns())));
+        if age.is_some() || Instant::now() >= end {
+            return Ok(age);
         }
         std::thread::sleep(Duration::from_millis(5));
     }
-    Ok(None)
+}
+
+/// What `topics` says of a topic now, by its cadence: a stream is live while samples come
+/// within its gap; a latched topic holds its last sample however old; events come when they
+/// happen.
+fn now_text(cadence: Cadence, age_ns: Option<u64>) -> String {
+    let ms = |a: u64| a as f64 / 1e6;
+    match (cadence, age_ns) {
+        (Cadence::Stream { max_gap_ms }, Some(a)) if ms(a) <= max_gap_ms as f64 => {
+            format!("live (last sample {:.1} ms old)", ms(a))
+        }
+        (Cadence::Stream { max_gap_ms }, Some(a)) => {
+            format!(
+                "stale (last sample {:.1} s old, expected every {max_gap_ms} ms)",
+                ms(a) / 1e3
+            )
+        }
+        (Cadence::Latched, Some(a)) => format!("latched (last sample {:.1} s old)", ms(a) / 1e3),
+        (Cadence::Event, _) => "events only".into(),
+        (_, None) => "-".into(),
+    }
+}
+
+fn probe<T: Topic>(ipc: &Ipc) -> anyhow::Result<String> {
+    let wait = match T::QOS.cadence {
+        // Pairs are made only while someone subscribes: allow for the first.
+        Cadence::Stream { max_gap_ms } => Duration::from_millis(u64::from(max_gap_ms) + 150),
+        Cadence::Latched => Duration::from_millis(150),
+        Cadence::Event => return Ok(now_text(Cadence::Event, None)),
+    };
+    Ok(now_text(T::QOS.cadence, newest_age::<T>(ipc, wait)?))
 }
 
 pub fn list(ipc: &Ipc) -> anyhow::Result<()> {
@@ -51,15 +83,7 @@ pub fn list(ipc: &Ipc) -> anyhow::Result<()> {
         "topic", "type", "bytes", "history", "buffer"
     );
     for t in topic_table() {
-        let age = if t.name == <StereoFrame as Topic>::NAME {
-            None // too large to poll just to say "live"; use `hmctl hz`
-        } else {
-            by_name!(t.name, live, (ipc, Duration::from_secs(2)), Ok(None))?
-        };
-        let now = match age {
-            Some(a) => format!("live (last sample {:.1} ms old)", a as f64 / 1e6),
-            None => "-".into(),
-        };
+        let now = by_name!(t.name, probe, (ipc), Ok("-".to_string()))?;
         println!(
             "{:<26} {:<26} {:>8}  {:>7} {:>6}  {now}",
             t.name, t.type_name, t.size, t.qos.history, t.qos.buffer
@@ -145,5 +169,20 @@ mod tests {
             assert_eq!(by_name!(t.name, name_of, (), None), Some(t.name));
         }
         assert_eq!(by_name!("hmctr/no/such", name_of, (), None), None);
+    }
+
+    use super::{now_text, Cadence};
+
+    /// Issue #17: `topics` called the stereo stream (2 Hz) and the latched assist definition
+    /// dead. Each is judged by its own cadence.
+    #[test]
+    fn live_means_what_the_topics_cadence_says() {
+        let ms = 1_000_000;
+        let stereo = Cadence::Stream { max_gap_ms: 2000 };
+        assert!(now_text(stereo, Some(450 * ms)).starts_with("live"));
+        assert!(now_text(stereo, Some(5000 * ms)).starts_with("stale"));
+        assert!(now_text(Cadence::Latched, Some(120_000 * ms)).starts_with("latched"));
+        assert_eq!(now_text(Cadence::Latched, None), "-");
+        assert_eq!(now_text(Cadence::Event, None), "events only");
     }
 }
