@@ -350,6 +350,42 @@ fn hmctl_up(instance: &str) -> hmctr_system_tests::Proc {
     up
 }
 
+/// Issue #17: the README's interactive-operator command hard-coded `/tmp/hmctr-lab` and failed
+/// for any other lab. `hmctl up --operator external` prints the command for this lab (its own
+/// run directory), and the reader waits for a master on that very path.
+#[test]
+fn up_with_an_external_operator_prints_the_command_for_this_lab() {
+    let instance = hmctr_system_tests::unique_instance("upext");
+    let _files = hmctr_ipc::InstanceFiles::new(&instance);
+    let mut up = Command::new(bin_path("hmctl"));
+    up.args(["up", "--operator", "external"])
+        .env(hmctr_ipc::INSTANCE_ENV, &instance)
+        .env("HMCTR_CONFIG_DIR", hmctr_system_tests::config_dir());
+    let mut up = hmctr_system_tests::Proc::spawn("hmctl-up", up);
+    let ready = up.wait_line("[lab] up (logs in ", Duration::from_secs(90));
+    let run_dir = ready
+        .trim_start_matches("[lab] up (logs in ")
+        .split(")")
+        .next()
+        .unwrap()
+        .to_string();
+    up.wait_line("[lab] the operator is yours", Duration::from_secs(5));
+    let cmd = up.wait_line("  ", Duration::from_secs(5));
+    let words: Vec<&str> = cmd.split_whitespace().collect();
+    assert!(
+        words[0].ends_with("/hmctr-sim") && std::path::Path::new(words[0]).exists(),
+        "{cmd}"
+    );
+    assert!(
+        words.contains(&"minimaster") && words.contains(&"--interactive"),
+        "{cmd}"
+    );
+    let link = words[words.iter().position(|w| *w == "--link").unwrap() + 1];
+    assert_eq!(link, format!("{run_dir}/minimaster.tty"), "{cmd}");
+    let config = words[words.iter().position(|w| *w == "--config").unwrap() + 1];
+    assert!(std::path::Path::new(config).is_file(), "{cmd}");
+}
+
 /// `hmctl up` brings the whole simulated lab up; `hmctl status` names every service; a
 /// SIGKILLed service shows as the gap it is, and the supervisor brings it back.
 #[test]

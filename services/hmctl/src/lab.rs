@@ -62,6 +62,8 @@ pub struct Lab {
     paths: LabPaths,
     restart_delay: Duration,
     members: Vec<Running>,
+    /// With an external operator: the command that plays it, interactively, for this lab.
+    external_operator: Option<String>,
 }
 
 impl Lab {
@@ -84,6 +86,20 @@ impl Lab {
             time_scale: paths.time_scale,
         };
         let external = operator.is_some_and(|o| o == Path::new("external"));
+        // The member left out for an external operator, as the command that stands in for it:
+        // this lab's own paths (its instance's run directory), interactive.
+        let external_operator = file
+            .members
+            .iter()
+            .find(|m| external && !m.wanted(true))
+            .map(|m| {
+                std::iter::once(paths.bin(&m.binary).display().to_string())
+                    .chain(m.lab_argv(&places))
+                    .chain(["--interactive".to_string()])
+                    .map(|a| shell_word(&a))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            });
         let members = file
             .members
             .into_iter()
@@ -106,6 +122,7 @@ impl Lab {
             paths,
             restart_delay: file.restart_delay,
             members,
+            external_operator,
         };
         for i in 0..lab.members.len() {
             progress(&format!("starting {}", lab.members[i].member.name));
@@ -116,6 +133,11 @@ impl Lab {
 
     pub fn paths(&self) -> &LabPaths {
         &self.paths
+    }
+
+    /// The command an external operator runs for this lab (`hmctl up --operator external`).
+    pub fn external_operator(&self) -> Option<&str> {
+        self.external_operator.as_deref()
     }
 
     fn spawn(&mut self, i: usize) -> anyhow::Result<()> {
@@ -226,5 +248,15 @@ impl Lab {
 impl Drop for Lab {
     fn drop(&mut self) {
         self.stop();
+    }
+}
+
+/// `a` as one shell word (quoted when it holds anything but plain path characters).
+fn shell_word(a: &str) -> String {
+    let plain = |c: char| c.is_ascii_alphanumeric() || "/._-+=:,".contains(c);
+    if !a.is_empty() && a.chars().all(plain) {
+        a.to_string()
+    } else {
+        format!("'{}'", a.replace('\'', "'\\''"))
     }
 }

@@ -510,6 +510,12 @@ fn run(cmd: Cmd) -> anyhow::Result<ExitCode> {
                 "[lab] up (logs in {}). Ctrl-C stops it.",
                 lab.paths().run_dir.display()
             );
+            if let Some(cmd) = lab.external_operator() {
+                println!(
+                    "[lab] the operator is yours: the mini-master reader waits for a master. In \
+                     another terminal run:\n  {cmd}"
+                );
+            }
             while !hmctr_runtime::signals::stop_requested() {
                 lab.supervise(&mut |m| println!("[lab] {m}"));
                 std::thread::sleep(Duration::from_millis(100));

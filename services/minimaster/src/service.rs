@@ -417,7 +417,8 @@ impl Reader {
                 self.message = "ASSIST...".into();
                 let _ = self.asks.send(Ask::SelectAssist(self.assist));
             }
-            None => self.message = format!("key {key} does nothing here"),
+            // Operators count keys from 1 (the README's table, the simulator's keyboard row).
+            None => self.message = format!("key {} does nothing here", key + 1),
         }
     }
 

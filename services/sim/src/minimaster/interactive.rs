@@ -8,7 +8,7 @@
 //!
 //! | key                         | effect                                     |
 //! |-----------------------------|--------------------------------------------|
-//! | `1`..`9`, `0`, `-`, `=`     | function keys 0..11 (held 0.2 s)           |
+//! | `1`..`9`, `0`, `-`, `=`     | function keys 1..12 (held 0.2 s)           |
 //! | ← / →                       | joint 1 (azimuth) −/+ 2°                   |
 //! | ↑ / ↓                       | joint 2 (shoulder) +/− 2°                  |
 //! | PageUp / PageDown           | joint 3 (elbow) +/− 2°                     |
@@ -236,7 +236,8 @@ pub fn render(model: &MasterModel, now: Duration, status: &str) -> String {
     let keys = model.keys(now);
     let held: Vec<String> = (0..FUNCTION_KEYS)
         .filter(|k| keys & (1 << k) != 0)
-        .map(|k| k.to_string())
+        // Operators count keys from 1, as the keyboard row does (README, LCD messages).
+        .map(|k| (k + 1).to_string())
         .collect();
     let _ = write!(
         s,
@@ -250,7 +251,7 @@ pub fn render(model: &MasterModel, now: Duration, status: &str) -> String {
         model.squeeze().name(),
     );
     s.push_str(
-        "1-9 0 - = function keys 0-11 | <- -> J1 | up/down J2 | PgUp/PgDn J3\r\n\
+        "1-9 0 - = function keys 1-12 (12 Estop) | <- -> J1 | up/down J2 | PgUp/PgDn J3\r\n\
          w/s J4 | a/d J5 | z/x J6 | space freeze | o/c/n squeeze | q quit\r\n",
     );
     s
