@@ -54,12 +54,20 @@ fn topics_echo_hz_and_status_describe_a_running_lab() {
         "servo state at {rate} Hz: {out}"
     );
 
+    // Decoded (issue #17: it printed raw structs, `fsm_state: 0`, `_pad: 0`).
     let (code, out, _) = hmctl(&lab, &["echo", "hmctr/executive/mode"]);
     assert_eq!(code, 0);
     assert!(
-        out.contains("ExecutiveMode {") && out.contains("fsm_state"),
+        out.contains("--- hmctr/executive/mode")
+            && out.contains("fsm_state: Idle")
+            && !out.contains("_pad"),
         "{out}"
     );
+    let (code, out, _) = hmctl(&lab, &["echo", "hmctr/servo/state", "--json"]);
+    assert_eq!(code, 0);
+    let v = json(out.lines().next().unwrap_or_default());
+    assert_eq!(v["link_healthy"], true, "{out}");
+    assert_eq!(v["q_rad"].as_array().map(|a| a.len()), Some(6), "{out}");
 
     let (code, _, err) = hmctl(&lab, &["echo", "hmctr/nonsense"]);
     assert_ne!(code, 0);
@@ -323,7 +331,10 @@ fn assist_set_show_and_off() {
     // out still gets it (issue #17: `echo` timed out, and a recording started later had none).
     let (code, out, err) = hmctl(&lab, &["echo", "hmctr/assist/config"]);
     assert_eq!(code, 0, "{out} {err}");
-    assert!(out.contains("AssistConfig") && out.contains("1.3"), "{out}");
+    assert!(
+        out.contains("--- hmctr/assist/config") && out.contains("functions: planar"),
+        "{out}"
+    );
     let (_, out, _) = hmctl(&lab, &["topics"]);
     let line = out
         .lines()
@@ -574,7 +585,7 @@ fn estop_reset_stimuli_watch_replay_and_no_lab() {
         .unwrap();
     let echoed = String::from_utf8_lossy(&echo.stdout);
     assert!(
-        echoed.contains("ServoState {") && echoed.contains("link_healthy: 1"),
+        echoed.contains("--- hmctr/servo/state") && echoed.contains("link_healthy: true"),
         "{echoed}"
     );
     assert_eq!(replay.wait_exit(Duration::from_secs(10)), Some(0));

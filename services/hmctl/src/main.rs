@@ -2,6 +2,7 @@
 
 mod autoscan;
 mod demo;
+mod echo;
 mod executive;
 mod head;
 mod lab;
@@ -89,6 +90,9 @@ enum Cmd {
         /// Stop after this many samples.
         #[arg(long, default_value_t = 1)]
         count: usize,
+        /// One JSON object a sample, a line each (keys name their units).
+        #[arg(long)]
+        json: bool,
     },
     /// Measure a topic's rate and the age of its samples.
     Hz {
@@ -442,9 +446,9 @@ fn run(cmd: Cmd) -> anyhow::Result<ExitCode> {
             topics::list(&open()?)?;
             Ok(ExitCode::SUCCESS)
         }
-        Cmd::Echo { topic, count } => {
+        Cmd::Echo { topic, count, json } => {
             hmctr_runtime::signals::install()?;
-            topics::echo(&open()?, &topic, count)?;
+            topics::echo(&open()?, &topic, count, json)?;
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Hz { topic, window } => {

@@ -7,6 +7,8 @@ use anyhow::anyhow;
 use hmctr_ipc::{Ipc, TopicSubscriber};
 use shared_types::{monotonic_ns, topic_table, Cadence, StereoFrame, Topic};
 
+use crate::echo::Echo;
+
 /// Calls `$f::<Type>($args)` for the topic named `$name`, or evaluates `$none`. The topics
 /// come from the contract table (`shared_types::for_each_topic!`): a new topic is echoable
 /// without an edit here.
@@ -92,13 +94,19 @@ pub fn list(ipc: &Ipc) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn echo_typed<T: Topic + Copy + std::fmt::Debug>(ipc: &Ipc, count: usize) -> anyhow::Result<()> {
+fn echo_typed<T: Topic + Echo>(ipc: &Ipc, count: usize, json: bool) -> anyhow::Result<()> {
     let mut sub: TopicSubscriber<T> = ipc.subscriber()?;
     let mut seen = 0;
     while seen < count && !hmctr_runtime::signals::stop_requested() {
-        sub.drain(|s| {
+        // By reference: a stereo pair is 600 kB.
+        sub.drain_ref(|s| {
             if seen < count {
-                println!("{s:#?}");
+                let v = s.echo();
+                if json {
+                    println!("{v}");
+                } else {
+                    print!("{}", crate::echo::text(T::NAME, &v));
+                }
                 seen += 1;
             }
         });
@@ -107,22 +115,10 @@ fn echo_typed<T: Topic + Copy + std::fmt::Debug>(ipc: &Ipc, count: usize) -> any
     Ok(())
 }
 
-/// Prints `count` decoded samples of `name` as they arrive.
-pub fn echo(ipc: &Ipc, name: &str, count: usize) -> anyhow::Result<()> {
-    if name == <StereoFrame as Topic>::NAME {
-        let mut sub: TopicSubscriber<StereoFrame> = ipc.subscriber()?;
-        let mut seen = 0;
-        while seen < count && !hmctr_runtime::signals::stop_requested() {
-            sub.drain_ref(|f| {
-                let mean = f.left.iter().map(|&p| p as u64).sum::<u64>() / f.left.len() as u64;
-                println!("StereoFrame seq {} stamp {} pan {:.4} rad tilt {:.4} rad, left mean grey {mean}", f.seq, f.stamp_ns, f.pan, f.tilt);
-                seen += 1;
-            });
-            std::thread::sleep(Duration::from_millis(5));
-        }
-        return Ok(());
-    }
-    by_name!(name, echo_typed, (ipc, count), Err(unknown(name)))
+/// Prints `count` decoded samples of `name` as they arrive: `key: value` lines, or one JSON
+/// object a line.
+pub fn echo(ipc: &Ipc, name: &str, count: usize, json: bool) -> anyhow::Result<()> {
+    by_name!(name, echo_typed, (ipc, count, json), Err(unknown(name)))
 }
 
 fn hz_typed<T: Topic>(ipc: &Ipc, window: Duration) -> anyhow::Result<(usize, f64, f64)> {
