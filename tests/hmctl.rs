@@ -155,6 +155,13 @@ fn plan_commands_print_the_report_and_refuse_bad_plans_with_their_line() {
         out.contains("fig3.plan (10 steps)"),
         "the loaded plan stays: {out}"
     );
+    // Each move with the pose it goes to (issue #17).
+    let moves = out.lines().filter(|l| l.contains(" move ")).count();
+    let posed = out
+        .lines()
+        .filter(|l| l.contains(" move ") && l.contains("to x ") && l.contains(" deg"))
+        .count();
+    assert!(moves == 10 && posed == 10, "{out}");
     let (code, out, _) = hmctl(&lab, &["execute"]);
     assert_eq!(code, 1, "EXECUTE in IDLE is refused");
     assert!(out.contains("refused"), "{out}");

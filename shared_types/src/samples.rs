@@ -1119,10 +1119,13 @@ wire_enum!(
     StepState {
         /// Not reached yet in this run.
         Pending = 0,
-        /// The action in progress (running, or interrupted and waiting for Continue).
+        /// The action in progress, the plan running.
         Running = 1,
         /// Finished in this run.
         Done = 2,
+        /// The action in progress, but the plan is paused (or interrupted): it waits for
+        /// Continue.
+        Paused = 3,
     }
 );
 

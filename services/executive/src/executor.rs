@@ -804,8 +804,15 @@ impl Executor {
             .iter()
             .enumerate()
             .map(|(i, s)| {
+                let running =
+                    matches!(self.state.sub, SubchainState::Exec | SubchainState::EndPlan);
                 let state = if self.journal.in_progress.is_some_and(|p| p.index == i) {
-                    StepState::Running
+                    // Never "running" while the plan waits (issue #17).
+                    if running {
+                        StepState::Running
+                    } else {
+                        StepState::Paused
+                    }
                 } else if i < self.journal.cursor {
                     StepState::Done
                 } else {

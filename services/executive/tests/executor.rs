@@ -575,3 +575,27 @@ fn no_assist_is_in_force_outside_teleop_and_assist_show_says_so_at_once() {
         "teleop publishes it again"
     );
 }
+
+/// Issue #17: `plan show` said "running" for a step of a paused plan. The step in progress is
+/// running while the plan runs and paused while it waits for Continue.
+#[test]
+fn the_step_in_progress_is_paused_not_running_while_the_plan_waits() {
+    use shared_types::StepState;
+    let (mut ex, _) = Executor::new(Titan2::nominal(), state_dir("pausedstep"), 1.0);
+    let mut out = Record::default();
+    ex.load_plan("fig3.plan", &fixture("fig3.plan"), false, true);
+    start(&mut ex, &mut out);
+    let state_of = |ex: &Executor, i: usize| StepState::from_u8(ex.step_statuses()[i].state);
+    assert_eq!(state_of(&ex, 0), Some(StepState::Running));
+    assert!(
+        ex.stimulus(Stimulus::Pause, Source::Operator, &mut out)
+            .accepted
+    );
+    assert_eq!(state_of(&ex, 0), Some(StepState::Paused));
+    assert_eq!(state_of(&ex, 1), Some(StepState::Pending));
+    assert!(
+        ex.stimulus(Stimulus::Continue, Source::Operator, &mut out)
+            .accepted
+    );
+    assert_eq!(state_of(&ex, 0), Some(StepState::Running));
+}

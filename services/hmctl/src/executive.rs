@@ -236,6 +236,7 @@ fn state_word(s: u8) -> &'static str {
     match StepState::from_u8(s) {
         Some(StepState::Pending) => "pending",
         Some(StepState::Running) => "running",
+        Some(StepState::Paused) => "paused",
         Some(StepState::Done) => "done",
         None => "?",
     }
@@ -348,13 +349,7 @@ pub fn show(ipc: &Ipc, k: ControlKind) -> anyhow::Result<bool> {
         ControlKind::Status => print!("{}", ExecutiveStatus::from_reply(&a).text()),
         ControlKind::ShowPlan => {
             println!("{}", a.message());
-            for s in &a.steps {
-                let state = match StepState::from_u8(s.state) {
-                    Some(StepState::Pending) => "",
-                    _ => state_word(s.state),
-                };
-                println!("{:>4}  {:<14} {state}", s.number, action_word(s.action));
-            }
+            print!("{}", plan_table(ipc, &a));
         }
         _ => {
             println!("{}", a.message());
@@ -364,6 +359,85 @@ pub fn show(ipc: &Ipc, k: ControlKind) -> anyhow::Result<bool> {
         }
     }
     Ok(a.accepted())
+}
+
+/// `plan show`'s rows: each step's action, state, the progress of the one in progress (the
+/// servo's, for a move) and the goal pose a move goes to (mm, degrees, from the plan's text).
+fn plan_table(ipc: &Ipc, a: &Full) -> String {
+    let goals: Vec<(u32, String)> = plan_text(ipc)
+        .ok()
+        .and_then(|(name, text)| {
+            let opts = hmctr_plan::ParseOptions {
+                file_name: name,
+                legacy_typos: true,
+            };
+            hmctr_plan::parse(&text, &opts).ok()
+        })
+        .map(|plan| {
+            plan.steps
+                .iter()
+                .filter_map(|s| match &s.action {
+                    hmctr_plan::Action::Move(m) => Some((s.number, goal_text(m))),
+                    _ => None,
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    let servo = crate::servo::wait_state(ipc, std::time::Duration::from_millis(300)).ok();
+    let segment = a.reply.segment_id;
+    let mut out = String::new();
+    for s in &a.steps {
+        let state = match StepState::from_u8(s.state) {
+            Some(StepState::Pending) => "",
+            _ => state_word(s.state),
+        };
+        let in_progress = matches!(
+            StepState::from_u8(s.state),
+            Some(StepState::Running | StepState::Paused)
+        );
+        let progress = match servo {
+            Some(sv) if in_progress && segment != 0 && sv.segment_id == segment => {
+                format!("{:5.1}%", sv.segment_progress * 100.0)
+            }
+            _ => String::new(),
+        };
+        let goal = goals
+            .iter()
+            .find(|(n, _)| *n == s.number)
+            .map_or("", |(_, g)| g.as_str());
+        let row = format!(
+            "{:>4}  {:<14} {state:<8} {progress:>6}  {goal}",
+            s.number,
+            action_word(s.action)
+        );
+        out += row.trim_end();
+        out.push('\n');
+    }
+    if segment != 0 {
+        if let Some(n) = Some(a.reply.step_in_progress).filter(|n| *n != 0) {
+            out += &format!(
+                "in progress: step {n}, segment {}\n",
+                short_segment(segment)
+            );
+        }
+    }
+    out
+}
+
+/// A move's goal as the plan gives it: `to x 1238.3 y -31.8 z 1080.7 mm, roll … deg`.
+fn goal_text(m: &hmctr_plan::Move) -> String {
+    let p = m.position_m.map(|c| c * 1e3);
+    let r = m.rpy_rad.map(f64::to_degrees);
+    format!(
+        "to x {:.1} y {:.1} z {:.1} mm, roll {:.1} pitch {:.1} yaw {:.1} deg",
+        p[0], p[1], p[2], r[0], r[1], r[2]
+    )
+}
+
+/// A segment id as the operator reads it: its last four hex digits (`#3f2a`), enough to tell
+/// one move from the next; the whole id is in `--json`.
+pub fn short_segment(id: u64) -> String {
+    format!("#{:04x}", id & 0xffff)
 }
 
 /// Defines (or with empty text clears) the operator's assist geometry; prints the answer.

@@ -64,7 +64,7 @@ pub fn describe(s: &ServoState) -> String {
         s.tool_position[0] * 1e3,
         s.tool_position[1] * 1e3,
         s.tool_position[2] * 1e3,
-        s.segment_id,
+        crate::executive::short_segment(s.segment_id),
         s.segment_progress * 100.0,
         if s.segment_done == 1 { "done" } else { "" },
         s.timing.cycles,
