@@ -1256,3 +1256,41 @@ fn autoscan_finds_the_tee_on_the_table_and_the_operator_accepts_it() {
     let still = parts.latest(monotonic_ns()).map(|l| l.sample.scan_id);
     assert_eq!(still, Some(scan_id));
 }
+
+/// Issue #17: the README's example model (`config/models/mockup.model`) described a line of
+/// fittings that is nowhere in the simulated site. Its parts are the scene's pipes: each pipe's
+/// two ends on a cylinder's two ends, its outside diameter the cylinder's.
+#[test]
+fn the_example_model_is_the_simulated_sites_pipes() {
+    let dir = hmctr_system_tests::config_dir();
+    let model = hmctr_parts::PartList::read(dir.join("models/mockup.model")).unwrap();
+    let scene = hmctr_scene::Scene::load(dir.join("scene/mockup.toml")).unwrap();
+    let cylinders: Vec<_> = scene
+        .surfaces()
+        .iter()
+        .filter_map(|s| match s.shape {
+            hmctr_scene::Shape::Cylinder { a, b, radius } => Some((s.name.clone(), a, b, radius)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(
+        model.len(),
+        cylinders.len(),
+        "one part for each pipe of the scene"
+    );
+    for part in model.parts() {
+        let ends: Vec<_> = part.ends().into_iter().map(|(p, _)| p).collect();
+        let r = part.dimensions().outer_diameter / 2.0;
+        let matched = cylinders.iter().find(|(_, a, b, radius)| {
+            let close =
+                |p: &nalgebra::Point3<f64>, q: &nalgebra::Point3<f64>| (p - q).norm() < 1e-3;
+            ((close(&ends[0], a) && close(&ends[1], b))
+                || (close(&ends[0], b) && close(&ends[1], a)))
+                && (r - radius).abs() < 1e-4
+        });
+        assert!(
+            matched.is_some(),
+            "{part} is no pipe of the scene: {cylinders:?}"
+        );
+    }
+}

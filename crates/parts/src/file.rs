@@ -524,10 +524,27 @@ mod tests {
             "/../../config/models/mockup.model"
         );
         let list = PartList::read(path).unwrap();
-        assert!(list.len() >= 4, "{}", list.len());
+        // The mock-up's two pipes (tests/sensor_head.rs checks them against the scene).
+        assert_eq!(list.len(), 2);
+        assert!(list.parts().iter().all(|p| p.kind == PartKind::Pipe));
+    }
+
+    /// Part frames and ends compose: a 3 in line of flange, pipe, tee, riser, elbow and pipes
+    /// written end to end meets end to end.
+    #[test]
+    fn a_line_written_end_to_end_meets_end_to_end() {
+        let text = "hmctr-model 1\n\
+            flange size 3 schedule 40 position 876.124 -400 800 orientation 0 0.7071067811865476 0 0.7071067811865476\n\
+            pipe size 3 schedule 40 position 900 -400 800 orientation 0 0.7071067811865476 0 0.7071067811865476 length 500\n\
+            tee size 3 schedule 40 position 1400 -400 800 orientation 0.7071067811865476 0 0.7071067811865476 0\n\
+            pipe size 3 schedule 40 position 1556.464 -400 800 orientation 0 0.7071067811865476 0 0.7071067811865476 length 400\n\
+            pipe size 3 schedule 40 position 1478.232 -400 878.232 orientation 0 0 0 1 length 300\n\
+            elbow90 size 3 schedule 40 position 1478.232 -400 1178.232 orientation 0 0.7071067811865476 0.7071067811865476 0\n\
+            pipe size 3 schedule 40 position 1478.232 -321.768 1256.464 orientation -0.7071067811865476 0 0 0.7071067811865476 length 250\n";
+        let list = PartList::parse(text, "line.model").unwrap();
         let kinds: Vec<_> = list.parts().iter().map(|p| p.kind).collect();
         for k in [PartKind::Pipe, PartKind::Tee, PartKind::Elbow90] {
-            assert!(kinds.contains(&k), "no {k} in the example");
+            assert!(kinds.contains(&k), "no {k} in the line");
         }
         // It is one connected line: every part has an end that meets another part's end
         // face to face (within 0.1 mm), and every fitting's ends all meet something.
