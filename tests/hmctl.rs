@@ -315,10 +315,13 @@ fn assist_set_show_and_off() {
     );
     assert_eq!(code, 1, "{out}");
     assert!(out.contains("collinear"), "{out}");
-    // A key the function needs is missing: the plan parser names it.
-    let (code, out, _) = hmctl(&lab, &["assist", "set", "linear", "--p1", "1", "2", "3"]);
+    // A key the function needs is missing: named by its flag, before anything is sent.
+    let (code, out, err) = hmctl(&lab, &["assist", "set", "linear", "--p1", "1", "2", "3"]);
     assert_eq!(code, 1, "{out}");
-    assert!(out.contains("p2"), "{out}");
+    assert!(
+        err.contains("--p2") && !err.contains("assist definition:1:"),
+        "{err}"
+    );
     let (_, out, _) = hmctl(&lab, &["assist", "show"]);
     assert!(
         out.contains("operator definition: function planar gp 1300"),

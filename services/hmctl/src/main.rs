@@ -288,6 +288,62 @@ fn assist_text(
     t
 }
 
+/// The definition `assist set` built, checked here first: a mistake is named by the flag the
+/// operator typed (`--p1`), not by a column of text the operator never wrote (issue #17:
+/// "assist definition:1:51").
+fn check_assist_flags(text: &str) -> anyhow::Result<()> {
+    let Err(e) = hmctr_plan::parse_assist_definition(text, "assist set") else {
+        return Ok(());
+    };
+    let flag = |key: &str| match key {
+        "function" => "FUNCTIONS".to_string(),
+        "gp" | "p1" | "p2" | "safe" | "wrench" => format!("--{key}"),
+        "linear_scale" | "angular_scale" => format!("--{}", key.replace('_', "-")),
+        other => other.to_string(),
+    };
+    // The key whose token (or value) the error points at.
+    let mut at = "function";
+    let mut column = 1;
+    for word in text.split(' ') {
+        if column > e.column {
+            break;
+        }
+        if word.chars().next().is_some_and(|c| c.is_ascii_alphabetic()) && word != "function" {
+            at = word;
+        }
+        column += word.chars().count() + 1;
+    }
+    // The plan parser's context word for a definition it reads as a plan step.
+    let message = e.message.trim_start_matches("teleop_assist: ");
+    let words: Vec<String> = message
+        .split(' ')
+        .map(|w| {
+            let bare = w.trim_matches(|c: char| !c.is_ascii_alphanumeric() && c != '_');
+            if [
+                "gp",
+                "p1",
+                "p2",
+                "safe",
+                "wrench",
+                "linear_scale",
+                "angular_scale",
+            ]
+            .contains(&bare)
+            {
+                w.replacen(bare, &flag(bare), 1)
+            } else {
+                w.to_string()
+            }
+        })
+        .collect();
+    let hint = e.hint.map(|h| format!(" ({h})")).unwrap_or_default();
+    Err(anyhow!(
+        "assist set {}: {}{hint}",
+        flag(at),
+        words.join(" ")
+    ))
+}
+
 fn main() -> ExitCode {
     // An operator never sees a Rust panic or backtrace: one line, and a request to report it.
     std::panic::set_hook(Box::new(|info| {
@@ -551,6 +607,7 @@ fn run(cmd: Cmd) -> anyhow::Result<ExitCode> {
                         ],
                         &wrench,
                     );
+                    check_assist_flags(&text)?;
                     executive::define_assist(&ipc, &text)?
                 }
                 AssistCmd::Off => executive::define_assist(&ipc, "")?,
@@ -650,6 +707,46 @@ mod tests {
         let mut missing = Vec::new();
         walk(&Cli::command(), "hmctl", &mut missing);
         assert!(missing.is_empty(), "without a description: {missing:#?}");
+    }
+
+    /// Issue #17: an error in `assist set`'s own flags pointed at "assist definition:1:51".
+    #[test]
+    fn assist_flag_errors_name_the_flag() {
+        let text = |p1: Option<Vec<f64>>, safe: Option<f64>| {
+            assist_text(
+                "planar",
+                [
+                    ("gp", &Some(vec![1.0, 2.0, 3.0])),
+                    ("p1", &p1),
+                    ("p2", &Some(vec![4.0, 5.0, 6.0])),
+                ],
+                [
+                    ("safe", safe),
+                    ("linear_scale", None),
+                    ("angular_scale", None),
+                ],
+                &None,
+            )
+        };
+        let e = check_assist_flags(&text(None, None))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--p1") && !e.contains(":1:"), "{e}");
+        let e = check_assist_flags("function velocity gp 1 2 3 safe -5")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "assist set --safe: velocity: --safe distance must be > 0"
+        );
+        let e = check_assist_flags("function planar gp 1 2 3 p1 1 2 9 p2 4 5 6 linear_scale 7")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "assist set --linear-scale: --linear-scale must be in (0, 1]"
+        );
+        assert!(check_assist_flags(&text(Some(vec![1.0, 2.0, 9.0]), None)).is_ok());
     }
 
     #[test]
