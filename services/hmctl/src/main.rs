@@ -344,6 +344,16 @@ fn check_assist_flags(text: &str) -> anyhow::Result<()> {
     ))
 }
 
+/// TELEOP as the mini-master's key means it (issue #16): from IDLE manual teleoperation; in
+/// AUTOEXEC an unplanned teleop episode, the plan held where it is.
+fn teleop_stimulus(fsm: &str) -> Stimulus {
+    if fsm == shared_types::FsmState::Autoexec.name() {
+        Stimulus::Teleop
+    } else {
+        Stimulus::ManualTeleop
+    }
+}
+
 fn main() -> ExitCode {
     // An operator never sees a Rust panic or backtrace: one line, and a request to report it.
     std::panic::set_hook(Box::new(|info| {
@@ -534,7 +544,10 @@ fn run(cmd: Cmd) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Autoexec => stim(Stimulus::Autoexec),
-        Cmd::Teleop => stim(Stimulus::ManualTeleop),
+        Cmd::Teleop => {
+            let fsm = executive::status(&open()?)?.fsm;
+            stim(teleop_stimulus(fsm))
+        }
         Cmd::Idle => stim(Stimulus::Idle),
         Cmd::Execute => stim(Stimulus::Execute),
         Cmd::Pause => stim(Stimulus::Pause),
@@ -707,6 +720,12 @@ mod tests {
         let mut missing = Vec::new();
         walk(&Cli::command(), "hmctl", &mut missing);
         assert!(missing.is_empty(), "without a description: {missing:#?}");
+    }
+
+    #[test]
+    fn teleop_in_autoexec_asks_for_an_unplanned_episode() {
+        assert_eq!(teleop_stimulus("Autoexec"), Stimulus::Teleop);
+        assert_eq!(teleop_stimulus("Idle"), Stimulus::ManualTeleop);
     }
 
     /// Issue #17: an error in `assist set`'s own flags pointed at "assist definition:1:51".
