@@ -116,8 +116,10 @@ fn the_services_send_ready_and_watchdog_while_their_loops_turn() {
     let _files = hmctr_ipc::InstanceFiles::new(&instance);
     let dir = std::env::temp_dir().join(format!("hmctr-test-{instance}"));
     std::fs::create_dir_all(&dir).unwrap();
-    // As the lab file runs them, with no devices behind their device paths.
+    // As the lab file runs them, with no devices behind their device paths: the servo too,
+    // whose arm is then "powered off" (issue #16: it never sent READY without the arm).
     let services = [
+        "hmctr-servo",
         "hmctr-executive",
         "hmctr-minimaster",
         "hmctr-assist",

@@ -65,6 +65,8 @@ const EVENT_NAMES: &[(ServoEvents, &str)] = &[
 /// Runs until `shared.stop` is set.
 pub fn run(shared: Arc<Shared>, cfg: SupervisorConfig, notifier: Notifier) {
     let mut ready = false;
+    // The link state last put in the unit's STATUS.
+    let mut reported_link: Option<bool> = None;
     let mut last_cycles = 0;
     let mut last_ping = Instant::now();
     let mut last_attempt: Option<Instant> = None;
@@ -91,11 +93,25 @@ pub fn run(shared: Arc<Shared>, cfg: SupervisorConfig, notifier: Notifier) {
             }
         }
 
+        // READY once the cycle turns (it publishes its state every cycle): the servo is up
+        // whether or not the arm answers. An arm powered off is a state `hmctl status` shows,
+        // not a start-up failure that would restart the unit for ever (issue #16).
         let healthy_link = shared.link_healthy.load(Ordering::Relaxed);
-        if healthy_link && !ready {
-            ready = true;
-            notifier.send("READY=1\nSTATUS=arm controller link up");
-            tracing::info!("ready: arm controller link up");
+        let turning = shared.cycles.load(Ordering::Relaxed) > 0;
+        if turning && reported_link != Some(healthy_link) {
+            let link = if healthy_link {
+                "arm controller link up"
+            } else {
+                "arm controller link DOWN"
+            };
+            if ready {
+                notifier.send(&format!("STATUS=publishing its state; {link}"));
+            } else {
+                ready = true;
+                notifier.send(&format!("READY=1\nSTATUS=publishing its state; {link}"));
+                tracing::info!("ready ({link})");
+            }
+            reported_link = Some(healthy_link);
         }
 
         // Ping the watchdog only while the cycle keeps turning.
