@@ -33,6 +33,9 @@ for f in config/*.toml; do
   [ -e "$dest" ] || install -m 0644 "$f" "$dest"
 done
 cp -rn config/plans config/operator config/scene config/models /etc/hmctr/ 2>/dev/null || true
+# The paths the units name that must exist before they start, now and at every boot.
+install -D -m 0644 config/tmpfiles.d/hmctr.conf /etc/tmpfiles.d/hmctr.conf
+command -v systemd-tmpfiles >/dev/null && systemd-tmpfiles --create /etc/tmpfiles.d/hmctr.conf
 for u in config/systemd/*; do
   sed "s|/usr/local/bin|$prefix/bin|g" "$u" > "/etc/systemd/system/$(basename "$u")"
 done

@@ -21,6 +21,44 @@ fn units() -> Vec<(String, String)> {
     v
 }
 
+/// Issue #16: after a reboot the units failed (226/NAMESPACE): `ReadWritePaths=/tmp/iceoryx2`
+/// named a path nothing created. Every path a unit names is optional (`-`), always there
+/// (`/dev/shm`), its own `StateDirectory=`, or made at boot by the shipped tmpfiles.d file.
+#[test]
+fn every_path_a_unit_names_exists_at_boot() {
+    let tmpfiles = std::fs::read_to_string(config_dir().join("tmpfiles.d/hmctr.conf")).unwrap();
+    let made: Vec<&str> = tmpfiles
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split_whitespace().collect();
+            (f.len() >= 2 && ["d", "D"].contains(&f[0])).then_some(f[1])
+        })
+        .collect();
+    assert!(made.contains(&"/tmp/iceoryx2"), "{made:?}");
+    let mut checked = 0;
+    for (name, text) in units() {
+        let state_dirs: Vec<String> = hmctr_lab::unit_value(&text, "StateDirectory")
+            .map(|v| v.split_whitespace().map(|d| format!("/var/lib/{d}")).collect())
+            .unwrap_or_default();
+        for key in ["ReadWritePaths", "ReadOnlyPaths", "InaccessiblePaths", "BindPaths"] {
+            let Some(v) = hmctr_lab::unit_value(&text, key) else {
+                continue;
+            };
+            for path in v.split_whitespace() {
+                checked += 1;
+                let ok = path.starts_with('-')
+                    || path == "/dev/shm"
+                    || state_dirs.iter().any(|d| d == path)
+                    || made.contains(&path);
+                assert!(ok, "{name}: {key}={path} may not exist when the unit starts");
+            }
+        }
+    }
+    assert!(checked >= 6, "only {checked} paths found: the check reads nothing");
+}
+
 #[test]
 fn units_verify_without_a_single_warning() {
     let bin_dir = bin_path("hmctr-servo").parent().unwrap().to_path_buf();
