@@ -499,3 +499,26 @@ fn a_full_state_disk_pauses_the_plan_before_the_next_move_and_room_lets_it_go_on
     assert_eq!(j.completed, (1..=10).collect::<Vec<_>>());
     // The disk goes first (declared after the lab), then the lab and its directory.
 }
+
+/// The pose a plan is checked from without a servo (the executive, an offline `plan check`)
+/// is the simulated arm's home: one pose, not two that drift apart.
+#[test]
+fn the_assumed_start_is_the_simulated_arms_home() {
+    let sim: toml::Value = toml::from_str(
+        &std::fs::read_to_string(hmctr_system_tests::config_dir().join("sim-titan.toml")).unwrap(),
+    )
+    .unwrap();
+    let home: Vec<f64> = sim["home_deg"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_float().or(v.as_integer().map(|i| i as f64)).unwrap())
+        .collect();
+    let start = hmctr_plan::assumed_start();
+    for (i, h) in home.iter().enumerate() {
+        assert!(
+            (start[i].to_degrees() - h).abs() < 1e-9,
+            "joint {i}: {start:?} vs {home:?}"
+        );
+    }
+}

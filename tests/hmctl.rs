@@ -636,6 +636,38 @@ fn estop_reset_stimuli_watch_replay_and_no_lab() {
         err.contains("no lab is running") && err.contains("hmctl up"),
         "{err}"
     );
+    // A plan is checked without a lab too, with the configured arm (issue #16).
+    let fig3 = hmctr_system_tests::config_dir().join("plans/fig3.plan");
+    let out = Command::new(bin_path("hmctl"))
+        .args(["plan", "check", fig3.to_str().unwrap()])
+        .env(hmctr_ipc::INSTANCE_ENV, &nothing)
+        .env("HMCTR_CONFIG_DIR", hmctr_system_tests::config_dir())
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(0), "{text}");
+    assert!(
+        text.contains("plan OK: 10 steps") && text.contains("check passed (offline"),
+        "{text}"
+    );
+    let bad = lab.dir.join("offline-bad.plan");
+    std::fs::write(
+        &bad,
+        "1 move x 1 y 2 z 3 roll 0 pitch 0 yaw 0 Griper 70 TimeDur 5\n",
+    )
+    .unwrap();
+    let out = Command::new(bin_path("hmctl"))
+        .args(["plan", "check", bad.to_str().unwrap()])
+        .env(hmctr_ipc::INSTANCE_ENV, &nothing)
+        .env("HMCTR_CONFIG_DIR", hmctr_system_tests::config_dir())
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(1), "{text}");
+    assert!(
+        text.contains("offline-bad.plan:1:") && text.contains("Gripper"),
+        "{text}"
+    );
     // A client that finds no lab creates nothing (it left a world-writable iceoryx2
     // management file in /dev/shm, issue #17).
     assert_eq!(

@@ -40,9 +40,18 @@ fn every_path_a_unit_names_exists_at_boot() {
     let mut checked = 0;
     for (name, text) in units() {
         let state_dirs: Vec<String> = hmctr_lab::unit_value(&text, "StateDirectory")
-            .map(|v| v.split_whitespace().map(|d| format!("/var/lib/{d}")).collect())
+            .map(|v| {
+                v.split_whitespace()
+                    .map(|d| format!("/var/lib/{d}"))
+                    .collect()
+            })
             .unwrap_or_default();
-        for key in ["ReadWritePaths", "ReadOnlyPaths", "InaccessiblePaths", "BindPaths"] {
+        for key in [
+            "ReadWritePaths",
+            "ReadOnlyPaths",
+            "InaccessiblePaths",
+            "BindPaths",
+        ] {
             let Some(v) = hmctr_lab::unit_value(&text, key) else {
                 continue;
             };
@@ -52,11 +61,17 @@ fn every_path_a_unit_names_exists_at_boot() {
                     || path == "/dev/shm"
                     || state_dirs.iter().any(|d| d == path)
                     || made.contains(&path);
-                assert!(ok, "{name}: {key}={path} may not exist when the unit starts");
+                assert!(
+                    ok,
+                    "{name}: {key}={path} may not exist when the unit starts"
+                );
             }
         }
     }
-    assert!(checked >= 6, "only {checked} paths found: the check reads nothing");
+    assert!(
+        checked >= 6,
+        "only {checked} paths found: the check reads nothing"
+    );
 }
 
 #[test]

@@ -446,3 +446,39 @@ impl fmt::Display for CheckReport {
         )
     }
 }
+
+/// Where a plan is checked from when the arm's pose is unknown (no servo state): the
+/// simulated arm's home, `config/sim-titan.toml`'s `home_deg`. The executive and an offline
+/// `hmctl plan check` start from it.
+pub fn assumed_start() -> Joints {
+    Joints::from([0.0, 45.0, -90.0, 45.0, 0.0, 0.0].map(f64::to_radians))
+}
+
+/// Multiplies every move's duration by `scale` (< 1 shortens a demo), but never below what
+/// the joints allow with 10 % headroom, so a scaled plan passes the same check as the plan.
+/// The floor is found from the plan's own joint goals, solved at its planned durations.
+pub fn scale_durations(plan: &mut Plan, scale: f64, model: &Titan2, start: &Joints) {
+    if scale == 1.0 {
+        return;
+    }
+    let report = check(plan, model, start, &CheckOptions::default());
+    let mut prev = *start;
+    for (step, r) in plan.steps.iter_mut().zip(&report.steps) {
+        let Action::Move(m) = &mut step.action else {
+            continue;
+        };
+        let mut floor: f64 = 0.0;
+        if let Some(q) = r.q_goal {
+            for (i, l) in model.limits.iter().enumerate() {
+                let h = (q[i] - prev[i]).abs();
+                let t = (PEAK_SPEED_FACTOR * h / l.max_vel)
+                    .max((PEAK_ACC_FACTOR * h / l.max_acc).sqrt());
+                floor = floor.max(1.1 * t);
+            }
+            prev = q;
+        }
+        m.duration_s = (m.duration_s * scale)
+            .max(floor)
+            .min(m.duration_s.max(floor));
+    }
+}

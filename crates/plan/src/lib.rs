@@ -112,8 +112,8 @@ mod write;
 
 pub use assist::{AssistDef, AssistDefError, AssistFunctions, MIN_POINT_SEPARATION_M};
 pub use check::{
-    branch_text, check, CheckOptions, CheckReport, StepReport, Verdict, PEAK_ACC_FACTOR,
-    PEAK_SPEED_FACTOR,
+    assumed_start, branch_text, check, scale_durations, CheckOptions, CheckReport, StepReport,
+    Verdict, PEAK_ACC_FACTOR, PEAK_SPEED_FACTOR,
 };
 pub use error::{did_you_mean, edit_distance, PlanError};
 pub use model::{

@@ -123,7 +123,7 @@ impl Executor {
                 };
                 match hmctr_plan::parse(&j.plan_text, &opts) {
                     Ok(mut plan) => {
-                        scale_durations(&mut plan, ex.time_scale, &ex.model, &home());
+                        hmctr_plan::scale_durations(&mut plan, ex.time_scale, &ex.model, &home());
                         let goals = ex.goals(&plan);
                         let resumed = j.in_progress.is_some() || j.cursor > 0;
                         ex.plan = Some((plan, goals));
@@ -722,7 +722,7 @@ impl Executor {
             }
         };
         let start = self.servo_q.unwrap_or_else(home);
-        scale_durations(&mut plan, self.time_scale, &self.model, &start);
+        hmctr_plan::scale_durations(&mut plan, self.time_scale, &self.model, &start);
         let report = hmctr_plan::check(&plan, &self.model, &start, &CheckOptions::default());
         let body = format!("{report}");
         if !report.is_ok() {
@@ -885,35 +885,6 @@ impl Executor {
     }
 }
 
-/// Multiplies every move's duration by `scale` (< 1 shortens a demo), but never below what
-/// the joints allow with 10 % headroom, so a scaled plan passes the same check as the plan.
-/// The floor is found from the plan's own joint goals, solved at its planned durations.
-fn scale_durations(plan: &mut Plan, scale: f64, model: &Titan2, start: &Joints) {
-    if scale == 1.0 {
-        return;
-    }
-    let report = hmctr_plan::check(plan, model, start, &CheckOptions::default());
-    let mut prev = *start;
-    for (step, r) in plan.steps.iter_mut().zip(&report.steps) {
-        let Action::Move(m) = &mut step.action else {
-            continue;
-        };
-        let mut floor: f64 = 0.0;
-        if let Some(q) = r.q_goal {
-            for (i, l) in model.limits.iter().enumerate() {
-                let h = (q[i] - prev[i]).abs();
-                let t = (hmctr_plan::PEAK_SPEED_FACTOR * h / l.max_vel)
-                    .max((hmctr_plan::PEAK_ACC_FACTOR * h / l.max_acc).sqrt());
-                floor = floor.max(1.1 * t);
-            }
-            prev = q;
-        }
-        m.duration_s = (m.duration_s * scale)
-            .max(floor)
-            .min(m.duration_s.max(floor));
-    }
-}
-
 /// The seed's defaults (2.4.1): scales 0.1, rotation accuracy 0.06 rad.
 fn default_assist() -> AssistConfig {
     AssistConfig {
@@ -943,7 +914,7 @@ fn assist_config(d: &hmctr_plan::AssistDef) -> AssistConfig {
 
 /// The simulator's home pose, used as the start of a plan check before the servo is heard.
 fn home() -> Joints {
-    Joints::from([0.0, 45.0, -90.0, 45.0, 0.0, 0.0].map(f64::to_radians))
+    hmctr_plan::assumed_start()
 }
 
 pub fn state_name(s: State) -> String {

@@ -157,6 +157,53 @@ pub fn stimulus(ipc: &Ipc, s: Stimulus) -> anyhow::Result<bool> {
 }
 
 /// Checks (and with `load`, loads) a plan file of any length; prints the per-step report.
+/// Whether an executive runs in this lab (its node is alive): without one, `plan check`
+/// checks offline.
+pub fn running() -> bool {
+    let instance = hmctr_ipc::instance();
+    !hmctr_ipc::instance_files(&instance).is_empty()
+        && hmctr_ipc::liveness::Census::take(&instance)
+            .is_ok_and(|c| c.alive(&hmctr_ipc::liveness::EXECUTIVE))
+}
+
+/// `plan check` with no executive: the same parse and check the executive runs, with the arm
+/// model in `titan2` and from the pose the executive assumes without a servo
+/// ([`hmctr_plan::assumed_start`]), durations as written. Prints the report.
+pub fn check_offline(titan2: &Path, file: &Path, legacy: bool) -> anyhow::Result<bool> {
+    let text = std::fs::read_to_string(file).map_err(|e| anyhow!("{}: {e}", file.display()))?;
+    let model =
+        hmctr_kinematics::Titan2::load(titan2).map_err(|e| anyhow!("{}: {e}", titan2.display()))?;
+    let name = file
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let opts = hmctr_plan::ParseOptions {
+        file_name: name.clone(),
+        legacy_typos: legacy,
+    };
+    let plan = match hmctr_plan::parse(&text, &opts) {
+        Ok(p) => p,
+        Err(e) => {
+            println!("{e}");
+            return Ok(false);
+        }
+    };
+    let start = hmctr_plan::assumed_start();
+    let report = hmctr_plan::check(&plan, &model, &start, &hmctr_plan::CheckOptions::default());
+    println!("{report}");
+    let ok = report.is_ok();
+    println!(
+        "{name}: {} (offline, no executive running: arm model {}, from the home pose)",
+        if ok {
+            "check passed"
+        } else {
+            "the plan fails its check"
+        },
+        titan2.display()
+    );
+    Ok(ok)
+}
+
 pub fn plan(ipc: &Ipc, file: &Path, legacy: bool, load: bool) -> anyhow::Result<bool> {
     let text = std::fs::read_to_string(file).map_err(|e| anyhow!("{}: {e}", file.display()))?;
     let name = file

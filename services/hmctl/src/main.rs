@@ -554,6 +554,20 @@ fn run(cmd: Cmd) -> anyhow::Result<ExitCode> {
         Cmd::Continue => stim(Stimulus::Continue),
         Cmd::Quit => stim(Stimulus::Quit),
         Cmd::Next => stim(Stimulus::Next),
+        // Without an executive to ask, the check runs here with the configured arm model,
+        // as `nginx -t` does (issue #16).
+        Cmd::Plan {
+            command: PlanCmd::Check { file, legacy },
+        } if !executive::running() => {
+            let paths = lab::LabPaths::discover(&hmctr_ipc::instance())?;
+            let ok =
+                executive::check_offline(&paths.config_dir.join("titan2.toml"), &file, legacy)?;
+            Ok(if ok {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::FAILURE
+            })
+        }
         Cmd::Plan { command } => {
             let ipc = open()?;
             let ok = match command {
