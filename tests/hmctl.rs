@@ -611,6 +611,15 @@ fn estop_reset_stimuli_watch_replay_and_no_lab() {
     assert_eq!(code, 1);
     assert!(err.contains("not an HMCTR recording"), "{err}");
 
+    // This lab's arm is no simulator the demo can find (no controller answers in the lab's
+    // run directory): the demo refuses to move it by itself (issue #16).
+    let (code, _, err) = hmctl(&lab, &["demo"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("not the simulator") && err.contains("--real-arm"),
+        "{err}"
+    );
+
     // No lab at all: say so and what to do.
     let nothing = hmctr_system_tests::unique_instance("nolab");
     let _files = hmctr_ipc::InstanceFiles::new(&nothing);

@@ -25,10 +25,25 @@ use crate::{executive, lab, servo};
 /// the executive keeps every move at or above what the joints allow.
 pub const DEFAULT_TIME_SCALE: f64 = 0.05;
 
-pub fn run(ipc: &Ipc, time_scale: f64) -> anyhow::Result<bool> {
+pub fn run(ipc: &Ipc, time_scale: f64, real_arm: bool) -> anyhow::Result<bool> {
     let instance = hmctr_ipc::instance();
     let mut own_lab = None;
-    if servo::wait_state(ipc, Duration::from_millis(300)).is_err() {
+    let running = servo::wait_state(ipc, Duration::from_millis(300)).is_ok();
+    if running && !simulated(&instance) {
+        // On the lab host the running lab is the real arm (issue #16).
+        if !real_arm {
+            return Err(anyhow!(
+                "the running lab's arm is not the simulator (no simulated controller answers in \
+                 {}): the demo moves the arm by itself. Run it with no lab running (it starts a \
+                 simulated one), or pass --real-arm if that is what you mean",
+                lab::LabPaths::discover(&instance)?.run_dir.display()
+            ));
+        }
+        println!(
+            "[demo] WARNING: this lab's arm is not the simulator: the demo moves the REAL arm"
+        );
+    }
+    if !running {
         let mut paths = lab::LabPaths::discover(&instance)?;
         paths.time_scale = time_scale;
         let script = paths.config_dir.join("operator/b14.txt");
@@ -61,6 +76,8 @@ pub fn run(ipc: &Ipc, time_scale: f64) -> anyhow::Result<bool> {
         return Err(anyhow!("the executive refused the plan (see above)"));
     }
     let cut = cutting_plane(&plan)?;
+    // The operator's own definition comes back at the end.
+    let operator_definition = executive::operator_definition(ipc)?;
     if !retry(|| executive::define_assist(ipc, &cut.definition))? {
         return Err(anyhow!(
             "the executive refused the demo's assist definition (see above)"
@@ -192,9 +209,27 @@ pub fn run(ipc: &Ipc, time_scale: f64) -> anyhow::Result<bool> {
         operator_off * 1e3
     );
     let _ = executive::show(ipc, shared_types::ControlKind::ShowPlan);
-    let _ = executive::define_assist(ipc, "");
+    restore_definition(ipc, operator_definition.as_deref());
     drop(own_lab);
     Ok(true)
+}
+
+/// Whether `instance`'s arm is the simulated controller: its control socket in the lab's run
+/// directory answers.
+fn simulated(instance: &str) -> bool {
+    let Ok(paths) = lab::LabPaths::discover(instance) else {
+        return false;
+    };
+    let socket = paths.run_dir.join("titan.ctl");
+    socket.exists() && crate::lab::sim_answers(&socket)
+}
+
+/// Puts the operator's assist definition back as it was before the demo (none: cleared).
+fn restore_definition(ipc: &Ipc, definition: Option<&str>) {
+    let text = definition.unwrap_or("");
+    if !matches!(executive::define_assist(ipc, text), Ok(true)) {
+        println!("[demo] could not restore the operator's assist definition: {text:?}");
+    }
 }
 
 /// The demo's cutting plane for B-14's `teleop_assist` step.

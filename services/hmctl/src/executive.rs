@@ -487,6 +487,16 @@ pub fn short_segment(id: u64) -> String {
     format!("#{:04x}", id & 0xffff)
 }
 
+/// The operator's assist definition as `assist set` gave it (None: none defined).
+pub fn operator_definition(ipc: &Ipc) -> anyhow::Result<Option<String>> {
+    let a = ask(ipc, kind(ControlKind::ShowAssist))?;
+    Ok(a.body
+        .lines()
+        .find_map(|l| l.strip_prefix("operator definition: "))
+        .filter(|d| *d != "none")
+        .map(str::to_string))
+}
+
 /// Defines (or with empty text clears) the operator's assist geometry; prints the answer.
 pub fn define_assist(ipc: &Ipc, text: &str) -> anyhow::Result<bool> {
     let a = Talk::open(ipc)?.ask_with_text(kind(ControlKind::DefineAssist), text)?;

@@ -260,3 +260,20 @@ fn shell_word(a: &str) -> String {
         format!("'{}'", a.replace('\'', "'\\''"))
     }
 }
+
+/// Whether a simulator answers on its control socket `socket` (a datagram socket; `status`).
+pub fn sim_answers(socket: &Path) -> bool {
+    use std::os::unix::net::UnixDatagram;
+    let me = std::env::temp_dir().join(format!("hmctl-probe-{}", std::process::id()));
+    let _ = std::fs::remove_file(&me);
+    let Ok(sock) = UnixDatagram::bind(&me) else {
+        return false;
+    };
+    let answered = sock
+        .set_read_timeout(Some(Duration::from_millis(500)))
+        .is_ok()
+        && sock.send_to(b"status", socket).is_ok()
+        && sock.recv(&mut [0u8; 4096]).is_ok_and(|n| n > 0);
+    let _ = std::fs::remove_file(&me);
+    answered
+}

@@ -177,6 +177,9 @@ enum Cmd {
         /// Multiply the plan's move durations by this (never below what the joints allow).
         #[arg(long, default_value_t = demo::DEFAULT_TIME_SCALE)]
         time_scale: f64,
+        /// Run on a lab whose arm is not the simulator: the demo moves the arm on its own.
+        #[arg(long)]
+        real_arm: bool,
     },
     /// The sensor head: point, aim, range, mark spots and model parts, the master part list,
     /// model files, calibration.
@@ -674,8 +677,12 @@ fn run(cmd: Cmd) -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Cmd::Demo { time_scale } => {
-            let ok = demo::run(&open()?, time_scale)?;
+        Cmd::Demo {
+            time_scale,
+            real_arm,
+        } => {
+            // No lab yet is fine: the demo starts one.
+            let ok = demo::run(&open_anyway()?, time_scale, real_arm)?;
             Ok(if ok {
                 ExitCode::SUCCESS
             } else {
