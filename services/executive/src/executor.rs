@@ -75,12 +75,23 @@ pub struct Executor {
     pub segment_resends: u64,
     /// When a teleop action's assist definition was last published (the servo's stamp, ns).
     assist_published_at: Option<u64>,
+    /// The move whose trajectory time is over but which has not settled: its segment and
+    /// since when (the servo's stamp, ns).
+    settling_since: Option<(u64, u64)>,
 }
 
 /// A segment the servo has not taken in this long is sent again: a sample lost between the
 /// two (a publish refused while a killed process's ports were being cleaned) must not leave
 /// the plan waiting for a move that never starts.
 pub const SEGMENT_RESEND_NS: u64 = 250_000_000;
+
+/// A move whose trajectory time is over (the servo's progress at 1; the servo stretches a
+/// move too fast for the joints, so its time is the real one) must settle within this, or
+/// the plan pauses and says what did not arrive (issue #16: a grasp stopped by the saw's
+/// handle left B-14's step 3 waiting for ever).
+pub const SETTLE_TIMEOUT_NS: u64 = 3_000_000_000;
+/// The gripper has arrived within this of its command (the servo's settle tolerance).
+pub const GRIPPER_ARRIVED: f64 = 0.02;
 
 /// A teleop action's assist definition is published again this often: the assist service
 /// keeps an unchanged definition as it is (its approach and alignment go on), and one that a
@@ -107,6 +118,7 @@ impl Executor {
             servo_q: None,
             messages: Vec::new(),
             segment_unseen_since: None,
+            settling_since: None,
             segment_resends: 0,
             assist_published_at: None,
         };
@@ -378,9 +390,69 @@ impl Executor {
                 self.assist_published_at = None;
             }
             if running && p.segment_id != 0 && s.segment_id == p.segment_id && s.segment_done == 1 {
+                self.settling_since = None;
                 let _ = self.stimulus(Stimulus::Next, Source::Servo, out);
+                return;
+            }
+            let over = running
+                && p.segment_id != 0
+                && s.segment_id == p.segment_id
+                && s.segment_progress >= 1.0;
+            if !over {
+                self.settling_since = None;
+            } else {
+                let since = match self.settling_since {
+                    Some((id, t)) if id == p.segment_id => t,
+                    _ => {
+                        self.settling_since = Some((p.segment_id, s.stamp_ns));
+                        s.stamp_ns
+                    }
+                };
+                if s.stamp_ns.saturating_sub(since) >= SETTLE_TIMEOUT_NS {
+                    self.settling_since = None;
+                    let why = self.what_did_not_arrive(p.index, s);
+                    let n = self.step_number(p.index);
+                    self.state = State::auto(SubchainState::Pause);
+                    self.controller_mode = ControllerMode::Pause;
+                    self.say(format!(
+                        "step {n}: the move did not settle within {} s of its end: {why}; paused: \
+                         Continue tries again, Quit abandons the plan",
+                        SETTLE_TIMEOUT_NS / 1_000_000_000
+                    ));
+                }
             }
         }
+    }
+
+    /// What keeps the move of step `index` from settling: the gripper short of its command,
+    /// or the joint farthest from its goal.
+    fn what_did_not_arrive(&self, index: usize, s: &ServoState) -> String {
+        let Some((plan, goals)) = &self.plan else {
+            return "no plan".into();
+        };
+        let mut parts = Vec::new();
+        if let Some(Action::Move(m)) = plan.steps.get(index).map(|st| &st.action) {
+            if (s.gripper - m.gripper).abs() > GRIPPER_ARRIVED {
+                parts.push(format!(
+                    "the gripper stopped at {:.0} % of the {:.0} % commanded",
+                    s.gripper * 100.0,
+                    m.gripper * 100.0
+                ));
+            }
+        }
+        if let Some(Some(q)) = goals.get(index) {
+            let (i, e) = (0..6)
+                .map(|i| (i, (s.q[i] - q[i]).abs()))
+                .fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
+            if parts.is_empty() || e > 0.5f64.to_radians() {
+                parts.push(format!(
+                    "{} is {:.2}° from its goal",
+                    hmctr_kinematics::JOINT_NAMES[i],
+                    e.to_degrees()
+                ));
+            }
+        }
+        parts.join(", ")
     }
 
     /// A stimulus from the operator or the servo.

@@ -599,3 +599,54 @@ fn the_step_in_progress_is_paused_not_running_while_the_plan_waits() {
     );
     assert_eq!(state_of(&ex, 0), Some(StepState::Running));
 }
+
+/// Issue #16: a move finished only when the gripper came within 0.02 of its command, with no
+/// timeout: a grasp stopped by the saw's handle left the plan waiting for ever. A move whose
+/// time is over and that does not settle within the timeout pauses the plan, which says what
+/// did not arrive; Continue tries again.
+#[test]
+fn a_move_that_does_not_settle_pauses_the_plan_and_names_what_did_not_arrive() {
+    use hmctr_executive::executor::SETTLE_TIMEOUT_NS;
+    let (mut ex, _) = Executor::new(Titan2::nominal(), state_dir("settle"), 1.0);
+    let mut out = Record::default();
+    ex.load_plan("fig3.plan", &fixture("fig3.plan"), false, true);
+    start(&mut ex, &mut out);
+    let seg = *out.segments.last().unwrap();
+    // At the goal, the trajectory over, but the gripper held short of its command.
+    let stuck = |t: u64| {
+        let mut s = servo(None);
+        s.q = seg.q_goal;
+        s.segment_id = seg.segment_id;
+        s.segment_progress = 1.0;
+        s.gripper = seg.gripper - 0.3;
+        s.stamp_ns = t;
+        s
+    };
+    let t0 = 10_000_000_000;
+    ex.observe(Some(&stuck(t0)), true, &mut out);
+    ex.observe(Some(&stuck(t0 + SETTLE_TIMEOUT_NS / 2)), true, &mut out);
+    assert_eq!(
+        ex.state.sub,
+        SubchainState::Exec,
+        "still within the timeout"
+    );
+    ex.observe(Some(&stuck(t0 + SETTLE_TIMEOUT_NS)), true, &mut out);
+    assert_eq!(ex.state.sub, SubchainState::Pause);
+    let said = ex.messages.last().unwrap();
+    assert!(
+        said.contains("did not settle") && said.contains("the gripper stopped at"),
+        "{said}"
+    );
+    assert_eq!(
+        ex.journal().completed,
+        Vec::<u32>::new(),
+        "nothing done by timing out"
+    );
+    // Continue: the same move again, with a fresh timeout.
+    assert!(
+        ex.stimulus(Stimulus::Continue, Source::Operator, &mut out)
+            .accepted
+    );
+    ex.observe(Some(&stuck(t0 + 2 * SETTLE_TIMEOUT_NS)), true, &mut out);
+    assert_eq!(ex.state.sub, SubchainState::Exec);
+}

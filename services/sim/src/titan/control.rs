@@ -9,6 +9,7 @@
 //! | `stall MS`   | stop reading and replying for MS ms (the model keeps running)   |
 //! | `corrupt N`  | flip a payload bit in the next N replies so their CRC fails     |
 //! | `truncate N` | cut the next N replies short (only their first half is sent)    |
+//! | `grip-stop P`| something in the jaws: the gripper closes no further than P % (0 frees it) |
 //! | `status`     | reply with the counters and the current q in degrees            |
 //! | `brake-edge` | reply `ok <rise_ns> <fall_ns> <brake>`: when the sim read the    |
 //! |              | last setpoint frame raising BRAKE (after frames without it) and  |
@@ -36,6 +37,8 @@ pub enum Command {
     Stall(u64),
     Corrupt(u32),
     Truncate(u32),
+    /// The gripper closes no further than this opening, percent.
+    GripStop(u8),
     Status,
     BrakeEdge,
 }
@@ -62,6 +65,7 @@ pub fn parse(text: &str) -> Result<Command, CommandError> {
         "stall" => Command::Stall(number(MAX_STALL_MS)?),
         "corrupt" => Command::Corrupt(number(u64::from(u32::MAX))? as u32),
         "truncate" => Command::Truncate(number(u64::from(u32::MAX))? as u32),
+        "grip-stop" => Command::GripStop(number(100)? as u8),
         "status" => bare(Command::Status)?,
         "brake-edge" => bare(Command::BrakeEdge)?,
         other => return Err(CommandError::Unknown(other.into())),

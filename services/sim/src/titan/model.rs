@@ -101,6 +101,8 @@ pub struct HydraulicArm {
     fault: bool,
     /// Measured wrench. Always zero until a contact model sets it.
     wrench: [f64; 6],
+    /// The gripper closes no further than this (something in its jaws: `grip-stop`).
+    gripper_stop: f64,
 }
 
 impl HydraulicArm {
@@ -124,6 +126,7 @@ impl HydraulicArm {
             estop: false,
             fault: false,
             wrench: [0.0; 6],
+            gripper_stop: 0.0,
             plant,
         }
     }
@@ -153,6 +156,11 @@ impl HydraulicArm {
     }
 
     /// Hook for a future contact model: the wrench the F/T sensor reports.
+    /// Something in the jaws: the gripper closes no further than `opening` (0 … 1; 0: free).
+    pub fn set_gripper_stop(&mut self, opening: f64) {
+        self.gripper_stop = opening.clamp(0.0, 1.0);
+    }
+
     pub fn set_wrench(&mut self, wrench: [f64; 6]) {
         self.wrench = wrench;
     }
@@ -258,7 +266,7 @@ impl HydraulicArm {
             self.qd[i] = v;
         }
         if mode == Mode::Tracking {
-            let target = self.cmd.gripper.clamp(0.0, 1.0);
+            let target = self.cmd.gripper.clamp(0.0, 1.0).max(self.gripper_stop);
             let step = p.gripper_speed * dt;
             self.gripper += (target - self.gripper).clamp(-step, step);
         }
@@ -504,6 +512,23 @@ mod tests {
         run(&mut arm, &reset, 100);
         assert!(!arm.status().contains(StatusFlags::FAULT));
         assert!(arm.q()[0] > p.home[0]);
+    }
+
+    #[test]
+    fn a_gripper_stop_keeps_the_jaws_from_closing_past_it() {
+        let p = plant();
+        let mut arm = HydraulicArm::new(p.clone());
+        let mut sp = drive_to(p.home);
+        sp.gripper = 1.0;
+        run(&mut arm, &sp, 3000);
+        arm.set_gripper_stop(0.4);
+        sp.gripper = 0.1;
+        run(&mut arm, &sp, 3000);
+        let g = arm.feedback().gripper;
+        assert!((g - 0.4).abs() < 1e-9, "{g}");
+        arm.set_gripper_stop(0.0);
+        run(&mut arm, &sp, 3000);
+        assert!((arm.feedback().gripper - 0.1).abs() < 1e-9);
     }
 
     #[test]

@@ -375,6 +375,7 @@ impl Server {
             Command::Garbage(n) => self.faults.garbage = n,
             Command::Corrupt(n) => self.faults.corrupt = n,
             Command::Truncate(n) => self.faults.truncate = n,
+            Command::GripStop(percent) => self.arm.set_gripper_stop(f64::from(percent) / 100.0),
             Command::Stall(ms) => self.faults.stall.start(Duration::from_millis(ms)),
             Command::Status => return self.status_line(),
             Command::BrakeEdge => {
