@@ -4,7 +4,7 @@
 
 use std::time::{Duration, Instant};
 
-use hmctr_system_tests::ArmLab;
+use hmctr_system_tests::{hmctl, ArmLab};
 use nix::sys::signal::Signal;
 use shared_types::{
     assist_fn, monotonic_ns, AssistConfig, AssistedTwist, ControllerMode, ExecutiveMode, FsmState,
@@ -348,20 +348,6 @@ fn planar_assist_keeps_the_tool_near_the_plane_and_the_run_plots() {
     );
 }
 
-/// `hmctl ARGS` against `lab`: exit code and stdout.
-fn hmctl(lab: &ArmLab, args: &[&str]) -> (i32, String) {
-    let out = std::process::Command::new(hmctr_system_tests::bin_path("hmctl"))
-        .args(args)
-        .env(hmctr_ipc::INSTANCE_ENV, &lab.instance)
-        .env("HMCTR_CONFIG_DIR", hmctr_system_tests::config_dir())
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-    )
-}
-
 /// Plays the executive: TELEOPAS with `cfg` in force, every 20 ms, until `done`.
 fn teleopas_until(
     ipc: &hmctr_ipc::Ipc,
@@ -436,7 +422,8 @@ fn a_jumping_master_is_clipped_not_rejected_and_the_operator_sees_what_the_assis
     // The approach says how far the plane still is, on the status line and the LCD.
     let mut last = (0, String::new());
     let said = teleopas_until(&ipc, cfg, Duration::from_secs(5), || {
-        last = hmctl(&lab, &["status"]);
+        let (code, out, _) = hmctl(&lab, &["status"]);
+        last = (code, out);
         last.1
             .lines()
             .any(|l| l.contains("assist") && l.contains("APPROACH") && l.contains(" mm > 5.0 mm"))
@@ -488,7 +475,8 @@ fn a_servo_rejecting_inputs_shows_on_status_and_the_lcd_with_the_rate_and_the_re
     let end = Instant::now() + Duration::from_secs(10);
     let mut last = (0, String::new());
     while Instant::now() < end {
-        last = hmctl(&lab, &["status"]);
+        let (code, out, _) = hmctl(&lab, &["status"]);
+        last = (code, out);
         if last.0 == 2
             && last.1.contains("rejecting inputs")
             && last.1.contains("faster than the servo's speed limit")

@@ -3,21 +3,7 @@
 use std::process::Command;
 use std::time::Duration;
 
-use hmctr_system_tests::{bin_path, eventually, member_pid, ArmLab};
-
-fn hmctl(lab: &ArmLab, args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(bin_path("hmctl"))
-        .args(args)
-        .env(hmctr_ipc::INSTANCE_ENV, &lab.instance)
-        .env("HMCTR_CONFIG_DIR", hmctr_system_tests::config_dir())
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).to_string(),
-        String::from_utf8_lossy(&out.stderr).to_string(),
-    )
-}
+use hmctr_system_tests::{bin_path, eventually, hmctl, member_pid, ArmLab};
 
 /// `hmctl … --json` output, parsed (it must parse).
 fn json(out: &str) -> serde_json::Value {

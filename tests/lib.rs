@@ -275,6 +275,22 @@ macro_rules! for_each_topic {
 
 /// A workspace binary (sim, servo, …), built next to the test binaries by `cargo test
 /// --workspace` (the README's test command).
+/// `hmctl ARGS` against `lab` (its instance and the repository's config): exit code, stdout,
+/// stderr.
+pub fn hmctl(lab: &ArmLab, args: &[&str]) -> (i32, String, String) {
+    let out = std::process::Command::new(bin_path("hmctl"))
+        .args(args)
+        .env(hmctr_ipc::INSTANCE_ENV, &lab.instance)
+        .env("HMCTR_CONFIG_DIR", config_dir())
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
 pub fn bin_path(name: &str) -> std::path::PathBuf {
     let exe = std::env::current_exe().expect("current exe");
     // target/<profile>/deps/<test> → target/<profile>/<name>
