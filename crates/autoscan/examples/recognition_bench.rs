@@ -8,7 +8,13 @@
 //! median and p90 search time per part.
 //!
 //!     cargo run --release -p hmctr-autoscan --example recognition_bench -- \
-//!         [--trials N] [--seed S] [--kinds tee,elbow90,…] [--write DIR]
+//!         [--trials N] [--seed S] [--kinds tee,elbow90,…] [--write DIR] [--diagnose]
+//!
+//! `--diagnose` adds, under each trial, what each stage made of the true entry (see
+//! `hmctr_spin_images::Diagnosis`): scene points on the part and the fraction of the model
+//! visible, samples on the part, correct correspondences, ICP and verification from the true
+//! pose (and its continuation), each RANSAC hypothesis's inliers and error after ICP, and
+//! every size that was found.
 //!
 //! `--write DIR` leaves what a peer needs to run on the same views (scripts/bench-recognition.sh
 //! runs Open3D's FPFH + RANSAC + ICP on them): `views/<n>.ply` (the view's surface, normals
@@ -26,7 +32,7 @@ use common::noise;
 use hmctr_autoscan::{model_mesh, Entry, Recogniser, RecogniserConfig, ViewFusion};
 use hmctr_parts::{NominalSize, Part, PartKind};
 use hmctr_scene::{Scene, Shape, Surface};
-use hmctr_spin_images::{add_s, XorShift};
+use hmctr_spin_images::{add_s, Diagnosis, XorShift};
 use hmctr_stereo::{camera_looking_at, SimCamera, SimConfig, StereoRig};
 use hmctr_stereo_range::SgmConfig;
 use hmctr_surface::{ply, FusionConfig, Mesh};
@@ -41,6 +47,7 @@ struct Args {
     seed: u64,
     kinds: Vec<PartKind>,
     write: Option<std::path::PathBuf>,
+    diagnose: bool,
 }
 
 fn args() -> Result<Args, String> {
@@ -49,6 +56,7 @@ fn args() -> Result<Args, String> {
         seed: 1,
         kinds: PartKind::ALL.to_vec(),
         write: None,
+        diagnose: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -63,6 +71,7 @@ fn args() -> Result<Args, String> {
                     .collect::<Result<_, _>>()?
             }
             "--write" => a.write = Some(value()?.into()),
+            "--diagnose" => a.diagnose = true,
             other => return Err(format!("unknown argument {other}")),
         }
     }
@@ -243,6 +252,43 @@ fn write_ply(path: &std::path::Path, mesh: &Mesh) -> std::io::Result<()> {
     std::fs::write(path, bytes)
 }
 
+fn print_diagnosis(d: &Diagnosis, continuation: f64) {
+    println!(
+        "      scene {} pts, {} on part, visible {:.2}; samples {} ({} on part); \
+         corr {} ({} correct); truth: {}, continuation {:.2}",
+        d.scene_points,
+        d.on_part,
+        d.visible,
+        d.samples,
+        d.samples_on_part,
+        d.correspondences,
+        d.correct,
+        d.at_truth.map_or("ICP failed".to_string(), |(rms, ov)| format!(
+            "rms {:.2} mm overlap {:.2}",
+            rms * 1e3,
+            ov
+        )),
+        continuation
+    );
+    let hyps: Vec<String> = d
+        .hypotheses
+        .iter()
+        .map(|h| {
+            let r = h.refined.map_or("ICP failed".to_string(), |(e, rms, ov, ok)| {
+                format!(
+                    "err {:.0} mm rms {:.2} ov {:.2}{}",
+                    e * 1e3,
+                    rms * 1e3,
+                    ov,
+                    if ok { " pass" } else { "" }
+                )
+            });
+            format!("{}/{} {r}", h.correct, h.inliers)
+        })
+        .collect();
+    println!("      hypotheses (correct/inliers): [{}]", hyps.join("; "));
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = args()?;
     let fusion = FusionConfig::default();
@@ -338,6 +384,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             ADD_S_BOUND * od * 1e3,
             if ok { "yes" } else { "no" },
         );
+        if args.diagnose {
+            let entry = Entry {
+                kind,
+                size: v.part.size,
+            };
+            if let Some((d, cont)) = recogniser.diagnose(&surface, entry, &iso(&v.part))? {
+                print_diagnosis(&d, cont);
+            }
+            let sizes: Vec<String> = found
+                .iter()
+                .map(|f| format!("{} in {:.2}", f.part.size.inches(), f.score))
+                .collect();
+            println!("      found: [{}]", sizes.join(", "));
+        }
         if let (Some(dir), Some(f)) = (&args.write, truth_file.as_mut()) {
             write_ply(&dir.join("views").join(format!("{n}.ply")), &surface)?;
             let p = v.part.position;

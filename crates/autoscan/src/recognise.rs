@@ -13,7 +13,7 @@
 //! fits, less well, as a 2½ in one), the best score keeps it.
 
 use hmctr_parts::{NominalSize, Part, PartKind, Schedule};
-use hmctr_spin_images::{find, LibraryConfig, MatchConfig, SpinLibrary};
+use hmctr_spin_images::{diagnose, find, Diagnosis, LibraryConfig, MatchConfig, SpinLibrary};
 use hmctr_surface::{ply, FusionConfig, Mesh};
 use nalgebra::Point3;
 
@@ -254,6 +254,24 @@ impl Recogniser {
             }
         }
         Ok(kept)
+    }
+}
+
+impl Recogniser {
+    /// The matcher's stages for `entry` on `scene` against its true pose `truth` (part frame
+    /// → world), and the continuation the truth itself gets: a bench's tool for telling
+    /// which stage loses a part. `None` when `entry` is not among the recogniser's.
+    pub fn diagnose(
+        &self,
+        scene: &Mesh,
+        entry: Entry,
+        truth: &nalgebra::Isometry3<f64>,
+    ) -> Result<Option<(Diagnosis, f64)>, ScanError> {
+        let Some(m) = self.models.iter().find(|m| m.entry == entry) else {
+            return Ok(None);
+        };
+        let d = diagnose(&m.library, &m.mesh, scene, truth, &self.config.matching)?;
+        Ok(Some((d, continuation(&m.mesh.transformed(truth), scene))))
     }
 }
 

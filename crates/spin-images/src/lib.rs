@@ -33,7 +33,9 @@ mod surface;
 pub use error::{LibraryError, MatchError};
 pub use icp::IcpConfig;
 pub use library::{LibraryConfig, SpinLibrary};
-pub use matching::{add_s, find, register, Match, MatchConfig};
+pub use matching::{
+    add_s, diagnose, find, register, Diagnosis, HypothesisReport, Match, MatchConfig,
+};
 pub use rigid::XorShift;
 pub use similarity::{similarity, Similarity};
 pub use spin::{spin_images, SpinConfig, SpinImage};

@@ -250,34 +250,9 @@ pub fn find(
     if scene.len() < 3 || model.len() < 3 {
         return Ok(Vec::new());
     }
-    // Library image → model point.
-    let mut point_of = vec![u32::MAX; model_mesh.vertices.len()];
-    for (i, &v) in model.vertices.iter().enumerate() {
-        point_of[v as usize] = i as u32;
-    }
     let mut rng = XorShift::new(config.seed);
     let icp_sample = rng.sample(model.len(), config.icp.points);
-    let samples = rng.sample(scene.len(), config.scene_samples);
-    let images = library.params().images(&scene, &samples, config.threads);
-    let k = config.candidates_per_point;
-    let per_sample = parallel::map(&images, config.threads, |bins| {
-        library.project(bins).map_or_else(Vec::new, |projection| {
-            library.correspondences(&projection, k)
-        })
-    });
-    let mut list: Vec<Correspondence> = Vec::new();
-    for (&s, nearest) in samples.iter().zip(per_sample) {
-        for image in nearest {
-            let model_point = library
-                .vertices()
-                .get(image)
-                .and_then(|&v| point_of.get(v as usize).copied())
-                .filter(|&p| p != u32::MAX);
-            if let Some(m) = model_point {
-                list.push(Correspondence { model: m, scene: s });
-            }
-        }
-    }
+    let (_, list) = candidates(library, model_mesh, &model, &scene, config, &mut rng);
     let mut graph = Graph::new(
         &model,
         &scene,
@@ -312,6 +287,46 @@ pub fn find(
     Ok(found)
 }
 
+/// The scene points sampled and their correspondences: each sampled point's spin image
+/// against the library, J&H's outliers of the similarities, at most
+/// `candidates_per_point` each.
+fn candidates(
+    library: &SpinLibrary,
+    model_mesh: &Mesh,
+    model: &Surface,
+    scene: &Surface,
+    config: &MatchConfig,
+    rng: &mut XorShift,
+) -> (Vec<u32>, Vec<Correspondence>) {
+    // Library image → model point.
+    let mut point_of = vec![u32::MAX; model_mesh.vertices.len()];
+    for (i, &v) in model.vertices.iter().enumerate() {
+        point_of[v as usize] = i as u32;
+    }
+    let samples = rng.sample(scene.len(), config.scene_samples);
+    let images = library.params().images(scene, &samples, config.threads);
+    let k = config.candidates_per_point;
+    let per_sample = parallel::map(&images, config.threads, |bins| {
+        library.project(bins).map_or_else(Vec::new, |projection| {
+            library.correspondences(&projection, k)
+        })
+    });
+    let mut list: Vec<Correspondence> = Vec::new();
+    for (&s, nearest) in samples.iter().zip(per_sample) {
+        for image in nearest {
+            let model_point = library
+                .vertices()
+                .get(image)
+                .and_then(|&v| point_of.get(v as usize).copied())
+                .filter(|&p| p != u32::MAX);
+            if let Some(m) = model_point {
+                list.push(Correspondence { model: m, scene: s });
+            }
+        }
+    }
+    (samples, list)
+}
+
 /// Of the hypotheses, the one that scores best after ICP and passes verification.
 fn best_verified(
     model: &Surface,
@@ -335,23 +350,165 @@ fn verify(
     correspondences: usize,
     config: &MatchConfig,
 ) -> Option<Match> {
+    let (pose, rms_m, overlap) = measure(model, icp_sample, scene, initial, config)?;
+    let max_rms = config.max_rms_m as f64;
+    (rms_m <= max_rms && overlap >= config.min_overlap as f64).then(|| Match {
+        pose,
+        rms_m,
+        overlap,
+        correspondences,
+        score: overlap * (1.0 - rms_m / max_rms),
+    })
+}
+
+/// ICP from `initial`: the refined pose, its RMS and its overlap, before any bound.
+fn measure(
+    model: &Surface,
+    icp_sample: &[u32],
+    scene: &Surface,
+    initial: Isometry3<f64>,
+    config: &MatchConfig,
+) -> Option<(Isometry3<f64>, f64, f64)> {
     let refined = icp::refine(model, icp_sample, scene, initial, &config.icp)?;
+    Some((
+        refined.pose,
+        refined.rms_m,
+        overlap(model, scene, &refined.pose, config.overlap_distance_m),
+    ))
+}
+
+/// The fraction of model points that `pose` brings within `distance` of a scene point.
+fn overlap(model: &Surface, scene: &Surface, pose: &Isometry3<f64>, distance: f32) -> f64 {
     let on_scene = model
         .points
         .iter()
         .filter(|p| {
-            let placed = (refined.pose * p.cast::<f64>()).cast::<f32>();
-            scene.nearest(&placed, config.overlap_distance_m).is_some()
+            let placed = (pose * p.cast::<f64>()).cast::<f32>();
+            scene.nearest(&placed, distance).is_some()
         })
         .count();
-    let overlap = on_scene as f64 / model.len() as f64;
-    let max_rms = config.max_rms_m as f64;
-    (refined.rms_m <= max_rms && overlap >= config.min_overlap as f64).then(|| Match {
-        pose: refined.pose,
-        rms_m: refined.rms_m,
-        overlap,
-        correspondences,
-        score: overlap * (1.0 - refined.rms_m / max_rms),
+    on_scene as f64 / model.len().max(1) as f64
+}
+
+/// What each stage of [`find`] makes of a scene in which the model's true pose is known,
+/// to tell which stage loses a part. A bench's tool, not part of a search.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Diagnosis {
+    /// Scene points, and those within `overlap_distance_m` of the model placed by the truth.
+    pub scene_points: usize,
+    pub on_part: usize,
+    /// The overlap at the true pose: the most any pose can have in this view.
+    pub visible: f64,
+    /// Scene points sampled, and those on the part.
+    pub samples: usize,
+    pub samples_on_part: usize,
+    /// Correspondences, and the correct ones: the truth maps their model point within
+    /// `inlier_distance_m` of their scene point, normals agreeing (a symmetric part has
+    /// correct ones this misses).
+    pub correspondences: usize,
+    pub correct: usize,
+    /// ICP from the true pose: its RMS, m, and overlap (`None`: ICP found too few pairs).
+    pub at_truth: Option<(f64, f64)>,
+    /// The first search's hypotheses, most inliers first.
+    pub hypotheses: Vec<HypothesisReport>,
+}
+
+/// One RANSAC hypothesis as [`Diagnosis`] sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HypothesisReport {
+    pub inliers: usize,
+    /// Of the inliers, correct ones (as in [`Diagnosis::correct`]).
+    pub correct: usize,
+    /// After ICP: ADD-S from the truth over the model's points, m; RMS, m; overlap; and
+    /// whether verification passes. `None` when ICP failed.
+    pub refined: Option<(f64, f64, f64, bool)>,
+}
+
+/// [`find`]'s stages on `scene` (same samples, same seed), measured against `truth`, the
+/// model → scene pose.
+pub fn diagnose(
+    library: &SpinLibrary,
+    model: &Mesh,
+    scene: &Mesh,
+    truth: &Isometry3<f64>,
+    config: &MatchConfig,
+) -> Result<Diagnosis, MatchError> {
+    config.check()?;
+    if !library.fits(model) {
+        return Err(MatchError::ModelMismatch);
+    }
+    let (model_mesh, model) = (model, Surface::from_mesh(model)?);
+    let scene = Surface::from_mesh(scene)?;
+    let mut rng = XorShift::new(config.seed);
+    let icp_sample = rng.sample(model.len(), config.icp.points);
+    let placed: Vec<Point3<f32>> = model
+        .points
+        .iter()
+        .map(|p| (truth * p.cast::<f64>()).cast())
+        .collect();
+    let placed_tree = KdTree::new(&placed);
+    let near = |i: u32| {
+        placed_tree
+            .nearest(&scene.points[i as usize], config.overlap_distance_m)
+            .is_some()
+    };
+    let on_part = (0..scene.len() as u32).filter(|&i| near(i)).count();
+    let visible = overlap(&model, &scene, truth, config.overlap_distance_m);
+    let at_truth = measure(&model, &icp_sample, &scene, *truth, config).map(|m| (m.1, m.2));
+    let (samples, list) = candidates(library, model_mesh, &model, &scene, config, &mut rng);
+    let samples_on_part = samples.iter().filter(|&&i| near(i)).count();
+    let search = config.search();
+    let is_correct = |c: &Correspondence| {
+        let (m, s) = (c.model as usize, c.scene as usize);
+        let p = truth * model.points[m].cast::<f64>();
+        let n = truth.rotation * model.normals[m].cast::<f64>();
+        (p - scene.points[s].cast::<f64>()).norm() < config.inlier_distance_m as f64
+            && n.dot(&scene.normals[s].cast()) >= search.cos_normal as f64
+    };
+    let correct = list.iter().filter(|c| is_correct(c)).count();
+    let graph = Graph::new(
+        &model,
+        &scene,
+        list.clone(),
+        config.consistency_threshold,
+        config.threads,
+    );
+    let hypotheses = graph
+        .search(&model, &scene, &search, &mut rng)
+        .into_iter()
+        .map(|h| {
+            let refined = measure(&model, &icp_sample, &scene, h.pose, config).map(|m| {
+                let error = model
+                    .points
+                    .iter()
+                    .filter_map(|p| {
+                        let q = (m.0 * p.cast::<f64>()).cast::<f32>();
+                        placed_tree.nearest(&q, f32::INFINITY)
+                    })
+                    .map(|(_, d)| d as f64)
+                    .sum::<f64>()
+                    / model.len().max(1) as f64;
+                let passes =
+                    m.1 <= config.max_rms_m as f64 && m.2 >= config.min_overlap as f64;
+                (error, m.1, m.2, passes)
+            });
+            HypothesisReport {
+                inliers: h.inliers.len(),
+                correct: h.inliers.iter().filter(|&&c| is_correct(&list[c])).count(),
+                refined,
+            }
+        })
+        .collect();
+    Ok(Diagnosis {
+        scene_points: scene.len(),
+        on_part,
+        visible,
+        samples: samples.len(),
+        samples_on_part,
+        correspondences: list.len(),
+        correct,
+        at_truth,
+        hypotheses,
     })
 }
 
