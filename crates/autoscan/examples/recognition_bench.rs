@@ -254,10 +254,12 @@ fn write_ply(path: &std::path::Path, mesh: &Mesh) -> std::io::Result<()> {
 
 fn print_diagnosis(d: &Diagnosis, continuation: f64) {
     println!(
-        "      scene {} pts, {} on part, visible {:.2}; samples {} ({} on part); \
+        "      scene {} pts, {} on part ({} and {} rough), visible {:.2}; samples {} ({} on part); \
          corr {} ({} correct); truth: {}, continuation {:.2}",
         d.scene_points,
         d.on_part,
+        d.rough,
+        d.rough_on_part,
         d.visible,
         d.samples,
         d.samples_on_part,

@@ -15,6 +15,7 @@
 
 mod fusion;
 mod model;
+pub mod planes;
 mod recognise;
 
 pub use fusion::{Roi, ScanError, ViewFusion, ViewReport};

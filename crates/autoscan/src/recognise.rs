@@ -13,12 +13,15 @@
 //! fits, less well, as a 2½ in one), the best score keeps it.
 
 use hmctr_parts::{NominalSize, Part, PartKind, Schedule};
-use hmctr_spin_images::{diagnose, find, Diagnosis, LibraryConfig, MatchConfig, SpinLibrary};
+use hmctr_spin_images::{
+    diagnose, find, Diagnosis, LibraryConfig, MatchConfig, SpinConfig, SpinLibrary,
+};
 use hmctr_surface::{ply, FusionConfig, Mesh};
 use nalgebra::Point3;
 
 use crate::fusion::ScanError;
 use crate::model::model_mesh;
+use crate::planes::{on_large_planes, without, PlaneConfig};
 
 /// A catalogue entry to look for. The schedule does not change the outside surface, so one
 /// library serves both; results are reported as schedule 40.
@@ -44,8 +47,9 @@ impl Entry {
     /// The name the cache files under, with what the library depends on.
     pub fn key(&self, config: &RecogniserConfig) -> String {
         let s = &config.library.spin;
+        let bin = s.bin_size.map_or("res".to_string(), |b| format!("{:.1}mm", b * 1e3));
         format!(
-            "{}-{}in-v{:.1}mm-w{}-a{:.0}",
+            "{}-{}in-v{:.1}mm-w{}-b{bin}-a{:.0}",
             self.kind,
             self.size.inches(),
             config.fusion.voxel_m * 1e3,
@@ -78,22 +82,42 @@ pub struct RecogniserConfig {
     /// Most of a match's supported points whose surface carries on past the model (see
     /// [`continuation`]); above it the match is a patch of something larger.
     pub max_continuation: f64,
+    /// The scene's large planes (floor, table, walls) are taken out before the search
+    /// (see [`crate::planes`]); `None` searches the whole scene.
+    pub planes: Option<PlaneConfig>,
 }
 
 impl RecogniserConfig {
-    /// The libraries' and matcher's defaults, on `threads` threads.
+    /// The libraries' and matcher's defaults for stereo scans, on `threads` threads.
+    ///
+    /// Spin-image bins of 1.5 voxels (6 mm at the default 4 mm), 12 wide: a fused view's
+    /// range noise at 1–2.5 m is 1–2.5 mm rms, as large as bins at the mesh resolution
+    /// (J&H's rule, for laser data), and wider bins average it; the 66 mm support spans
+    /// most of a part's radius. In the recognition bench (25 views, seed 1) this took
+    /// recognition from 8 to 12 of 25 with everything else equal.
+    ///
+    /// Overlap of at least 0.15: a single view sees at most about half of a part, and with
+    /// a board in front a quarter, so 0.3 of the whole model refused a third of the true
+    /// poses in the bench (their overlap at the truth: 0.03–0.29).
     pub fn with_threads(fusion: FusionConfig, threads: usize) -> Self {
         Self {
             fusion,
             library: LibraryConfig {
                 threads,
+                spin: SpinConfig {
+                    width: 12,
+                    bin_size: Some(1.5 * fusion.voxel_m),
+                    ..Default::default()
+                },
                 ..Default::default()
             },
             matching: MatchConfig {
                 threads,
+                min_overlap: 0.15,
                 ..Default::default()
             },
             max_continuation: 0.1,
+            planes: Some(PlaneConfig::default()),
         }
     }
 }
@@ -107,6 +131,10 @@ pub struct Recognised {
     pub score: f64,
     pub rms_m: f64,
     pub overlap: f64,
+    /// Model points on the scene × (1 − rms / max rms): the surface the match explains,
+    /// discounted by its misfit. Ranks matches of different entries (see
+    /// `Match::supported`); the models share one resolution.
+    pub explained: f64,
 }
 
 struct Model {
@@ -213,14 +241,15 @@ impl Recogniser {
         self.models.iter().map(|m| m.entry).collect()
     }
 
-    /// The parts of `wanted` entries (all when `None`) found in `scene`, best first, none of
-    /// two in one place. `cancelled` is asked between entries.
+    /// The parts of `wanted` entries (all when `None`) found in `scene`, most surface
+    /// explained first, none of two in one place. `cancelled` is asked between entries.
     pub fn find(
         &self,
         scene: &Mesh,
         wanted: Option<&[Entry]>,
         cancelled: &dyn Fn() -> bool,
     ) -> Result<Vec<Recognised>, ScanError> {
+        let searched = self.searched(scene);
         let mut found: Vec<Recognised> = Vec::new();
         for m in &self.models {
             if wanted.is_some_and(|w| !w.contains(&m.entry)) {
@@ -229,7 +258,7 @@ impl Recogniser {
             if cancelled() {
                 break;
             }
-            for hit in find(&m.library, &m.mesh, scene, &self.config.matching)? {
+            for hit in find(&m.library, &m.mesh, &searched, &self.config.matching)? {
                 if continuation(&m.mesh.transformed(&hit.pose), scene)
                     > self.config.max_continuation
                 {
@@ -243,10 +272,12 @@ impl Recogniser {
                     score: hit.score,
                     rms_m: hit.rms_m,
                     overlap: hit.overlap,
+                    explained: hit.supported as f64
+                        * (1.0 - hit.rms_m / self.config.matching.max_rms_m as f64),
                 });
             }
         }
-        found.sort_by(|a, b| b.score.total_cmp(&a.score));
+        found.sort_by(|a, b| b.explained.total_cmp(&a.explained));
         let mut kept: Vec<Recognised> = Vec::new();
         for r in found {
             if !kept.iter().any(|k| k.part.collides_with(&r.part)) {
@@ -258,6 +289,15 @@ impl Recogniser {
 }
 
 impl Recogniser {
+    /// The part of `scene` searched: without its large planes, when configured. (The
+    /// continuation test still sees the whole scene: a plane is what it looks for.)
+    fn searched(&self, scene: &Mesh) -> Mesh {
+        match &self.config.planes {
+            Some(planes) => without(scene, &on_large_planes(scene, planes)),
+            None => scene.clone(),
+        }
+    }
+
     /// The matcher's stages for `entry` on `scene` against its true pose `truth` (part frame
     /// → world), and the continuation the truth itself gets: a bench's tool for telling
     /// which stage loses a part. `None` when `entry` is not among the recogniser's.
@@ -270,7 +310,13 @@ impl Recogniser {
         let Some(m) = self.models.iter().find(|m| m.entry == entry) else {
             return Ok(None);
         };
-        let d = diagnose(&m.library, &m.mesh, scene, truth, &self.config.matching)?;
+        let d = diagnose(
+            &m.library,
+            &m.mesh,
+            &self.searched(scene),
+            truth,
+            &self.config.matching,
+        )?;
         Ok(Some((d, continuation(&m.mesh.transformed(truth), scene))))
     }
 }

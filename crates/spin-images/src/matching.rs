@@ -43,6 +43,12 @@ pub struct MatchConfig {
     /// the part a tenth of the scene, 2000 find it in nearly every scene we tried, 1000 in
     /// five of six. The graph of correspondences grows with the square of their number.
     pub scene_samples: usize,
+    /// `find`: scene points are sampled only where the surface is smooth this far round
+    /// them, m (`None`: every point may be): where the normals within it agree on average
+    /// to within `SMOOTH_COS`. Stereo at range leaves sheets of noise — far floor, mismatched
+    /// texture — whose normals point every way; they are up to half a view, and their spin
+    /// images match nothing. See `smooth`.
+    pub smooth_radius_m: Option<f32>,
     /// `register`: oriented points of the source view whose spin images are compared with
     /// every image of the target (a view overlaps another far more than a part fills a
     /// scene, and each sample costs a full pass over the target).
@@ -81,6 +87,7 @@ impl Default for MatchConfig {
         Self {
             spin: SpinConfig::default(),
             scene_samples: 2000,
+            smooth_radius_m: Some(0.01),
             source_samples: 500,
             candidates_per_point: 3,
             lambda: 3.0,
@@ -112,6 +119,7 @@ impl MatchConfig {
         }
         if !(distance(self.inlier_distance_m)
             && distance(self.overlap_distance_m)
+            && self.smooth_radius_m.is_none_or(distance)
             && distance(self.max_rms_m)
             && distance(self.icp.max_distance_m)
             && distance(self.consistency_threshold))
@@ -157,6 +165,11 @@ pub struct Match {
     pub rms_m: f64,
     /// Fraction of model points with a scene point within `overlap_distance_m`.
     pub overlap: f64,
+    /// Those model points, counted: how much surface the match explains. Of models meshed
+    /// at one resolution it compares sizes, where the fraction favours the smaller (a
+    /// 2½ in tee lies on more of its own surface along a 3 in one than the 3 in model does
+    /// of its own, half of which no single view sees).
+    pub supported: usize,
     /// Spin-image correspondences that agreed with the hypothesis ICP started from (0 when
     /// registration started from a given pose).
     pub correspondences: usize,
@@ -303,7 +316,7 @@ fn candidates(
     for (i, &v) in model.vertices.iter().enumerate() {
         point_of[v as usize] = i as u32;
     }
-    let samples = rng.sample(scene.len(), config.scene_samples);
+    let samples = scene_samples(scene, config, rng);
     let images = library.params().images(scene, &samples, config.threads);
     let k = config.candidates_per_point;
     let per_sample = parallel::map(&images, config.threads, |bins| {
@@ -325,6 +338,35 @@ fn candidates(
         }
     }
     (samples, list)
+}
+
+/// `config.scene_samples` scene points in a seeded random order, rough ones passed over.
+fn scene_samples(scene: &Surface, config: &MatchConfig, rng: &mut XorShift) -> Vec<u32> {
+    let Some(radius) = config.smooth_radius_m else {
+        return rng.sample(scene.len(), config.scene_samples);
+    };
+    rng.sample(scene.len(), scene.len())
+        .into_iter()
+        .filter(|&i| smooth(scene, i as usize, radius))
+        .take(config.scene_samples)
+        .collect()
+}
+
+/// The least mean cosine between a smooth point's normal and its neighbours' (about 30°
+/// on average): a 1 in pipe's normals turn 35° in 10 mm, a fused view's at 2.5 m wander
+/// 10–20°, noise's point anywhere (mean cosine near 0).
+const SMOOTH_COS: f32 = 0.85;
+
+/// Whether the normals within `radius` of point `i` agree with its own (see
+/// `MatchConfig::smooth_radius_m`).
+fn smooth(scene: &Surface, i: usize, radius: f32) -> bool {
+    let n = scene.normals[i];
+    let (mut sum, mut count) = (0.0f32, 0usize);
+    scene.within(&scene.points[i], radius, |j| {
+        sum += scene.normals[j].dot(&n);
+        count += 1;
+    });
+    sum >= SMOOTH_COS * count as f32
 }
 
 /// Of the hypotheses, the one that scores best after ICP and passes verification.
@@ -356,6 +398,7 @@ fn verify(
         pose,
         rms_m,
         overlap,
+        supported: (overlap * model.len() as f64).round() as usize,
         correspondences,
         score: overlap * (1.0 - rms_m / max_rms),
     })
@@ -397,6 +440,10 @@ pub struct Diagnosis {
     /// Scene points, and those within `overlap_distance_m` of the model placed by the truth.
     pub scene_points: usize,
     pub on_part: usize,
+    /// Of those two, the points that sampling passes over as rough (see
+    /// `MatchConfig::smooth_radius_m`).
+    pub rough: usize,
+    pub rough_on_part: usize,
     /// The overlap at the true pose: the most any pose can have in this view.
     pub visible: f64,
     /// Scene points sampled, and those on the part.
@@ -453,6 +500,13 @@ pub fn diagnose(
             .is_some()
     };
     let on_part = (0..scene.len() as u32).filter(|&i| near(i)).count();
+    let is_rough = |i: u32| {
+        config
+            .smooth_radius_m
+            .is_some_and(|r| !smooth(&scene, i as usize, r))
+    };
+    let rough: Vec<u32> = (0..scene.len() as u32).filter(|&i| is_rough(i)).collect();
+    let rough_on_part = rough.iter().filter(|&&i| near(i)).count();
     let visible = overlap(&model, &scene, truth, config.overlap_distance_m);
     let at_truth = measure(&model, &icp_sample, &scene, *truth, config).map(|m| (m.1, m.2));
     let (samples, list) = candidates(library, model_mesh, &model, &scene, config, &mut rng);
@@ -502,6 +556,8 @@ pub fn diagnose(
     Ok(Diagnosis {
         scene_points: scene.len(),
         on_part,
+        rough: rough.len(),
+        rough_on_part,
         visible,
         samples: samples.len(),
         samples_on_part,
