@@ -276,15 +276,17 @@ fn print_diagnosis(d: &Diagnosis, continuation: f64) {
         .hypotheses
         .iter()
         .map(|h| {
-            let r = h.refined.map_or("ICP failed".to_string(), |(e, rms, ov, ok)| {
-                format!(
-                    "err {:.0} mm rms {:.2} ov {:.2}{}",
-                    e * 1e3,
-                    rms * 1e3,
-                    ov,
-                    if ok { " pass" } else { "" }
-                )
-            });
+            let r = h
+                .refined
+                .map_or("ICP failed".to_string(), |(e, rms, ov, ok)| {
+                    format!(
+                        "err {:.0} mm rms {:.2} ov {:.2}{}",
+                        e * 1e3,
+                        rms * 1e3,
+                        ov,
+                        if ok { " pass" } else { "" }
+                    )
+                });
             format!("{}/{} {r}", h.correct, h.inliers)
         })
         .collect();

@@ -5,7 +5,7 @@
 //!
 //!     cargo run --release -p hmctr-autoscan --example recognition_replay -- DIR \
 //!         [--only N,…] [--diagnose] [--samples N] [--smooth-radius M|none] \
-//!         [--min-overlap F] [--max-rms M] [--bin M] [--width N] [--no-planes]
+//!         [--min-overlap F] [--max-rms M] [--bin M] [--width N] [--icp-points N] [--no-planes]
 
 use std::time::Instant;
 
@@ -73,6 +73,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 }
             }
             "--bin" => config.library.spin.bin_size = Some(value()?.parse()?),
+            "--icp-points" => config.matching.icp.points = value()?.parse()?,
             "--width" => config.library.spin.width = value()?.parse()?,
             "--min-overlap" => config.matching.min_overlap = value()?.parse()?,
             "--max-rms" => config.matching.max_rms_m = value()?.parse()?,
@@ -102,7 +103,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let t0 = Instant::now();
         let found = recogniser.find(&scene, Some(wanted.as_slice()), &|| false)?;
         let ms = t0.elapsed().as_secs_f64() * 1e3;
-        let model = hmctr_autoscan::model_mesh(&Entry { kind: t.kind, size: t.size }.template(), &fusion)?;
+        let model = hmctr_autoscan::model_mesh(
+            &Entry {
+                kind: t.kind,
+                size: t.size,
+            }
+            .template(),
+            &fusion,
+        )?;
         let best = found.iter().find(|f| f.part.kind == t.kind);
         let pose = |p: &hmctr_parts::Part| {
             Isometry3::from_parts(Translation3::from(p.position.coords), p.orientation)
@@ -138,7 +146,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     );
                 }
             }
-            let entry = Entry { kind: t.kind, size: t.size };
+            let entry = Entry {
+                kind: t.kind,
+                size: t.size,
+            };
             if let Some((d, cont)) = recogniser.diagnose(&scene, entry, &t.pose)? {
                 println!("      {d:?}\n      continuation at truth {cont:.2}");
             }

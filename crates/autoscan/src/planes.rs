@@ -142,7 +142,10 @@ fn pieces(mesh: &Mesh, inliers: &[usize]) -> Vec<Vec<usize>> {
     }
     let mut groups: std::collections::HashMap<u32, Vec<usize>> = Default::default();
     for (k, &i) in inliers.iter().enumerate() {
-        groups.entry(root(&mut parent, k as u32)).or_default().push(i);
+        groups
+            .entry(root(&mut parent, k as u32))
+            .or_default()
+            .push(i);
     }
     groups.into_values().collect()
 }
@@ -153,14 +156,15 @@ fn fit_plane(mesh: &Mesh, inliers: &[usize]) -> Option<(Point3<f32>, Vector3<f32
     if inliers.len() < 3 {
         return None;
     }
-    let c = inliers
+    let c = inliers.iter().fold(Vector3::<f64>::zeros(), |s, &i| {
+        s + mesh.vertices[i].coords.cast()
+    }) / inliers.len() as f64;
+    let scatter = inliers
         .iter()
-        .fold(Vector3::<f64>::zeros(), |s, &i| s + mesh.vertices[i].coords.cast())
-        / inliers.len() as f64;
-    let scatter = inliers.iter().fold(nalgebra::Matrix3::<f64>::zeros(), |s, &i| {
-        let d = mesh.vertices[i].coords.cast::<f64>() - c;
-        s + d * d.transpose()
-    });
+        .fold(nalgebra::Matrix3::<f64>::zeros(), |s, &i| {
+            let d = mesh.vertices[i].coords.cast::<f64>() - c;
+            s + d * d.transpose()
+        });
     let eigen = scatter.symmetric_eigen();
     let k = eigen.eigenvalues.imin();
     let n = eigen.eigenvectors.column(k).into_owned().cast::<f32>();
@@ -174,7 +178,12 @@ fn wide(mesh: &Mesh, inliers: &[usize], n: &Vector3<f32>, extent: f32) -> bool {
         return false;
     }
     let u = n.cross(&Vector3::x());
-    let u = if u.norm() < 0.1 { n.cross(&Vector3::y()) } else { u }.normalize();
+    let u = if u.norm() < 0.1 {
+        n.cross(&Vector3::y())
+    } else {
+        u
+    }
+    .normalize();
     let v = n.cross(&u);
     let spread = |axis: &Vector3<f32>| {
         let mut x: Vec<f32> = inliers
@@ -232,8 +241,10 @@ mod tests {
         let id = |i: usize, j: usize| (j * nu + i) as u32;
         for j in 0..nv - 1 {
             for i in 0..nu - 1 {
-                mesh.triangles.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
-                mesh.triangles.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+                mesh.triangles
+                    .push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+                mesh.triangles
+                    .push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
             }
         }
         mesh

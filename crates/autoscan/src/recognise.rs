@@ -14,7 +14,7 @@
 
 use hmctr_parts::{NominalSize, Part, PartKind, Schedule};
 use hmctr_spin_images::{
-    diagnose, find, Diagnosis, LibraryConfig, MatchConfig, SpinConfig, SpinLibrary,
+    diagnose, find_in, Diagnosis, LibraryConfig, MatchConfig, Scene, SpinConfig, SpinLibrary,
 };
 use hmctr_surface::{ply, FusionConfig, Mesh};
 use nalgebra::Point3;
@@ -47,7 +47,9 @@ impl Entry {
     /// The name the cache files under, with what the library depends on.
     pub fn key(&self, config: &RecogniserConfig) -> String {
         let s = &config.library.spin;
-        let bin = s.bin_size.map_or("res".to_string(), |b| format!("{:.1}mm", b * 1e3));
+        let bin = s
+            .bin_size
+            .map_or("res".to_string(), |b| format!("{:.1}mm", b * 1e3));
         format!(
             "{}-{}in-v{:.1}mm-w{}-b{bin}-a{:.0}",
             self.kind,
@@ -249,7 +251,7 @@ impl Recogniser {
         wanted: Option<&[Entry]>,
         cancelled: &dyn Fn() -> bool,
     ) -> Result<Vec<Recognised>, ScanError> {
-        let searched = self.searched(scene);
+        let searched = Scene::new(&self.searched(scene), &self.config.matching)?;
         let mut found: Vec<Recognised> = Vec::new();
         for m in &self.models {
             if wanted.is_some_and(|w| !w.contains(&m.entry)) {
@@ -258,7 +260,7 @@ impl Recogniser {
             if cancelled() {
                 break;
             }
-            for hit in find(&m.library, &m.mesh, &searched, &self.config.matching)? {
+            for hit in find_in(&m.library, &m.mesh, &searched, &self.config.matching)? {
                 if continuation(&m.mesh.transformed(&hit.pose), scene)
                     > self.config.max_continuation
                 {

@@ -34,7 +34,8 @@ pub use error::{LibraryError, MatchError};
 pub use icp::IcpConfig;
 pub use library::{LibraryConfig, SpinLibrary};
 pub use matching::{
-    add_s, diagnose, find, register, Diagnosis, HypothesisReport, Match, MatchConfig,
+    add_s, diagnose, find, find_in, register, Diagnosis, HypothesisReport, Match, MatchConfig,
+    Scene,
 };
 pub use rigid::XorShift;
 pub use similarity::{similarity, Similarity};

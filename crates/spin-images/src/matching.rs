@@ -255,20 +255,73 @@ pub fn find(
     config: &MatchConfig,
 ) -> Result<Vec<Match>, MatchError> {
     config.check()?;
+    find_in(library, model, &Scene::new(scene, config)?, config)
+}
+
+/// A scene made ready for [`find_in`]: its oriented points and their k-d tree, the points
+/// sampled, and their spin images. Several models searched in one scene (a kind's sizes,
+/// whose libraries share spin-image settings) then share all of that, which was a third of
+/// each search's time.
+pub struct Scene {
+    surface: Surface,
+    samples: Vec<u32>,
+    /// The samples' images for the spin parameters they were last made with.
+    images: std::sync::Mutex<Option<(SpinParams, std::sync::Arc<Vec<Vec<f32>>>)>>,
+}
+
+impl Scene {
+    /// The scene `mesh` as `config` samples it (`scene_samples`, `smooth_radius_m`, `seed`).
+    pub fn new(mesh: &Mesh, config: &MatchConfig) -> Result<Self, MatchError> {
+        config.check()?;
+        let surface = Surface::from_mesh(mesh)?;
+        // A generator of its own, so that the samples do not depend on the model.
+        let mut rng = XorShift::new(config.seed ^ 0x5343_454e_4553);
+        let samples = scene_samples(&surface, config, &mut rng);
+        Ok(Self {
+            surface,
+            samples,
+            images: Default::default(),
+        })
+    }
+
+    /// The samples' spin images with `params`, made once for each change of them.
+    fn images(&self, params: &SpinParams, threads: usize) -> std::sync::Arc<Vec<Vec<f32>>> {
+        let mut cache = self.images.lock().unwrap_or_else(|e| e.into_inner());
+        match &*cache {
+            Some((p, images)) if p == params => images.clone(),
+            _ => {
+                let images =
+                    std::sync::Arc::new(params.images(&self.surface, &self.samples, threads));
+                *cache = Some((*params, images.clone()));
+                images
+            }
+        }
+    }
+}
+
+/// [`find`] in a scene made ready once for several models. `config` should be the one the
+/// scene was made with (its sampling settings are the scene's).
+pub fn find_in(
+    library: &SpinLibrary,
+    model: &Mesh,
+    prepared: &Scene,
+    config: &MatchConfig,
+) -> Result<Vec<Match>, MatchError> {
+    config.check()?;
     if !library.fits(model) {
         return Err(MatchError::ModelMismatch);
     }
     let (model_mesh, model) = (model, Surface::from_mesh(model)?);
-    let scene = Surface::from_mesh(scene)?;
+    let scene = &prepared.surface;
     if scene.len() < 3 || model.len() < 3 {
         return Ok(Vec::new());
     }
     let mut rng = XorShift::new(config.seed);
     let icp_sample = rng.sample(model.len(), config.icp.points);
-    let (_, list) = candidates(library, model_mesh, &model, &scene, config, &mut rng);
+    let (_, list) = candidates(library, model_mesh, &model, prepared, config);
     let mut graph = Graph::new(
         &model,
-        &scene,
+        scene,
         list,
         config.consistency_threshold,
         config.threads,
@@ -277,7 +330,7 @@ pub fn find(
     let mut found = Vec::new();
     while found.len() < config.max_instances {
         let remaining = scene.subset(|i| live[i]);
-        let hypotheses = graph.search(&model, &scene, &config.search(), &mut rng);
+        let hypotheses = graph.search(&model, scene, &config.search(), &mut rng);
         let Some(m) = best_verified(&model, &icp_sample, &remaining, hypotheses, config) else {
             break;
         };
@@ -307,17 +360,16 @@ fn candidates(
     library: &SpinLibrary,
     model_mesh: &Mesh,
     model: &Surface,
-    scene: &Surface,
+    scene: &Scene,
     config: &MatchConfig,
-    rng: &mut XorShift,
 ) -> (Vec<u32>, Vec<Correspondence>) {
     // Library image → model point.
     let mut point_of = vec![u32::MAX; model_mesh.vertices.len()];
     for (i, &v) in model.vertices.iter().enumerate() {
         point_of[v as usize] = i as u32;
     }
-    let samples = scene_samples(scene, config, rng);
-    let images = library.params().images(scene, &samples, config.threads);
+    let samples = scene.samples.clone();
+    let images = scene.images(library.params(), config.threads);
     let k = config.candidates_per_point;
     let per_sample = parallel::map(&images, config.threads, |bins| {
         library.project(bins).map_or_else(Vec::new, |projection| {
@@ -420,17 +472,21 @@ fn measure(
     ))
 }
 
+/// Model points the overlap is counted on at most, evenly spread through the model: a
+/// fraction to about 1 %, at a fraction of the cost of every point (verification was most
+/// of a search's time).
+const OVERLAP_POINTS: usize = 2000;
+
 /// The fraction of model points that `pose` brings within `distance` of a scene point.
 fn overlap(model: &Surface, scene: &Surface, pose: &Isometry3<f64>, distance: f32) -> f64 {
-    let on_scene = model
-        .points
-        .iter()
-        .filter(|p| {
-            let placed = (pose * p.cast::<f64>()).cast::<f32>();
-            scene.nearest(&placed, distance).is_some()
-        })
-        .count();
-    on_scene as f64 / model.len().max(1) as f64
+    let stride = model.len().div_ceil(OVERLAP_POINTS).max(1);
+    let (mut on_scene, mut counted) = (0usize, 0usize);
+    for p in model.points.iter().step_by(stride) {
+        let placed = (pose * p.cast::<f64>()).cast::<f32>();
+        on_scene += usize::from(scene.nearest(&placed, distance).is_some());
+        counted += 1;
+    }
+    on_scene as f64 / counted.max(1) as f64
 }
 
 /// What each stage of [`find`] makes of a scene in which the model's true pose is known,
@@ -485,7 +541,8 @@ pub fn diagnose(
         return Err(MatchError::ModelMismatch);
     }
     let (model_mesh, model) = (model, Surface::from_mesh(model)?);
-    let scene = Surface::from_mesh(scene)?;
+    let prepared = Scene::new(scene, config)?;
+    let scene = &prepared.surface;
     let mut rng = XorShift::new(config.seed);
     let icp_sample = rng.sample(model.len(), config.icp.points);
     let placed: Vec<Point3<f32>> = model
@@ -509,7 +566,7 @@ pub fn diagnose(
     let rough_on_part = rough.iter().filter(|&&i| near(i)).count();
     let visible = overlap(&model, &scene, truth, config.overlap_distance_m);
     let at_truth = measure(&model, &icp_sample, &scene, *truth, config).map(|m| (m.1, m.2));
-    let (samples, list) = candidates(library, model_mesh, &model, &scene, config, &mut rng);
+    let (samples, list) = candidates(library, model_mesh, &model, &prepared, config);
     let samples_on_part = samples.iter().filter(|&&i| near(i)).count();
     let search = config.search();
     let is_correct = |c: &Correspondence| {
@@ -542,8 +599,7 @@ pub fn diagnose(
                     .map(|(_, d)| d as f64)
                     .sum::<f64>()
                     / model.len().max(1) as f64;
-                let passes =
-                    m.1 <= config.max_rms_m as f64 && m.2 >= config.min_overlap as f64;
+                let passes = m.1 <= config.max_rms_m as f64 && m.2 >= config.min_overlap as f64;
                 (error, m.1, m.2, passes)
             });
             HypothesisReport {
