@@ -12,6 +12,7 @@
 //! * [`Recogniser`]: spin-image libraries of the wanted catalogue entries (built once; the
 //!   process caches their bytes), found in the merged surface (`hmctr-spin-images`), each
 //!   result a [`Recognised`] part with its world pose and score; weak matches are refused.
+//!   The scene's large planes (floor, table) are taken out first ([`planes`]).
 
 mod fusion;
 mod model;

@@ -258,15 +258,18 @@ pub fn find(
     find_in(library, model, &Scene::new(scene, config)?, config)
 }
 
+/// Spin parameters and the scene samples' images made with them.
+type SampleImages = (SpinParams, std::sync::Arc<Vec<Vec<f32>>>);
+
 /// A scene made ready for [`find_in`]: its oriented points and their k-d tree, the points
 /// sampled, and their spin images. Several models searched in one scene (a kind's sizes,
-/// whose libraries share spin-image settings) then share all of that, which was a third of
-/// each search's time.
+/// whose libraries share spin-image settings) then share all of that instead of each
+/// making it again.
 pub struct Scene {
     surface: Surface,
     samples: Vec<u32>,
     /// The samples' images for the spin parameters they were last made with.
-    images: std::sync::Mutex<Option<(SpinParams, std::sync::Arc<Vec<Vec<f32>>>)>>,
+    images: std::sync::Mutex<Option<SampleImages>>,
 }
 
 impl Scene {
@@ -560,12 +563,12 @@ pub fn diagnose(
     let is_rough = |i: u32| {
         config
             .smooth_radius_m
-            .is_some_and(|r| !smooth(&scene, i as usize, r))
+            .is_some_and(|r| !smooth(scene, i as usize, r))
     };
     let rough: Vec<u32> = (0..scene.len() as u32).filter(|&i| is_rough(i)).collect();
     let rough_on_part = rough.iter().filter(|&&i| near(i)).count();
-    let visible = overlap(&model, &scene, truth, config.overlap_distance_m);
-    let at_truth = measure(&model, &icp_sample, &scene, *truth, config).map(|m| (m.1, m.2));
+    let visible = overlap(&model, scene, truth, config.overlap_distance_m);
+    let at_truth = measure(&model, &icp_sample, scene, *truth, config).map(|m| (m.1, m.2));
     let (samples, list) = candidates(library, model_mesh, &model, &prepared, config);
     let samples_on_part = samples.iter().filter(|&&i| near(i)).count();
     let search = config.search();
@@ -579,16 +582,16 @@ pub fn diagnose(
     let correct = list.iter().filter(|c| is_correct(c)).count();
     let graph = Graph::new(
         &model,
-        &scene,
+        scene,
         list.clone(),
         config.consistency_threshold,
         config.threads,
     );
     let hypotheses = graph
-        .search(&model, &scene, &search, &mut rng)
+        .search(&model, scene, &search, &mut rng)
         .into_iter()
         .map(|h| {
-            let refined = measure(&model, &icp_sample, &scene, h.pose, config).map(|m| {
+            let refined = measure(&model, &icp_sample, scene, h.pose, config).map(|m| {
                 let error = model
                     .points
                     .iter()
