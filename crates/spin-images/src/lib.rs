@@ -33,7 +33,10 @@ mod surface;
 pub use error::{LibraryError, MatchError};
 pub use icp::IcpConfig;
 pub use library::{LibraryConfig, SpinLibrary};
-pub use matching::{add_s, find, register, Match, MatchConfig};
+pub use matching::{
+    add_s, diagnose, find, find_in, register, Diagnosis, HypothesisReport, Match, MatchConfig,
+    Scene,
+};
 pub use rigid::XorShift;
 pub use similarity::{similarity, Similarity};
 pub use spin::{spin_images, SpinConfig, SpinImage};

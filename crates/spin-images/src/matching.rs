@@ -43,6 +43,12 @@ pub struct MatchConfig {
     /// the part a tenth of the scene, 2000 find it in nearly every scene we tried, 1000 in
     /// five of six. The graph of correspondences grows with the square of their number.
     pub scene_samples: usize,
+    /// `find`: scene points are sampled only where the surface is smooth this far round
+    /// them, m (`None`: every point may be): where the normals within it agree on average
+    /// to within `SMOOTH_COS`. Stereo at range leaves sheets of noise — far floor, mismatched
+    /// texture — whose normals point every way; they are up to half a view, and their spin
+    /// images match nothing. See `smooth`.
+    pub smooth_radius_m: Option<f32>,
     /// `register`: oriented points of the source view whose spin images are compared with
     /// every image of the target (a view overlaps another far more than a part fills a
     /// scene, and each sample costs a full pass over the target).
@@ -81,6 +87,7 @@ impl Default for MatchConfig {
         Self {
             spin: SpinConfig::default(),
             scene_samples: 2000,
+            smooth_radius_m: Some(0.01),
             source_samples: 500,
             candidates_per_point: 3,
             lambda: 3.0,
@@ -112,6 +119,7 @@ impl MatchConfig {
         }
         if !(distance(self.inlier_distance_m)
             && distance(self.overlap_distance_m)
+            && self.smooth_radius_m.is_none_or(distance)
             && distance(self.max_rms_m)
             && distance(self.icp.max_distance_m)
             && distance(self.consistency_threshold))
@@ -157,6 +165,11 @@ pub struct Match {
     pub rms_m: f64,
     /// Fraction of model points with a scene point within `overlap_distance_m`.
     pub overlap: f64,
+    /// Those model points, counted: how much surface the match explains. Of models meshed
+    /// at one resolution it compares sizes, where the fraction favours the smaller (a
+    /// 2½ in tee lies on more of its own surface along a 3 in one than the 3 in model does
+    /// of its own, half of which no single view sees).
+    pub supported: usize,
     /// Spin-image correspondences that agreed with the hypothesis ICP started from (0 when
     /// registration started from a given pose).
     pub correspondences: usize,
@@ -242,45 +255,76 @@ pub fn find(
     config: &MatchConfig,
 ) -> Result<Vec<Match>, MatchError> {
     config.check()?;
+    find_in(library, model, &Scene::new(scene, config)?, config)
+}
+
+/// Spin parameters and the scene samples' images made with them.
+type SampleImages = (SpinParams, std::sync::Arc<Vec<Vec<f32>>>);
+
+/// A scene made ready for [`find_in`]: its oriented points and their k-d tree, the points
+/// sampled, and their spin images. Several models searched in one scene (a kind's sizes,
+/// whose libraries share spin-image settings) then share all of that instead of each
+/// making it again.
+pub struct Scene {
+    surface: Surface,
+    samples: Vec<u32>,
+    /// The samples' images for the spin parameters they were last made with.
+    images: std::sync::Mutex<Option<SampleImages>>,
+}
+
+impl Scene {
+    /// The scene `mesh` as `config` samples it (`scene_samples`, `smooth_radius_m`, `seed`).
+    pub fn new(mesh: &Mesh, config: &MatchConfig) -> Result<Self, MatchError> {
+        config.check()?;
+        let surface = Surface::from_mesh(mesh)?;
+        // A generator of its own, so that the samples do not depend on the model.
+        let mut rng = XorShift::new(config.seed ^ 0x5343_454e_4553);
+        let samples = scene_samples(&surface, config, &mut rng);
+        Ok(Self {
+            surface,
+            samples,
+            images: Default::default(),
+        })
+    }
+
+    /// The samples' spin images with `params`, made once for each change of them.
+    fn images(&self, params: &SpinParams, threads: usize) -> std::sync::Arc<Vec<Vec<f32>>> {
+        let mut cache = self.images.lock().unwrap_or_else(|e| e.into_inner());
+        match &*cache {
+            Some((p, images)) if p == params => images.clone(),
+            _ => {
+                let images =
+                    std::sync::Arc::new(params.images(&self.surface, &self.samples, threads));
+                *cache = Some((*params, images.clone()));
+                images
+            }
+        }
+    }
+}
+
+/// [`find`] in a scene made ready once for several models. `config` should be the one the
+/// scene was made with (its sampling settings are the scene's).
+pub fn find_in(
+    library: &SpinLibrary,
+    model: &Mesh,
+    prepared: &Scene,
+    config: &MatchConfig,
+) -> Result<Vec<Match>, MatchError> {
+    config.check()?;
     if !library.fits(model) {
         return Err(MatchError::ModelMismatch);
     }
     let (model_mesh, model) = (model, Surface::from_mesh(model)?);
-    let scene = Surface::from_mesh(scene)?;
+    let scene = &prepared.surface;
     if scene.len() < 3 || model.len() < 3 {
         return Ok(Vec::new());
     }
-    // Library image → model point.
-    let mut point_of = vec![u32::MAX; model_mesh.vertices.len()];
-    for (i, &v) in model.vertices.iter().enumerate() {
-        point_of[v as usize] = i as u32;
-    }
     let mut rng = XorShift::new(config.seed);
     let icp_sample = rng.sample(model.len(), config.icp.points);
-    let samples = rng.sample(scene.len(), config.scene_samples);
-    let images = library.params().images(&scene, &samples, config.threads);
-    let k = config.candidates_per_point;
-    let per_sample = parallel::map(&images, config.threads, |bins| {
-        library.project(bins).map_or_else(Vec::new, |projection| {
-            library.correspondences(&projection, k)
-        })
-    });
-    let mut list: Vec<Correspondence> = Vec::new();
-    for (&s, nearest) in samples.iter().zip(per_sample) {
-        for image in nearest {
-            let model_point = library
-                .vertices()
-                .get(image)
-                .and_then(|&v| point_of.get(v as usize).copied())
-                .filter(|&p| p != u32::MAX);
-            if let Some(m) = model_point {
-                list.push(Correspondence { model: m, scene: s });
-            }
-        }
-    }
+    let (_, list) = candidates(library, model_mesh, &model, prepared, config);
     let mut graph = Graph::new(
         &model,
-        &scene,
+        scene,
         list,
         config.consistency_threshold,
         config.threads,
@@ -289,7 +333,7 @@ pub fn find(
     let mut found = Vec::new();
     while found.len() < config.max_instances {
         let remaining = scene.subset(|i| live[i]);
-        let hypotheses = graph.search(&model, &scene, &config.search(), &mut rng);
+        let hypotheses = graph.search(&model, scene, &config.search(), &mut rng);
         let Some(m) = best_verified(&model, &icp_sample, &remaining, hypotheses, config) else {
             break;
         };
@@ -310,6 +354,74 @@ pub fn find(
     }
     found.sort_by(|a: &Match, b: &Match| b.score.total_cmp(&a.score));
     Ok(found)
+}
+
+/// The scene points sampled and their correspondences: each sampled point's spin image
+/// against the library, J&H's outliers of the similarities, at most
+/// `candidates_per_point` each.
+fn candidates(
+    library: &SpinLibrary,
+    model_mesh: &Mesh,
+    model: &Surface,
+    scene: &Scene,
+    config: &MatchConfig,
+) -> (Vec<u32>, Vec<Correspondence>) {
+    // Library image → model point.
+    let mut point_of = vec![u32::MAX; model_mesh.vertices.len()];
+    for (i, &v) in model.vertices.iter().enumerate() {
+        point_of[v as usize] = i as u32;
+    }
+    let samples = scene.samples.clone();
+    let images = scene.images(library.params(), config.threads);
+    let k = config.candidates_per_point;
+    let per_sample = parallel::map(&images, config.threads, |bins| {
+        library.project(bins).map_or_else(Vec::new, |projection| {
+            library.correspondences(&projection, k)
+        })
+    });
+    let mut list: Vec<Correspondence> = Vec::new();
+    for (&s, nearest) in samples.iter().zip(per_sample) {
+        for image in nearest {
+            let model_point = library
+                .vertices()
+                .get(image)
+                .and_then(|&v| point_of.get(v as usize).copied())
+                .filter(|&p| p != u32::MAX);
+            if let Some(m) = model_point {
+                list.push(Correspondence { model: m, scene: s });
+            }
+        }
+    }
+    (samples, list)
+}
+
+/// `config.scene_samples` scene points in a seeded random order, rough ones passed over.
+fn scene_samples(scene: &Surface, config: &MatchConfig, rng: &mut XorShift) -> Vec<u32> {
+    let Some(radius) = config.smooth_radius_m else {
+        return rng.sample(scene.len(), config.scene_samples);
+    };
+    rng.sample(scene.len(), scene.len())
+        .into_iter()
+        .filter(|&i| smooth(scene, i as usize, radius))
+        .take(config.scene_samples)
+        .collect()
+}
+
+/// The least mean cosine between a smooth point's normal and its neighbours' (about 30°
+/// on average): a 1 in pipe's normals turn 35° in 10 mm, a fused view's at 2.5 m wander
+/// 10–20°, noise's point anywhere (mean cosine near 0).
+const SMOOTH_COS: f32 = 0.85;
+
+/// Whether the normals within `radius` of point `i` agree with its own (see
+/// `MatchConfig::smooth_radius_m`).
+fn smooth(scene: &Surface, i: usize, radius: f32) -> bool {
+    let n = scene.normals[i];
+    let (mut sum, mut count) = (0.0f32, 0usize);
+    scene.within(&scene.points[i], radius, |j| {
+        sum += scene.normals[j].dot(&n);
+        count += 1;
+    });
+    sum >= SMOOTH_COS * count as f32
 }
 
 /// Of the hypotheses, the one that scores best after ICP and passes verification.
@@ -335,23 +447,183 @@ fn verify(
     correspondences: usize,
     config: &MatchConfig,
 ) -> Option<Match> {
+    let (pose, rms_m, overlap) = measure(model, icp_sample, scene, initial, config)?;
+    let max_rms = config.max_rms_m as f64;
+    (rms_m <= max_rms && overlap >= config.min_overlap as f64).then(|| Match {
+        pose,
+        rms_m,
+        overlap,
+        supported: (overlap * model.len() as f64).round() as usize,
+        correspondences,
+        score: overlap * (1.0 - rms_m / max_rms),
+    })
+}
+
+/// ICP from `initial`: the refined pose, its RMS and its overlap, before any bound.
+fn measure(
+    model: &Surface,
+    icp_sample: &[u32],
+    scene: &Surface,
+    initial: Isometry3<f64>,
+    config: &MatchConfig,
+) -> Option<(Isometry3<f64>, f64, f64)> {
     let refined = icp::refine(model, icp_sample, scene, initial, &config.icp)?;
-    let on_scene = model
+    Some((
+        refined.pose,
+        refined.rms_m,
+        overlap(model, scene, &refined.pose, config.overlap_distance_m),
+    ))
+}
+
+/// Model points the overlap is counted on at most, evenly spread through the model: a
+/// fraction to about 1 %, at a fraction of the cost of every point (verification was most
+/// of a search's time).
+const OVERLAP_POINTS: usize = 2000;
+
+/// The fraction of model points that `pose` brings within `distance` of a scene point.
+fn overlap(model: &Surface, scene: &Surface, pose: &Isometry3<f64>, distance: f32) -> f64 {
+    let stride = model.len().div_ceil(OVERLAP_POINTS).max(1);
+    let (mut on_scene, mut counted) = (0usize, 0usize);
+    for p in model.points.iter().step_by(stride) {
+        let placed = (pose * p.cast::<f64>()).cast::<f32>();
+        on_scene += usize::from(scene.nearest(&placed, distance).is_some());
+        counted += 1;
+    }
+    on_scene as f64 / counted.max(1) as f64
+}
+
+/// What each stage of [`find`] makes of a scene in which the model's true pose is known,
+/// to tell which stage loses a part. A bench's tool, not part of a search.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Diagnosis {
+    /// Scene points, and those within `overlap_distance_m` of the model placed by the truth.
+    pub scene_points: usize,
+    pub on_part: usize,
+    /// Of those two, the points that sampling passes over as rough (see
+    /// `MatchConfig::smooth_radius_m`).
+    pub rough: usize,
+    pub rough_on_part: usize,
+    /// The overlap at the true pose: the most any pose can have in this view.
+    pub visible: f64,
+    /// Scene points sampled, and those on the part.
+    pub samples: usize,
+    pub samples_on_part: usize,
+    /// Correspondences, and the correct ones: the truth maps their model point within
+    /// `inlier_distance_m` of their scene point, normals agreeing (a symmetric part has
+    /// correct ones this misses).
+    pub correspondences: usize,
+    pub correct: usize,
+    /// ICP from the true pose: its RMS, m, and overlap (`None`: ICP found too few pairs).
+    pub at_truth: Option<(f64, f64)>,
+    /// The first search's hypotheses, most inliers first.
+    pub hypotheses: Vec<HypothesisReport>,
+}
+
+/// One RANSAC hypothesis as [`Diagnosis`] sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HypothesisReport {
+    pub inliers: usize,
+    /// Of the inliers, correct ones (as in [`Diagnosis::correct`]).
+    pub correct: usize,
+    /// After ICP: ADD-S from the truth over the model's points, m; RMS, m; overlap; and
+    /// whether verification passes. `None` when ICP failed.
+    pub refined: Option<(f64, f64, f64, bool)>,
+}
+
+/// [`find`]'s stages on `scene` (same samples, same seed), measured against `truth`, the
+/// model → scene pose.
+pub fn diagnose(
+    library: &SpinLibrary,
+    model: &Mesh,
+    scene: &Mesh,
+    truth: &Isometry3<f64>,
+    config: &MatchConfig,
+) -> Result<Diagnosis, MatchError> {
+    config.check()?;
+    if !library.fits(model) {
+        return Err(MatchError::ModelMismatch);
+    }
+    let (model_mesh, model) = (model, Surface::from_mesh(model)?);
+    let prepared = Scene::new(scene, config)?;
+    let scene = &prepared.surface;
+    let mut rng = XorShift::new(config.seed);
+    let icp_sample = rng.sample(model.len(), config.icp.points);
+    let placed: Vec<Point3<f32>> = model
         .points
         .iter()
-        .filter(|p| {
-            let placed = (refined.pose * p.cast::<f64>()).cast::<f32>();
-            scene.nearest(&placed, config.overlap_distance_m).is_some()
+        .map(|p| (truth * p.cast::<f64>()).cast())
+        .collect();
+    let placed_tree = KdTree::new(&placed);
+    let near = |i: u32| {
+        placed_tree
+            .nearest(&scene.points[i as usize], config.overlap_distance_m)
+            .is_some()
+    };
+    let on_part = (0..scene.len() as u32).filter(|&i| near(i)).count();
+    let is_rough = |i: u32| {
+        config
+            .smooth_radius_m
+            .is_some_and(|r| !smooth(scene, i as usize, r))
+    };
+    let rough: Vec<u32> = (0..scene.len() as u32).filter(|&i| is_rough(i)).collect();
+    let rough_on_part = rough.iter().filter(|&&i| near(i)).count();
+    let visible = overlap(&model, scene, truth, config.overlap_distance_m);
+    let at_truth = measure(&model, &icp_sample, scene, *truth, config).map(|m| (m.1, m.2));
+    let (samples, list) = candidates(library, model_mesh, &model, &prepared, config);
+    let samples_on_part = samples.iter().filter(|&&i| near(i)).count();
+    let search = config.search();
+    let is_correct = |c: &Correspondence| {
+        let (m, s) = (c.model as usize, c.scene as usize);
+        let p = truth * model.points[m].cast::<f64>();
+        let n = truth.rotation * model.normals[m].cast::<f64>();
+        (p - scene.points[s].cast::<f64>()).norm() < config.inlier_distance_m as f64
+            && n.dot(&scene.normals[s].cast()) >= search.cos_normal as f64
+    };
+    let correct = list.iter().filter(|c| is_correct(c)).count();
+    let graph = Graph::new(
+        &model,
+        scene,
+        list.clone(),
+        config.consistency_threshold,
+        config.threads,
+    );
+    let hypotheses = graph
+        .search(&model, scene, &search, &mut rng)
+        .into_iter()
+        .map(|h| {
+            let refined = measure(&model, &icp_sample, scene, h.pose, config).map(|m| {
+                let error = model
+                    .points
+                    .iter()
+                    .filter_map(|p| {
+                        let q = (m.0 * p.cast::<f64>()).cast::<f32>();
+                        placed_tree.nearest(&q, f32::INFINITY)
+                    })
+                    .map(|(_, d)| d as f64)
+                    .sum::<f64>()
+                    / model.len().max(1) as f64;
+                let passes = m.1 <= config.max_rms_m as f64 && m.2 >= config.min_overlap as f64;
+                (error, m.1, m.2, passes)
+            });
+            HypothesisReport {
+                inliers: h.inliers.len(),
+                correct: h.inliers.iter().filter(|&&c| is_correct(&list[c])).count(),
+                refined,
+            }
         })
-        .count();
-    let overlap = on_scene as f64 / model.len() as f64;
-    let max_rms = config.max_rms_m as f64;
-    (refined.rms_m <= max_rms && overlap >= config.min_overlap as f64).then(|| Match {
-        pose: refined.pose,
-        rms_m: refined.rms_m,
-        overlap,
-        correspondences,
-        score: overlap * (1.0 - refined.rms_m / max_rms),
+        .collect();
+    Ok(Diagnosis {
+        scene_points: scene.len(),
+        on_part,
+        rough: rough.len(),
+        rough_on_part,
+        visible,
+        samples: samples.len(),
+        samples_on_part,
+        correspondences: list.len(),
+        correct,
+        at_truth,
+        hypotheses,
     })
 }
 
