@@ -97,7 +97,7 @@ struct Fault {
     done: bool,
     /// For a kill: whether `hmctl status` (and the mini-master's LCD, unless the reader was
     /// the one killed) named the process as down before it was back.
-    told: Option<bool>,
+    told: Option<Told>,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -204,9 +204,21 @@ impl Recorder {
     }
 }
 
+/// How the operator heard of a kill.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Told {
+    /// `hmctl status` named the process as down, and so did the LCD (but for the reader,
+    /// whose screen it is).
+    Yes,
+    /// The LCD named it; by the time `hmctl status` took its census (hmctl itself starting on
+    /// the loaded host) the lab had started the process again, and status found it alive.
+    BackBeforeStatus,
+    No,
+}
+
 /// Whether `hmctl status` names `binary` as down now, and (for any process but the reader,
 /// whose screen it is) the mini-master's LCD too, within its census period and a render.
-fn told_down(instance: &str, run: &std::path::Path, binary: &str) -> bool {
+fn told_down(instance: &str, run: &std::path::Path, binary: &str) -> Told {
     let mut status = hmctl(instance, "hmctl-status", &["status", "--json"]);
     let short = hmctr_ipc::liveness::ALL
         .iter()
@@ -222,7 +234,15 @@ fn told_down(instance: &str, run: &std::path::Path, binary: &str) -> bool {
         });
     let _ = status.wait_exit(Duration::from_secs(10));
     let json = status.lines_so_far().join("\n");
-    lcd && json.contains(&format!("\"process\":\"{binary}\""))
+    let named = json.contains(&format!("\"process\":\"{binary}\""));
+    let key = binary.trim_start_matches("hmctr-");
+    let alive_again = serde_json::from_str::<serde_json::Value>(&json)
+        .is_ok_and(|v| v["services"][key]["alive"] == true);
+    match (lcd, named, alive_again) {
+        (true, true, _) => Told::Yes,
+        (true, false, true) => Told::BackBeforeStatus,
+        _ => Told::No,
+    }
 }
 
 /// Plays `faults` on lab `instance` (run directory `run`) and its `recorder`, if it has one
@@ -458,9 +478,17 @@ fn the_demo_finishes_through_kills_and_stops_of_every_process_but_the_servo() {
         stormy.host_p999_ns as f64 / 1e3,
     );
     let kills = injected.iter().filter(|f| f.told.is_some()).count();
-    let untold: Vec<&&Fault> = injected.iter().filter(|f| f.told == Some(false)).collect();
+    let untold: Vec<&&Fault> = injected
+        .iter()
+        .filter(|f| f.told == Some(Told::No))
+        .collect();
+    let back = injected
+        .iter()
+        .filter(|f| f.told == Some(Told::BackBeforeStatus))
+        .count();
     let report = format!(
-        "{report}the operator was told of {} of {kills} kills while the process was down\n",
+        "{report}the operator was told of {} of {kills} kills while the process was down \
+         ({back} of them on the LCD alone: the process was back before `hmctl status` looked)\n",
         kills - untold.len()
     );
     println!("{report}");
