@@ -37,7 +37,9 @@ for n in "${names[@]}"; do
 done
 
 mkdir -p bench-reports
+# One report a run: a second run on the same day gets the time in its name.
 report="bench-reports/$(date -u +%F).md"
+[ -e "$report" ] && report="bench-reports/$(date -u +%F-%H%M).md"
 {
   echo "# HMCTR benchmarks, $(date -u '+%F %H:%M UTC')"
   echo
