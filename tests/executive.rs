@@ -280,15 +280,20 @@ fn sigkills_at_random_moments_neither_skip_nor_repeat_an_action() {
             s.message.as_str(),
             lab.executive_log()
         );
-        // At the action that did not finish, with the plan it was running.
+        // At the action that did not finish, with the plan it was running: paused, not
+        // running, while it waits for Continue.
         assert_eq!(s.plan_name.as_str(), "fig3.plan");
         assert_ne!(s.step_in_progress, 0, "kill {k}: no action in progress");
-        let running: Vec<u32> = steps
+        let in_progress: Vec<(u32, u8)> = steps
             .iter()
-            .filter(|p| p.state == StepState::Running as u8)
-            .map(|p| p.number)
+            .filter(|p| p.state != StepState::Pending as u8 && p.state != StepState::Done as u8)
+            .map(|p| (p.number, p.state))
             .collect();
-        assert_eq!(running, [s.step_in_progress], "kill {k}");
+        assert_eq!(
+            in_progress,
+            [(s.step_in_progress, StepState::Paused as u8)],
+            "kill {k}"
+        );
         op.insist(Stimulus::Continue);
     }
     wait_idle(&ipc, &mut op, &lab, Duration::from_secs(90));

@@ -292,7 +292,7 @@ fn assist_set_show_and_off() {
     assert_eq!(code, 0, "{out} {err}");
     assert!(out.contains("assist defined: planar"), "{out}");
     // Collinear points: the assist math refuses them, naming the fields; the old one stays.
-    let (code, out, _) = hmctl(
+    let (code, out, err) = hmctl(
         &lab,
         &[
             "assist", "set", "planar", "--gp", "0", "0", "0", "--p1", "1", "1", "1", "--p2", "2",
@@ -300,7 +300,10 @@ fn assist_set_show_and_off() {
         ],
     );
     assert_eq!(code, 1, "{out}");
-    assert!(out.contains("collinear"), "{out}");
+    assert!(
+        out.contains("collinear") || err.contains("collinear"),
+        "{out} {err}"
+    );
     // A key the function needs is missing: named by its flag, before anything is sent.
     let (code, out, err) = hmctl(&lab, &["assist", "set", "linear", "--p1", "1", "2", "3"]);
     assert_eq!(code, 1, "{out}");

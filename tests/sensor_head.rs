@@ -517,7 +517,11 @@ fn hmctl_says_when_the_service_is_not_running() {
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
-    assert!(err.contains("Is hmctr-sensor-head running?"), "{err}");
+    // No lab at all: said so, with what starts one (and nothing created).
+    assert!(
+        err.contains("no lab is running") && err.contains("hmctl up"),
+        "{err}"
+    );
 }
 
 /// Device loss is reported (healthy 0, a log line) and recovered from without restarting

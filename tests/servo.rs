@@ -578,8 +578,11 @@ fn the_servo_runs_two_threads_sharing_only_atomics() {
     assert_eq!(tasks, 2, "hmctr-servo runs {tasks} threads");
 }
 
+/// READY means the servo is up and publishing its state, with or without the arm (issue #16:
+/// with the arm powered off the unit never became active and restarted for ever); STATUS says
+/// whether the arm link is up, and follows it; WATCHDOG only while the cycle turns.
 #[test]
-fn sd_notify_ready_after_the_link_and_watchdog_only_while_cycling() {
+fn sd_notify_ready_while_cycling_with_the_arm_links_state_and_watchdog_only_while_cycling() {
     use std::os::unix::net::UnixDatagram;
     let instance = hmctr_system_tests::unique_instance("notify");
     let _files = hmctr_ipc::InstanceFiles::new(&instance);
@@ -607,10 +610,12 @@ fn sd_notify_ready_after_the_link_and_watchdog_only_while_cycling() {
     cmd.env("NOTIFY_SOCKET", &sock_path)
         .env("WATCHDOG_USEC", "100000");
     let servo = Proc::spawn("hmctr-servo", cmd);
-    let before = recv_all(Duration::from_millis(700));
+    let before = recv_all(Duration::from_millis(1500));
     assert!(
-        !before.iter().any(|m| m.contains("READY=1")),
-        "READY before the link: {before:?}"
+        before
+            .iter()
+            .any(|m| m.contains("READY=1") && m.contains("arm controller link DOWN")),
+        "no READY with the arm off: {before:?}"
     );
 
     let mut sim = hmctr_system_tests::LabMember::new("hmctr-sim titan", &dir, 1.0)
@@ -618,8 +623,14 @@ fn sd_notify_ready_after_the_link_and_watchdog_only_while_cycling() {
     sim.wait_line("TITAN_SIM_READY", Duration::from_secs(10));
     let after = recv_all(Duration::from_millis(1500));
     assert!(
-        after.iter().any(|m| m.contains("READY=1")),
-        "no READY once the link is up: {after:?}"
+        after
+            .iter()
+            .any(|m| m.starts_with("STATUS=") && m.contains("arm controller link up")),
+        "STATUS does not follow the link: {after:?}"
+    );
+    assert!(
+        !after.iter().any(|m| m.contains("READY=1")),
+        "READY twice: {after:?}"
     );
     let pings = after.iter().filter(|m| m.as_str() == "WATCHDOG=1").count();
     assert!(

@@ -413,8 +413,11 @@ fn no_lab() -> anyhow::Error {
     )
 }
 
-/// A connection to the running lab (none: [`no_lab`]).
+/// A connection to the running lab (none: [`no_lab`]; one this user may not use: why).
 fn open() -> anyhow::Result<Ipc> {
+    if let Some(why) = hmctr_ipc::access_problem(&hmctr_ipc::instance()) {
+        return Err(anyhow!(why));
+    }
     if !lab_exists() {
         return Err(no_lab());
     }
@@ -432,11 +435,12 @@ fn open_anyway() -> anyhow::Result<Ipc> {
 fn run(cmd: Cmd) -> anyhow::Result<ExitCode> {
     match cmd {
         Cmd::Status { json } => {
-            let report = if lab_exists() {
-                status::gather(&open_anyway()?, Duration::from_millis(300))?
-            } else {
-                status::Report::nothing()
-            };
+            let report =
+                if lab_exists() || hmctr_ipc::access_problem(&hmctr_ipc::instance()).is_some() {
+                    status::gather(&open()?, Duration::from_millis(300))?
+                } else {
+                    status::Report::nothing()
+                };
             if json {
                 println!("{}", report.json()?);
             } else {
