@@ -351,6 +351,51 @@ mod tests {
         }
     }
 
+    /// Issue #17: the README's key table said "0 Teleop" where the keyboard's `1` is Teleop.
+    /// The README numbers keys 1–12, as the keyboard row and the reader's messages do: each
+    /// key it names on a screen is that screen's key of that label here (index + 1).
+    #[test]
+    fn the_readmes_key_table_is_this_menu_counted_from_one() {
+        let readme = include_str!("../../../README.md");
+        let screens = [
+            ("| WELCOME", Screen::Welcome),
+            ("| CURRENT STATE: AUTO", Screen::Autoexec),
+            (
+                "| TELEOP (MANUAL_TELEOP)",
+                Screen::Teleop { in_plan: false },
+            ),
+            ("| AUTO: TELEOP EPISODE", Screen::Teleop { in_plan: true }),
+            ("| E-STOP", Screen::Estop),
+        ];
+        let mut checked = 0;
+        for (row, screen) in screens {
+            let line = readme
+                .lines()
+                .find(|l| l.starts_with(row))
+                .unwrap_or_else(|| panic!("README has no row {row}"));
+            let cell = line.rsplit('|').nth(1).unwrap();
+            for part in cell.split(',') {
+                let mut words = part.split_whitespace();
+                let (Some(n), Some(label)) = (words.next(), words.next()) else {
+                    continue;
+                };
+                let (Ok(n), true) = (n.parse::<usize>(), label.starts_with(char::is_uppercase))
+                else {
+                    continue;
+                };
+                let here = screen.keys()[n - 1].map(|(l, _)| l);
+                assert_eq!(here, Some(label), "README: {row} key {n}");
+                checked += 1;
+            }
+        }
+        assert!(
+            checked >= 12,
+            "only {checked} keys read from the README's table"
+        );
+        assert!(readme.contains("Key 12 is Estop on every screen"));
+        assert_eq!(ESTOP_KEY + 1, 12);
+    }
+
     #[test]
     fn no_screen_has_a_key_beside_the_notes() {
         for screen in [
