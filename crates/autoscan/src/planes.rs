@@ -199,24 +199,7 @@ fn wide(mesh: &Mesh, inliers: &[usize], n: &Vector3<f32>, extent: f32) -> bool {
 
 /// The mesh without the vertices where `drop` holds, and without their triangles.
 pub fn without(mesh: &Mesh, drop: &[bool]) -> Mesh {
-    let mut index = vec![u32::MAX; mesh.vertices.len()];
-    let mut out = Mesh::default();
-    for (i, (p, n)) in mesh.vertices.iter().zip(&mesh.normals).enumerate() {
-        if !drop.get(i).copied().unwrap_or(false) {
-            index[i] = out.vertices.len() as u32;
-            out.vertices.push(*p);
-            out.normals.push(*n);
-        }
-    }
-    out.triangles = mesh
-        .triangles
-        .iter()
-        .filter_map(|t| {
-            let t = t.map(|v| index.get(v as usize).copied().unwrap_or(u32::MAX));
-            t.iter().all(|&v| v != u32::MAX).then_some(t)
-        })
-        .collect();
-    out
+    mesh.keeping(|i| !drop.get(i).copied().unwrap_or(false))
 }
 
 #[cfg(test)]

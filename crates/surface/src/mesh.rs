@@ -99,6 +99,29 @@ impl Mesh {
         }
     }
 
+    /// The vertices `keep` holds for (by index), with their normals, and the triangles whose
+    /// three corners all stay.
+    pub fn keeping(&self, keep: impl Fn(usize) -> bool) -> Mesh {
+        let mut index = vec![u32::MAX; self.vertices.len()];
+        let mut out = Mesh::default();
+        for (i, (p, n)) in self.vertices.iter().zip(&self.normals).enumerate() {
+            if keep(i) {
+                index[i] = out.vertices.len() as u32;
+                out.vertices.push(*p);
+                out.normals.push(*n);
+            }
+        }
+        out.triangles = self
+            .triangles
+            .iter()
+            .filter_map(|t| {
+                let t = t.map(|v| index.get(v as usize).copied().unwrap_or(u32::MAX));
+                t.iter().all(|&v| v != u32::MAX).then_some(t)
+            })
+            .collect();
+        out
+    }
+
     /// Appends `other` (in the same frame); its triangles index its own vertices after ours.
     pub fn merge(&mut self, other: &Mesh) {
         // Indices are u32: a mesh has fewer than 2³² vertices (that would be 100 GB).

@@ -163,22 +163,7 @@ pub fn merge(meshes: &[Mesh]) -> Mesh {
 
 /// The vertices for which `keep` holds, and the triangles among them.
 pub fn crop(mesh: &Mesh, keep: impl Fn(&Point3<f32>, &Vector3<f32>) -> bool) -> Mesh {
-    let mut index = vec![u32::MAX; mesh.vertices.len()];
-    let mut out = Mesh::default();
-    for (i, (p, n)) in mesh.vertices.iter().zip(&mesh.normals).enumerate() {
-        if keep(p, n) {
-            index[i] = out.vertices.len() as u32;
-            out.vertices.push(*p);
-            out.normals.push(*n);
-        }
-    }
-    out.triangles = mesh
-        .triangles
-        .iter()
-        .map(|t| t.map(|v| index[v as usize]))
-        .filter(|t| t.iter().all(|&v| v != u32::MAX))
-        .collect();
-    out
+    mesh.keeping(|i| keep(&mesh.vertices[i], &mesh.normals[i]))
 }
 
 pub fn transform(mesh: &Mesh, pose: &Isometry3<f64>) -> Mesh {
