@@ -165,6 +165,20 @@ impl Rejection {
             Rejection::Estop => "an unreadable e-stop request (taken as a stop)",
         }
     }
+
+    /// The same in a few capitals, for the mini-master's 40-column LCD.
+    pub fn short(self) -> &'static str {
+        match self {
+            Rejection::None => "",
+            Rejection::Feedback => "FEEDBACK",
+            Rejection::Mode => "MODE",
+            Rejection::MasterJoints => "JOINTS",
+            Rejection::TwistNotFinite => "TWIST NAN",
+            Rejection::TwistTooFast => "TWIST FAST",
+            Rejection::Segment => "SEGMENT",
+            Rejection::Estop => "ESTOP MSG",
+        }
+    }
 }
 
 wire_enum!(

@@ -160,9 +160,8 @@ pub fn stimulus(ipc: &Ipc, s: Stimulus) -> anyhow::Result<bool> {
 /// Whether an executive runs in this lab (its node is alive): without one, `plan check`
 /// checks offline.
 pub fn running() -> bool {
-    let instance = hmctr_ipc::instance();
-    !hmctr_ipc::instance_files(&instance).is_empty()
-        && hmctr_ipc::liveness::Census::take(&instance)
+    crate::lab_exists()
+        && hmctr_ipc::liveness::Census::take(&hmctr_ipc::instance())
             .is_ok_and(|c| c.alive(&hmctr_ipc::liveness::EXECUTIVE))
 }
 

@@ -298,11 +298,11 @@ fn check_assist_flags(text: &str) -> anyhow::Result<()> {
     let Err(e) = hmctr_plan::parse_assist_definition(text, "assist set") else {
         return Ok(());
     };
+    // The definition's keys are the plan parser's; each is an `assist set` flag.
+    let is_key = |w: &str| hmctr_plan::ASSIST_KEYS.iter().any(|(k, _)| *k == w);
     let flag = |key: &str| match key {
         "function" => "FUNCTIONS".to_string(),
-        "gp" | "p1" | "p2" | "safe" | "wrench" => format!("--{key}"),
-        "linear_scale" | "angular_scale" => format!("--{}", key.replace('_', "-")),
-        other => other.to_string(),
+        key => format!("--{}", key.replace('_', "-")),
     };
     // The key whose token (or value) the error points at.
     let mut at = "function";
@@ -311,7 +311,7 @@ fn check_assist_flags(text: &str) -> anyhow::Result<()> {
         if column > e.column {
             break;
         }
-        if word.chars().next().is_some_and(|c| c.is_ascii_alphabetic()) && word != "function" {
+        if is_key(word) {
             at = word;
         }
         column += word.chars().count() + 1;
@@ -322,17 +322,7 @@ fn check_assist_flags(text: &str) -> anyhow::Result<()> {
         .split(' ')
         .map(|w| {
             let bare = w.trim_matches(|c: char| !c.is_ascii_alphanumeric() && c != '_');
-            if [
-                "gp",
-                "p1",
-                "p2",
-                "safe",
-                "wrench",
-                "linear_scale",
-                "angular_scale",
-            ]
-            .contains(&bare)
-            {
+            if is_key(bare) && bare != "function" {
                 w.replacen(bare, &flag(bare), 1)
             } else {
                 w.to_string()

@@ -208,23 +208,9 @@ pub fn with_note(line: &str, note: &str) -> String {
 /// The servo's note: `REJECTS 52/s TWIST TOO FAST`; blank when it rejects nothing.
 pub fn servo_note(rejected_per_s: f64, why: shared_types::Rejection) -> String {
     if rejected_per_s > 0.0 {
-        format!("REJECTS {rejected_per_s:.0}/s {}", short(why))
+        format!("REJECTS {rejected_per_s:.0}/s {}", why.short())
     } else {
         String::new()
-    }
-}
-
-fn short(why: shared_types::Rejection) -> &'static str {
-    use shared_types::Rejection as R;
-    match why {
-        R::None => "",
-        R::Feedback => "FEEDBACK",
-        R::Mode => "MODE",
-        R::MasterJoints => "JOINTS",
-        R::TwistNotFinite => "TWIST NAN",
-        R::TwistTooFast => "TWIST FAST",
-        R::Segment => "SEGMENT",
-        R::Estop => "ESTOP MSG",
     }
 }
 
