@@ -577,6 +577,10 @@ fn estop_reset_stimuli_watch_replay_and_no_lab() {
         .args(["replay", file.to_str().unwrap()])
         .env(hmctr_ipc::INSTANCE_ENV, &empty);
     let mut replay = hmctr_system_tests::Proc::spawn("hmctl-replay", replay);
+    // Once the replay has opened its lab: a client finding no lab at all says so and leaves.
+    eventually(Duration::from_secs(10), "the replay's lab", || {
+        (!hmctr_ipc::instance_files(&empty).is_empty()).then_some(())
+    });
     let echo = Command::new(bin_path("hmctl"))
         .args(["echo", "hmctr/servo/state"])
         .env(hmctr_ipc::INSTANCE_ENV, &empty)
