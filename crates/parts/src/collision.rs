@@ -20,15 +20,71 @@ const ARC_CHORDS: usize = 16;
 const SAMPLES_PER_RADIUS: f64 = 2.0;
 
 /// A swept solid: `radius` around a polyline; beyond its first and last points it ends
-/// (a flat end face), between them it is continuous.
-struct Sweep {
-    line: Vec<Point3<f64>>,
-    radius: f64,
+/// (a flat end face), between them it is continuous. The parts' space, for the list's
+/// collision test and for the planner's clearance of the arm and its tool.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Solid {
+    /// The centre line, world frame, m.
+    pub line: Vec<Point3<f64>>,
+    /// Outer radius, m.
+    pub radius: f64,
     /// Radius of a bore along the line (a flange's), 0 for none.
-    bore: f64,
+    pub bore: f64,
 }
 
-impl Sweep {
+/// The shortest distance between segments `a0–a1` and `b0–b1`, m (either may be a point).
+pub fn segment_distance(
+    a0: &Point3<f64>,
+    a1: &Point3<f64>,
+    b0: &Point3<f64>,
+    b1: &Point3<f64>,
+) -> f64 {
+    let (u, v, w) = (a1 - a0, b1 - b0, a0 - b0);
+    let (a, b, c, d, e) = (u.dot(&u), u.dot(&v), v.dot(&v), u.dot(&w), v.dot(&w));
+    let tiny = 1e-18;
+    // The closest points a0 + s·u and b0 + t·v; clamp s, recompute t, clamp t, recompute s.
+    let (s, t) = if a <= tiny && c <= tiny {
+        (0.0, 0.0)
+    } else if a <= tiny {
+        (0.0, (e / c).clamp(0.0, 1.0))
+    } else if c <= tiny {
+        ((-d / a).clamp(0.0, 1.0), 0.0)
+    } else {
+        let denom = a * c - b * b;
+        let mut s = if denom > tiny * a * c {
+            ((b * e - c * d) / denom).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let mut t = (b * s + e) / c;
+        if t < 0.0 {
+            t = 0.0;
+            s = (-d / a).clamp(0.0, 1.0);
+        } else if t > 1.0 {
+            t = 1.0;
+            s = ((b - d) / a).clamp(0.0, 1.0);
+        }
+        (s, t)
+    };
+    ((a0 + u * s) - (b0 + v * t)).norm()
+}
+
+impl Solid {
+    /// How far a capsule (`radius` around the segment `a–b`) is from this solid's surface,
+    /// m; negative when they overlap. The solid's ends are taken as rounded (a capsule's),
+    /// which errs toward a collision by at most its radius beyond a flat end face; a bore is
+    /// ignored (nothing but a pipe passes through a flange).
+    pub fn clearance(&self, a: &Point3<f64>, b: &Point3<f64>, radius: f64) -> f64 {
+        let d = match self.line.as_slice() {
+            [p] => segment_distance(p, p, a, b),
+            line => line
+                .windows(2)
+                .map(|w| segment_distance(&w[0], &w[1], a, b))
+                .fold(f64::INFINITY, f64::min),
+        };
+        d - self.radius - radius
+    }
+
     /// Whether the centre-line point `p` of a part of radius `probe` overlaps this solid:
     /// within `radius + probe / 2` of the polyline and not past its ends, and, for a part
     /// that fits the bore, outside it.
@@ -56,8 +112,8 @@ impl Sweep {
 }
 
 impl Part {
-    /// The part's solids, world frame.
-    fn sweeps(&self) -> Vec<Sweep> {
+    /// The part's solids, world frame: the space it occupies.
+    pub fn solids(&self) -> Vec<Solid> {
         let d = self.dimensions();
         let radius = d.outer_diameter / 2.0;
         let pose = self.pose();
@@ -91,7 +147,7 @@ impl Part {
         };
         lines
             .into_iter()
-            .map(|line| Sweep { line, radius, bore })
+            .map(|line| Solid { line, radius, bore })
             .collect()
     }
 
@@ -99,7 +155,7 @@ impl Part {
     /// shorter than its diameter, a flange: the middle of its axis), and the radius.
     fn inner_centre_line(&self) -> (Vec<Point3<f64>>, f64) {
         let ends = self.ends();
-        let sweeps = self.sweeps();
+        let sweeps = self.solids();
         let radius = sweeps.first().map_or(0.0, |s| s.radius);
         let step = radius / SAMPLES_PER_RADIUS;
         let mut points = Vec::new();
@@ -123,7 +179,7 @@ impl Part {
     /// end to end, they do not.
     pub fn collides_with(&self, other: &Part) -> bool {
         let overlap = |(points, probe): (Vec<Point3<f64>>, f64), part: &Part| {
-            let solids = part.sweeps();
+            let solids = part.solids();
             points
                 .iter()
                 .any(|p| solids.iter().any(|s| s.overlaps(p, probe)))
@@ -131,7 +187,7 @@ impl Part {
         // A flange's own axis lies inside any part through its bore: only that part's centre
         // line says whether the two clash.
         let through_bore = |flange: &Part, through: &Part| {
-            let bore = flange.sweeps().first().map_or(0.0, |s| s.bore);
+            let bore = flange.solids().first().map_or(0.0, |s| s.bore);
             through.dimensions().outer_diameter / 2.0 <= bore * (1.0 + 1e-9)
         };
         (!through_bore(self, other) && overlap(self.inner_centre_line(), other))
@@ -241,5 +297,70 @@ mod tests {
         let mid = Point3::new(0.0, r * s, r * (1.0 - s));
         let through = pipe([-0.2, mid.y, mid.z], Vector3::x(), 0.4);
         assert!(elbow.collides_with(&through));
+    }
+
+    #[test]
+    fn segment_distance_covers_crossing_parallel_skew_and_point_cases() {
+        let p = |x: f64, y: f64, z: f64| Point3::new(x, y, z);
+        // Crossing at right angles 0.3 apart.
+        let d = segment_distance(
+            &p(-1., 0., 0.),
+            &p(1., 0., 0.),
+            &p(0., -1., 0.3),
+            &p(0., 1., 0.3),
+        );
+        assert!((d - 0.3).abs() < 1e-12);
+        // Parallel, overlapping: their gap; parallel end to end: the gap between the ends.
+        let d = segment_distance(
+            &p(0., 0., 0.),
+            &p(1., 0., 0.),
+            &p(0.5, 0.2, 0.),
+            &p(2., 0.2, 0.),
+        );
+        assert!((d - 0.2).abs() < 1e-12);
+        let d = segment_distance(
+            &p(0., 0., 0.),
+            &p(1., 0., 0.),
+            &p(1.5, 0., 0.),
+            &p(2., 0., 0.),
+        );
+        assert!((d - 0.5).abs() < 1e-12);
+        // A point against a segment, beyond its end.
+        let d = segment_distance(
+            &p(3., 4., 0.),
+            &p(3., 4., 0.),
+            &p(-1., 0., 0.),
+            &p(0., 0., 0.),
+        );
+        assert!((d - 5.0).abs() < 1e-12);
+        // Skew lines whose closest points lie past one segment's end: clamped.
+        let d = segment_distance(
+            &p(0., 0., 0.),
+            &p(1., 0., 0.),
+            &p(2., -1., 1.),
+            &p(2., 1., 1.),
+        );
+        assert!((d - 2f64.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_capsule_clears_a_pipe_by_the_gap_between_their_surfaces() {
+        let a = pipe([0.0, 0.0, 0.0], Vector3::x(), 1.0);
+        let solid = &a.solids()[0];
+        let r = solid.radius;
+        // A 2 cm capsule across the pipe, 10 cm above its axis.
+        let c = solid.clearance(
+            &Point3::new(0.5, -1.0, 0.1),
+            &Point3::new(0.5, 1.0, 0.1),
+            0.02,
+        );
+        assert!((c - (0.1 - r - 0.02)).abs() < 1e-12, "{c}");
+        // Through it: negative.
+        let c = solid.clearance(
+            &Point3::new(0.5, -1.0, 0.0),
+            &Point3::new(0.5, 1.0, 0.0),
+            0.02,
+        );
+        assert!(c < 0.0);
     }
 }

@@ -10,6 +10,7 @@
 //!   Without it this crate does not depend on `shared_types` (nor on iceoryx2).
 //! * [`model_pipe`], [`model_tee`], [`model_elbow`]: a part from laser spots on the mock-up
 //!   (see [`modeler`]).
+//! * [`Part::solids`]: the space a part occupies, for clearances ([`Solid::clearance`]).
 //! * [`Part::collides_with`]: whether two parts occupy the same space (joints excepted);
 //!   [`PartList::add_clear`] refuses a part that collides with one already in the list.
 //!
@@ -22,6 +23,7 @@ pub mod modeler;
 mod part;
 
 pub use catalogue::{Catalogue, CatalogueError, Dimensions, Form, NominalSize, PartKind, Schedule};
+pub use collision::{segment_distance, Solid};
 pub use file::{FileError, FileProblem, VERSION_LINE};
 pub use modeler::{model_elbow, model_pipe, model_tee, ModelerConfig, PlacementError, Spot};
 pub use part::{Part, PartError, PartList};
