@@ -12,6 +12,7 @@ mod executive;
 mod faults;
 mod hmctl;
 mod minimaster;
+mod planner;
 mod sensor_head;
 mod servo;
 mod units;

@@ -8,6 +8,11 @@
 //! straight to its task phase). The scripted operator sweeps the master in and out of that
 //! plane; the summary reports how far the tool left the plane against how far the operator's
 //! own motion would have taken it.
+//!
+//! `--plan FILE` runs another plan the same way (one `hmctl plan make` wrote, say): an
+//! assisted step with a planar definition of its own is measured against that plane, and
+//! `--operator SCRIPT` picks the scripted operator of the demo's own lab. Each move's
+//! arrival — how far the tool ended from the move's goal — is printed as it ends.
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -25,7 +30,16 @@ use crate::{executive, lab, servo};
 /// the executive keeps every move at or above what the joints allow.
 pub const DEFAULT_TIME_SCALE: f64 = 0.05;
 
-pub fn run(ipc: &Ipc, time_scale: f64, real_arm: bool) -> anyhow::Result<bool> {
+/// What the demo runs: the plan file and, for a lab it starts, the scripted operator.
+#[derive(Debug, Clone, Default)]
+pub struct Choice {
+    /// `None`: the seed's Figure B-14 (legacy spelling accepted).
+    pub plan: Option<std::path::PathBuf>,
+    /// `None`: config/operator/b14.txt.
+    pub operator: Option<std::path::PathBuf>,
+}
+
+pub fn run(ipc: &Ipc, time_scale: f64, real_arm: bool, choice: &Choice) -> anyhow::Result<bool> {
     let instance = hmctr_ipc::instance();
     let mut own_lab = None;
     let running = servo::wait_state(ipc, Duration::from_millis(300)).is_ok();
@@ -46,7 +60,10 @@ pub fn run(ipc: &Ipc, time_scale: f64, real_arm: bool) -> anyhow::Result<bool> {
     if !running {
         let mut paths = lab::LabPaths::discover(&instance)?;
         paths.time_scale = time_scale;
-        let script = paths.config_dir.join("operator/b14.txt");
+        let script = choice
+            .operator
+            .clone()
+            .unwrap_or_else(|| paths.config_dir.join("operator/b14.txt"));
         println!("[demo] no lab running: starting one (time scale {time_scale})");
         own_lab = Some(lab::Lab::start(paths, Some(&script), &mut |m| {
             println!("[lab] {m}")
@@ -67,22 +84,35 @@ pub fn run(ipc: &Ipc, time_scale: f64, real_arm: bool) -> anyhow::Result<bool> {
             ));
         }
     }
-    let plan = config_dir.join("plans/fig_b14.plan");
-    println!(
-        "[demo] loading {} (the seed's Figure B-14; legacy spelling accepted)",
-        display(&plan)
-    );
-    if !retry(|| executive::plan(ipc, &plan, true, true))? {
+    let (plan, legacy) = match &choice.plan {
+        Some(p) => {
+            println!("[demo] loading {}", display(p));
+            (p.clone(), false)
+        }
+        None => {
+            let p = config_dir.join("plans/fig_b14.plan");
+            println!(
+                "[demo] loading {} (the seed's Figure B-14; legacy spelling accepted)",
+                display(&p)
+            );
+            (p, true)
+        }
+    };
+    if !retry(|| executive::plan(ipc, &plan, legacy, true))? {
         return Err(anyhow!("the executive refused the plan (see above)"));
     }
-    let cut = cutting_plane(&plan)?;
+    let parsed = read_plan(&plan, legacy)?;
+    let cut = cutting_plane(&parsed)?;
     // The operator's own definition comes back at the end.
     let operator_definition = executive::operator_definition(ipc)?;
-    if !retry(|| executive::define_assist(ipc, &cut.definition))? {
-        return Err(anyhow!(
-            "the executive refused the demo's assist definition (see above)"
-        ));
+    if let Some(definition) = cut.as_ref().and_then(|c| c.definition.as_ref()) {
+        if !retry(|| executive::define_assist(ipc, definition))? {
+            return Err(anyhow!(
+                "the executive refused the demo's assist definition (see above)"
+            ));
+        }
     }
+    let mut arrivals = Arrivals::new(&parsed);
     for s in [Stimulus::Autoexec, Stimulus::Execute] {
         if !retry(|| executive::stimulus(ipc, s))? {
             return Err(anyhow!("{} refused", s.name()));
@@ -121,7 +151,7 @@ pub fn run(ipc: &Ipc, time_scale: f64, real_arm: bool) -> anyhow::Result<bool> {
         if let Some(s) = servo_now.map(|l| l.sample) {
             first.get_or_insert(s);
             last = Some(s);
-            if s.mode == ControllerMode::Teleopas as u8 {
+            if let (true, Some(cut)) = (s.mode == ControllerMode::Teleopas as u8, &cut) {
                 let d = (nalgebra::Vector3::from(s.tool_position) - cut.origin).dot(&cut.normal);
                 assisted_off = assisted_off.max(d.abs());
             }
@@ -137,7 +167,7 @@ pub fn run(ipc: &Ipc, time_scale: f64, real_arm: bool) -> anyhow::Result<bool> {
         let teleopas =
             mode_now.is_some_and(|m| m.controller_mode == ControllerMode::Teleopas as u8);
         master.drain(|m| {
-            if let (true, Some(t)) = (teleopas, last_master) {
+            if let (true, Some(t), Some(cut)) = (teleopas, last_master, &cut) {
                 let dt = m.stamp_ns.saturating_sub(t) as f64 * 1e-9;
                 let v = nalgebra::Vector3::new(m.twist[0], m.twist[1], m.twist[2]);
                 operator_along += v.dot(&cut.normal) * dt.min(0.05);
@@ -149,6 +179,12 @@ pub fn run(ipc: &Ipc, time_scale: f64, real_arm: bool) -> anyhow::Result<bool> {
             let fsm = FsmState::from_u8(m.fsm_state);
             if fsm != Some(FsmState::Idle) {
                 left_idle = true;
+            }
+            if m.plan_step != watch.step {
+                // The step before has ended: where did its move take the tool?
+                if let Some(line) = arrivals.ended(watch.step, last.as_ref()) {
+                    println!("  {:6.1} s  {line}", t0.elapsed().as_secs_f64());
+                }
             }
             if m.plan_step != 0 && watch.step_started(m.plan_step, t0.elapsed()) {
                 steps_seen += 1;
@@ -184,6 +220,9 @@ pub fn run(ipc: &Ipc, time_scale: f64, real_arm: bool) -> anyhow::Result<bool> {
                 let _ = executive::stimulus(ipc, Stimulus::Continue);
             }
             if left_idle && fsm == Some(FsmState::Idle) {
+                if let Some(line) = arrivals.ended(watch.step, last.as_ref()) {
+                    println!("  {:6.1} s  {line}", t0.elapsed().as_secs_f64());
+                }
                 break;
             }
         }
@@ -203,11 +242,16 @@ pub fn run(ipc: &Ipc, time_scale: f64, real_arm: bool) -> anyhow::Result<bool> {
         s.rejected_inputs,
         if s.estop_latched == 1 { "LATCHED" } else { "clear" },
     );
-    println!(
-        "[demo] assist deviation (step 18, planar): the tool left the cutting plane by at most {:.1} mm; the operator's own motion would have taken it {:.1} mm off",
-        assisted_off * 1e3,
-        operator_off * 1e3
-    );
+    println!("[demo] {}", arrivals.summary());
+    match &cut {
+        Some(cut) => println!(
+            "[demo] assist deviation (step {}, planar): the tool left the cutting plane by at most {:.1} mm; the operator's own motion would have taken it {:.1} mm off",
+            cut.step,
+            assisted_off * 1e3,
+            operator_off * 1e3
+        ),
+        None => println!("[demo] the plan has no planar assisted step to measure"),
+    }
     let _ = executive::show(ipc, shared_types::ControlKind::ShowPlan);
     restore_definition(ipc, operator_definition.as_deref());
     drop(own_lab);
@@ -232,51 +276,132 @@ fn restore_definition(ipc: &Ipc, definition: Option<&str>) {
     }
 }
 
-/// The demo's cutting plane for B-14's `teleop_assist` step.
+/// The plane the demo measures the plan's first assisted step against.
 struct CuttingPlane {
-    /// `hmctl assist set`'s text (mm).
-    definition: String,
+    /// The step.
+    step: u32,
+    /// `hmctl assist set`'s text (mm), when the demo defines the plane itself (the step has
+    /// no definition of its own).
+    definition: Option<String>,
     origin: nalgebra::Vector3<f64>,
     normal: nalgebra::Vector3<f64>,
 }
 
-/// A plane through the pose of the move before the plan's first bare `teleop_assist`, with
-/// the tool's Z as its normal and the goal 150 mm ahead along the tool's X.
-fn cutting_plane(plan: &Path) -> anyhow::Result<CuttingPlane> {
-    use hmctr_plan::{Action, ParseOptions};
+fn read_plan(plan: &Path, legacy: bool) -> anyhow::Result<hmctr_plan::Plan> {
+    use hmctr_plan::ParseOptions;
     let text = std::fs::read_to_string(plan).map_err(|e| anyhow!("{}: {e}", plan.display()))?;
-    let opts = ParseOptions::new(plan.display().to_string()).with_legacy_typos();
-    let p = hmctr_plan::parse(&text, &opts)?;
+    let mut opts = ParseOptions::new(plan.display().to_string());
+    opts.legacy_typos = legacy;
+    Ok(hmctr_plan::parse(&text, &opts)?)
+}
+
+/// The first `teleop_assist` step's plane: its own planar definition's (through GP, PP1,
+/// PP2); for a bare one, a plane through the pose of the move before it, with the tool's Z
+/// as its normal and the goal 150 mm ahead along the tool's X (defined by the demo). `None`
+/// when the plan has no assisted step, or one without a plane.
+fn cutting_plane(plan: &hmctr_plan::Plan) -> anyhow::Result<Option<CuttingPlane>> {
+    use hmctr_plan::Action;
+    use nalgebra::Vector3;
     let mut before = None;
-    for step in &p.steps {
+    for step in &plan.steps {
         match &step.action {
             Action::Move(m) => before = Some(m.clone()),
-            Action::TeleopAssist(None) => break,
-            _ => {}
+            Action::TeleopAssist(Some(def)) => {
+                let (Some(gp), Some(p1), Some(p2), true) =
+                    (def.goal_m, def.p1_m, def.p2_m, def.functions.planar)
+                else {
+                    return Ok(None);
+                };
+                let (gp, p1, p2) = (Vector3::from(gp), Vector3::from(p1), Vector3::from(p2));
+                return Ok(Some(CuttingPlane {
+                    step: step.number,
+                    definition: None,
+                    origin: gp,
+                    normal: (p1 - gp).cross(&(p2 - gp)).normalize(),
+                }));
+            }
+            Action::TeleopAssist(None) => {
+                let m = before
+                    .ok_or_else(|| anyhow!("the plan has no move before its teleop_assist step"))?;
+                let r = hmctr_kinematics::Rpy::new(m.rpy_rad[0], m.rpy_rad[1], m.rpy_rad[2])
+                    .to_rotation();
+                let (x, y, z) = (r * Vector3::x(), r * Vector3::y(), r * Vector3::z());
+                let origin = Vector3::from(m.position_m);
+                let goal = origin + x * 0.15;
+                let p2 = goal - y * 0.15;
+                let mm =
+                    |v: Vector3<f64>| format!("{:.3} {:.3} {:.3}", v.x * 1e3, v.y * 1e3, v.z * 1e3);
+                return Ok(Some(CuttingPlane {
+                    step: step.number,
+                    definition: Some(format!(
+                        "function planar gp {} p1 {} p2 {}",
+                        mm(goal),
+                        mm(origin),
+                        mm(p2)
+                    )),
+                    origin,
+                    normal: z,
+                }));
+            }
+            Action::TeleopManual => {}
         }
     }
-    let m = before.ok_or_else(|| anyhow!("the plan has no move before a teleop_assist step"))?;
-    let r = hmctr_kinematics::Rpy::new(m.rpy_rad[0], m.rpy_rad[1], m.rpy_rad[2]).to_rotation();
-    let (x, y, z) = (
-        r * nalgebra::Vector3::x(),
-        r * nalgebra::Vector3::y(),
-        r * nalgebra::Vector3::z(),
-    );
-    let origin = nalgebra::Vector3::from(m.position_m);
-    let goal = origin + x * 0.15;
-    let p2 = goal - y * 0.15;
-    let mm =
-        |v: nalgebra::Vector3<f64>| format!("{:.3} {:.3} {:.3}", v.x * 1e3, v.y * 1e3, v.z * 1e3);
-    Ok(CuttingPlane {
-        definition: format!(
-            "function planar gp {} p1 {} p2 {}",
-            mm(goal),
-            mm(origin),
-            mm(p2)
-        ),
-        origin,
-        normal: z,
-    })
+    Ok(None)
+}
+
+/// How far each move's tool ended from the move's goal (position and orientation), from the
+/// servo's last state when the executive went on to the next step.
+struct Arrivals {
+    goals: std::collections::HashMap<u32, nalgebra::Isometry3<f64>>,
+    worst_mm: (f64, u32),
+    worst_deg: (f64, u32),
+    count: usize,
+}
+
+impl Arrivals {
+    fn new(plan: &hmctr_plan::Plan) -> Self {
+        let goals = plan
+            .steps
+            .iter()
+            .filter_map(|s| match &s.action {
+                hmctr_plan::Action::Move(m) => Some((s.number, m.pose())),
+                _ => None,
+            })
+            .collect();
+        Self {
+            goals,
+            worst_mm: (0.0, 0),
+            worst_deg: (0.0, 0),
+            count: 0,
+        }
+    }
+
+    /// The line for move `step`, which has just ended, with the tool where `state` has it.
+    fn ended(&mut self, step: u32, state: Option<&ServoState>) -> Option<String> {
+        let goal = self.goals.get(&step)?;
+        let s = state?;
+        let [x, y, z, w] = s.tool_orientation;
+        let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+        let mm = (nalgebra::Vector3::from(s.tool_position) - goal.translation.vector).norm() * 1e3;
+        let deg = goal.rotation.angle_to(&q).to_degrees();
+        if mm > self.worst_mm.0 {
+            self.worst_mm = (mm, step);
+        }
+        if deg > self.worst_deg.0 {
+            self.worst_deg = (deg, step);
+        }
+        self.count += 1;
+        Some(format!(
+            "step {step:>2}  arrived {mm:.1} mm, {deg:.2}° from its goal"
+        ))
+    }
+
+    fn summary(&self) -> String {
+        format!(
+            "arrivals: {} moves, worst {:.1} mm (step {}), {:.2}° (step {})",
+            self.count, self.worst_mm.0, self.worst_mm.1, self.worst_deg.0, self.worst_deg.1
+        )
+    }
 }
 
 /// Pauses of the plan: each counted once, its reason printed, Continue asked for every

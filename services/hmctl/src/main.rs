@@ -6,6 +6,7 @@ mod echo;
 mod executive;
 mod head;
 mod lab;
+mod planner;
 mod plot;
 mod record;
 mod servo;
@@ -180,6 +181,12 @@ enum Cmd {
         /// Run on a lab whose arm is not the simulator: the demo moves the arm on its own.
         #[arg(long)]
         real_arm: bool,
+        /// Another plan than Figure B-14 (one `hmctl plan make` wrote, say).
+        #[arg(long)]
+        plan: Option<std::path::PathBuf>,
+        /// The scripted operator of the lab the demo starts (default config/operator/b14.txt).
+        #[arg(long)]
+        operator: Option<std::path::PathBuf>,
     },
     /// The sensor head: point, aim, range, mark spots and model parts, the master part list,
     /// model files, calibration.
@@ -201,6 +208,15 @@ enum Cmd {
 
 #[derive(Subcommand)]
 enum PlanCmd {
+    /// Plan from a spec (cuts on the model's parts, the tool, modes, via points; see
+    /// config/plans/mockup-cuts.toml): writes a checked plan, or says why it cannot.
+    Make {
+        /// The spec (TOML); its `model` is relative to it.
+        spec: std::path::PathBuf,
+        /// The plan file to write.
+        #[arg(short, long)]
+        output: std::path::PathBuf,
+    },
     /// Check a plan file against the arm (reach, branch, speeds); loads nothing.
     Check {
         /// The plan file (the seed's format, poses in mm and degrees).
@@ -554,6 +570,16 @@ fn run(cmd: Cmd) -> anyhow::Result<ExitCode> {
         // Without an executive to ask, the check runs here with the configured arm model,
         // as `nginx -t` does (issue #16).
         Cmd::Plan {
+            command: PlanCmd::Make { spec, output },
+        } => {
+            let paths = lab::LabPaths::discover(&hmctr_ipc::instance())?;
+            Ok(if planner::make_plan(&paths.config_dir, &spec, &output)? {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::FAILURE
+            })
+        }
+        Cmd::Plan {
             command: PlanCmd::Check { file, legacy },
         } if !executive::running() => {
             let paths = lab::LabPaths::discover(&hmctr_ipc::instance())?;
@@ -572,6 +598,7 @@ fn run(cmd: Cmd) -> anyhow::Result<ExitCode> {
                 PlanCmd::Load { file, legacy } => executive::plan(&ipc, &file, legacy, true)?,
                 PlanCmd::Show => executive::show(&ipc, ControlKind::ShowPlan)?,
                 PlanCmd::Edit { legacy } => executive::edit_plan(&ipc, legacy)?,
+                PlanCmd::Make { .. } => unreachable!("planned above, without a lab"),
             };
             Ok(if ok {
                 ExitCode::SUCCESS
@@ -674,9 +701,15 @@ fn run(cmd: Cmd) -> anyhow::Result<ExitCode> {
         Cmd::Demo {
             time_scale,
             real_arm,
+            plan,
+            operator,
         } => {
             // No lab yet is fine: the demo starts one.
-            let ok = demo::run(&open_anyway()?, time_scale, real_arm)?;
+            let choice = demo::Choice {
+                plan: plan.map(from_cwd),
+                operator: operator.map(from_cwd),
+            };
+            let ok = demo::run(&open_anyway()?, time_scale, real_arm, &choice)?;
             Ok(if ok {
                 ExitCode::SUCCESS
             } else {
@@ -706,6 +739,15 @@ fn fmt_deg(q: &[f64]) -> String {
         .map(|x| format!("{:7.2}", x.to_degrees()))
         .collect::<Vec<_>>()
         .join(" ")
+}
+
+/// `p` made absolute against the working directory (the lab's processes run elsewhere).
+fn from_cwd(p: std::path::PathBuf) -> std::path::PathBuf {
+    if p.is_absolute() {
+        p
+    } else {
+        std::env::current_dir().map(|d| d.join(&p)).unwrap_or(p)
+    }
 }
 
 #[cfg(test)]

@@ -1,0 +1,222 @@
+//! The task planner on files and in the lab (issue #14): `hmctl plan make` writes a plan that
+//! `plan check` passes, refuses a bad spec without writing, and the plan it made for the
+//! mock-up runs end to end in the simulated lab — the saw crossing each pipe at the chosen
+//! offset, the assisted cut held on the plane the planner chose.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Duration;
+
+use hmctr_kinematics::Titan2;
+use hmctr_parts::PartList;
+use hmctr_plan::Action;
+use hmctr_planner::{make, parse_spec, Inputs, PlannerConfig};
+use hmctr_system_tests::{bin_path, config_dir};
+use nalgebra::{Point3, Vector3};
+
+/// A directory of the test's own, removed when the test ends (also on a panic).
+struct Scratch(PathBuf);
+
+impl Scratch {
+    fn new(tag: &str) -> Self {
+        let dir = std::env::temp_dir().join(hmctr_system_tests::unique_instance(tag));
+        std::fs::create_dir_all(&dir).unwrap();
+        Self(dir)
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// `hmctl ARGS` with no lab: (exit code, stdout).
+fn hmctl_offline(args: &[&str]) -> (i32, String) {
+    let out = Command::new(bin_path("hmctl"))
+        .args(args)
+        .env(
+            hmctr_ipc::INSTANCE_ENV,
+            hmctr_system_tests::unique_instance("offline"),
+        )
+        .env("HMCTR_CONFIG_DIR", config_dir())
+        .output()
+        .unwrap();
+    let text =
+        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    (out.status.code().unwrap_or(-1), text)
+}
+
+fn spec_path() -> PathBuf {
+    config_dir().join("plans/mockup-cuts.toml")
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn plan_make_writes_a_plan_plan_check_passes_and_refuses_a_bad_spec_without_writing() {
+    let dir = Scratch::new("planmake");
+    let out = dir.0.join("cuts.plan");
+    let (code, text) = hmctl_offline(&["plan", "make", s(&spec_path()), "-o", s(&out)]);
+    assert_eq!(code, 0, "{text}");
+    assert!(
+        text.contains("plan OK") && text.contains("3 cuts, written"),
+        "{text}"
+    );
+    // Each step says what it is for.
+    let plan = std::fs::read_to_string(&out).unwrap();
+    assert!(
+        plan.contains("# cut 1 (part 1 (a 3 in pipe)): cut to the final point"),
+        "{plan}"
+    );
+    let (code, text) = hmctl_offline(&["plan", "check", s(&out)]);
+    assert_eq!(code, 0, "{text}");
+    assert!(text.contains("check passed"), "{text}");
+
+    // A spec mistake: named with its line and field; nothing written.
+    let bad = dir.0.join("bad.toml");
+    let spec = std::fs::read_to_string(spec_path())
+        .unwrap()
+        .replace("offset_mm = 650", "offset_mm = 1650")
+        .replace(
+            "../models/mockup.model",
+            s(&config_dir().join("models/mockup.model")),
+        );
+    std::fs::write(&bad, spec).unwrap();
+    let refused = dir.0.join("refused.plan");
+    let (code, text) = hmctl_offline(&["plan", "make", s(&bad), "-o", s(&refused)]);
+    assert_eq!(code, 1, "{text}");
+    assert!(
+        text.contains("bad.toml:22: cut[2].offset_mm: 1650.0 mm is not inside the pipe"),
+        "{text}"
+    );
+    assert!(text.contains("not written") && !refused.exists(), "{text}");
+}
+
+/// How far, at most, the tool point `p` moves when each joint is off by `tol` rad: Σ over
+/// the joints of |axis × lever| · tol. The servo calls a move settled within its
+/// `settle_tolerance_deg` per joint: this is the position accuracy at `p`.
+fn accuracy_at(titan: &Titan2, q: &hmctr_kinematics::Joints, p: &Point3<f64>, tol: f64) -> f64 {
+    let frames = titan.frames(q);
+    (0..6)
+        .map(|i| {
+            let z = frames[i].rotation * Vector3::z();
+            let o = Point3::from(frames[i].translation.vector);
+            z.cross(&(p - o)).norm() * tol
+        })
+        .sum()
+}
+
+#[test]
+fn the_plan_made_for_the_mockup_runs_end_to_end_with_the_saw_crossing_each_pipe_at_its_offset() {
+    let dir = Scratch::new("planlab");
+    let out = dir.0.join("cuts.plan");
+    let (code, text) = hmctl_offline(&["plan", "make", s(&spec_path()), "-o", s(&out)]);
+    assert_eq!(code, 0, "{text}");
+
+    let instance = hmctr_system_tests::unique_instance("planlab");
+    let _files = hmctr_ipc::InstanceFiles::new(&instance);
+    let mut demo = Command::new(bin_path("hmctl"));
+    demo.args(["demo", "--plan", s(&out), "--operator"])
+        .arg(config_dir().join("operator/episodes.txt"))
+        .env(hmctr_ipc::INSTANCE_ENV, &instance)
+        .env("HMCTR_CONFIG_DIR", config_dir());
+    let mut demo = hmctr_system_tests::Proc::spawn("hmctl-demo", demo);
+    let summary = demo.wait_line("[demo] summary:", Duration::from_secs(400));
+    let dev = demo.wait_line("[demo] assist deviation", Duration::from_secs(10));
+    let exit = demo.wait_exit(Duration::from_secs(30));
+    let lines = demo.lines_so_far();
+    let all = lines.join("\n");
+    let _ = std::fs::remove_dir_all(std::env::temp_dir().join(format!("hmctr-{instance}")));
+    assert_eq!(exit, Some(0), "{all}");
+    assert!(summary.contains("30 plan steps"), "{all}");
+    assert!(
+        summary.contains("e-stop clear") && summary.contains("link losses 0,"),
+        "{all}"
+    );
+    assert!(summary.contains("pauses 0,"), "{all}");
+
+    // The planner's plan, as the test reads it: which steps end each cut, where the saw's
+    // edge is then, and how well the arm must arrive for the edge to be within the servo's
+    // settle tolerance of it.
+    let config =
+        PlannerConfig::from_toml_str(hmctr_planner::NOMINAL_CONFIG, "planner.toml").unwrap();
+    let model = PartList::read(config_dir().join("models/mockup.model")).unwrap();
+    let titan = Titan2::nominal();
+    let spec = parse_spec(
+        &std::fs::read_to_string(spec_path()).unwrap(),
+        "mockup-cuts.toml",
+    )
+    .unwrap();
+    let made = make(
+        &spec,
+        Inputs {
+            config: &config,
+            model: model.parts(),
+            titan: &titan,
+        },
+    )
+    .unwrap();
+    let saw = config.tool("bandsaw").unwrap();
+    let lever = saw.point.norm();
+    let tol = 0.5f64.to_radians();
+    let pipe = &model.parts()[0];
+    let axis = pipe.pose().rotation * Vector3::z();
+    let base = Point3::from(pipe.pose().translation.vector);
+    for (k, offset) in [0.85, 0.65].iter().enumerate() {
+        let number = format!("cut {}", k + 1);
+        let i = made
+            .steps
+            .iter()
+            .position(|p| p.what.starts_with(&number) && p.what.ends_with("final point"))
+            .unwrap();
+        let step = made.plan.steps[i].number;
+        let q = made.report.steps[i].q_goal.unwrap();
+        let edge = titan.fk(&q) * Point3::from(saw.point);
+        assert!(((edge - base).dot(&axis) - offset).abs() < 1e-4);
+        // "step  9  arrived 0.4 mm, 0.02° from its goal"
+        let arrived = lines
+            .iter()
+            .find(|l| l.contains(&format!("step {step:>2}  arrived")))
+            .unwrap_or_else(|| panic!("no arrival of step {step}:\n{all}"));
+        let nums: Vec<f64> = arrived
+            .split_whitespace()
+            .filter_map(|w| w.trim_end_matches('°').parse::<f64>().ok())
+            .collect();
+        let (mm, deg) = (nums[nums.len() - 2], nums[nums.len() - 1]);
+        let edge_error = mm * 1e-3 + lever * deg.to_radians();
+        let accuracy = accuracy_at(&titan, &q, &edge, tol);
+        assert!(
+            edge_error <= accuracy,
+            "{number}: the edge ended up to {:.1} mm from where it crosses the pipe at {offset} m; the arm's accuracy there is {:.1} mm\n{arrived}",
+            edge_error * 1e3,
+            accuracy * 1e3
+        );
+    }
+
+    // The assisted cut: the tool held on the planner's plane while the operator swept across.
+    let assisted = made
+        .plan
+        .steps
+        .iter()
+        .find(|st| matches!(st.action, Action::TeleopAssist(Some(_))))
+        .unwrap();
+    assert!(
+        dev.contains(&format!("step {}, planar", assisted.number)),
+        "{dev}"
+    );
+    let mm: Vec<f64> = dev
+        .split_whitespace()
+        .filter_map(|w| w.parse::<f64>().ok())
+        .collect();
+    let [tool, operator] = mm[..] else {
+        panic!("{dev}")
+    };
+    assert!(
+        operator > 10.0,
+        "the operator barely moved across the plane: {dev}"
+    );
+    assert!(tool * 3.0 < operator, "{dev}");
+}
