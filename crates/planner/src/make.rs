@@ -374,10 +374,11 @@ impl<'a> Builder<'a> {
         self.push_move(&jaw[0], q[0], g, None, p);
         let p = self.planned(format!("{what}: approach point"), c.line, &field, coming);
         self.push_move(&jaw[1], q[1], g, None, p);
-        let feed = match tool.kind {
-            crate::ToolKind::Saw(s) => s.feed,
-            crate::ToolKind::Drill(d) => d.feed,
-            crate::ToolKind::Gripper => {
+        let feed = match (&c.feed, tool.kind) {
+            (Some(f), _) => f.value,
+            (None, crate::ToolKind::Saw(s)) => s.feed,
+            (None, crate::ToolKind::Drill(d)) => d.feed,
+            (None, crate::ToolKind::Gripper) => {
                 unreachable!("the gripper cannot cut (refused by the geometry)")
             }
         };

@@ -17,6 +17,7 @@
 //! approach_deg = 30     # optional: the approach arrow turned about the axis, from across the
 //!                       # axis away from the arm (+ turns it down over a level pipe); when
 //!                       # left out, the first reachable of 0°, ±15° … ±90°
+//! feed_mm_s = 0.8       # optional: the cutting feed, if not the tool's
 //! mode = "autonomous"   # autonomous, teleop or assist
 //! assist = "planar+velocity"   # mode = "assist" only; the default
 //! via_after = []        # via points after this cut
@@ -79,6 +80,8 @@ pub struct CutSpec {
     pub approach_angle: Option<Field<f64>>,
     /// The tool, if not the spec's.
     pub tool: Option<Field<String>>,
+    /// The feed while cutting, m/s, if not the tool's (the seed's Tool settings window).
+    pub feed: Option<Field<f64>>,
     /// Autonomous, teleoperated or assisted.
     pub mode: Field<Mode>,
     /// Via points after this cut.
@@ -131,6 +134,7 @@ struct RawCut {
     #[serde(default)]
     approach_deg: Option<Spanned<f64>>,
     tool: Option<Spanned<String>>,
+    feed_mm_s: Option<Spanned<f64>>,
     #[serde(default)]
     mode: Option<Spanned<String>>,
     assist: Option<Spanned<String>>,
@@ -261,6 +265,20 @@ pub fn parse_spec(text: &str, file: &str) -> Result<Spec, Located> {
                 ));
             }
         };
+        let feed = match &r.feed_mm_s {
+            None => None,
+            Some(f) if f.get_ref().is_finite() && *f.get_ref() > 0.0 => Some(Field {
+                value: f.get_ref() * 1e-3,
+                line: line(f.span().start),
+            }),
+            Some(f) => {
+                return Err(err(
+                    f.span().start,
+                    name("feed_mm_s"),
+                    format!("{} must be a positive number", f.get_ref()),
+                ))
+            }
+        };
         cuts.push(CutSpec {
             number,
             line: line(c.span().start),
@@ -274,6 +292,7 @@ pub fn parse_spec(text: &str, file: &str) -> Result<Spec, Located> {
             },
             approach_angle: angle,
             tool: r.tool.as_ref().map(field),
+            feed,
             mode: Field {
                 value: mode,
                 line: mode_line,

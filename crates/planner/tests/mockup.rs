@@ -261,6 +261,7 @@ fn spec_mistakes_name_the_line_and_the_field() {
         ("[[cut]]\npart = 1\noffset_mm = 500\ntool = \"hacksaw\"\n", "spec.toml:6: cut[1].tool: no tool \"hacksaw\" in the planner config (it has bandsaw, drill, gripper)"),
         ("[[cut]]\npart = 1\noffset_mm = 500\ntool = \"gripper\"\n", "spec.toml:6: cut[1].tool: gripper is the bare jaw: it cannot cut"),
         ("[[cut]]\npart = 1\noffset_mm = 500\nofset = 3\n", "spec.toml:6: unknown field `ofset`"),
+        ("[[cut]]\npart = 1\noffset_mm = 500\nfeed_mm_s = 0\n", "spec.toml:6: cut[1].feed_mm_s: 0 must be a positive number"),
         ("margin_mm = -4\n[[cut]]\npart = 1\noffset_mm = 500\n", "spec.toml:3: margin_mm: -4 must be a positive number"),
     ];
     for (body, expected) in cases {
@@ -271,6 +272,33 @@ fn spec_mistakes_name_the_line_and_the_field() {
         );
     }
     assert!(refused(&w, HEAD).contains("no [[cut]]"));
+}
+
+#[test]
+fn a_cuts_own_feed_sets_the_time_of_the_cut() {
+    let w = world();
+    let via = "via_after_fetch = [[100, 1200, 1300, 90, 45, 0]]\n";
+    let cut = "[[cut]]\npart = 1\noffset_mm = 850\nvia_after = [[600, 1000, 1400, 90, 45, 0]]\n";
+    let duration = |m: &Made| {
+        let i = m
+            .steps
+            .iter()
+            .position(|s| s.what.ends_with("final point"))
+            .unwrap();
+        match &m.plan.steps[i].action {
+            Action::Move(mv) => mv.duration_s,
+            _ => unreachable!(),
+        }
+    };
+    let own = made(&w, &format!("{HEAD}{via}{cut}"));
+    let slow = made(&w, &format!("{HEAD}{via}{}feed_mm_s = 0.5\n", cut));
+    // The saw's feed is 1 mm/s: half of it doubles the cut (both rounded up to 0.1 s).
+    assert!(
+        (duration(&slow) - 2.0 * duration(&own)).abs() <= 0.2,
+        "{} {}",
+        duration(&slow),
+        duration(&own)
+    );
 }
 
 #[test]
