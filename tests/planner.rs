@@ -220,3 +220,210 @@ fn the_plan_made_for_the_mockup_runs_end_to_end_with_the_saw_crossing_each_pipe_
     );
     assert!(tool * 3.0 < operator, "{dev}");
 }
+
+/// A program on a pseudo-terminal of its own (its controlling terminal), as a person runs it.
+struct OnTerminal {
+    child: std::process::Child,
+    master: std::os::fd::OwnedFd,
+    output: std::sync::Arc<std::sync::Mutex<Vec<u8>>>,
+    /// How far [`OnTerminal::expect`] has read.
+    seen: usize,
+}
+
+impl OnTerminal {
+    fn spawn(mut cmd: Command) -> Self {
+        use std::os::fd::AsRawFd;
+        use std::os::unix::process::CommandExt;
+        let size = nix::pty::Winsize {
+            ws_row: 50,
+            ws_col: 160,
+            ws_xpixel: 0,
+            ws_ypixel: 0,
+        };
+        let pty = nix::pty::openpty(Some(&size), None).unwrap();
+        let slave = pty.slave;
+        for stdio in 0..3 {
+            let fd = slave.try_clone().unwrap();
+            match stdio {
+                0 => cmd.stdin(fd),
+                1 => cmd.stdout(fd),
+                _ => cmd.stderr(fd),
+            };
+        }
+        // SAFETY: setsid and ioctl are async-signal-safe; nothing is allocated.
+        unsafe {
+            cmd.pre_exec(|| {
+                nix::unistd::setsid().map_err(std::io::Error::from)?;
+                if nix::libc::ioctl(0, nix::libc::TIOCSCTTY as _, 0) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+        let child = cmd.spawn().unwrap();
+        drop(slave);
+        let output = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let reader = pty.master.try_clone().unwrap();
+        let sink = output.clone();
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 4096];
+            while let Ok(n) = nix::unistd::read(reader.as_raw_fd(), &mut buf) {
+                if n == 0 {
+                    break;
+                }
+                sink.lock().unwrap().extend_from_slice(&buf[..n]);
+            }
+        });
+        Self {
+            child,
+            master: pty.master,
+            output,
+            seen: 0,
+        }
+    }
+
+    /// The terminal's output from `from`, without escape sequences.
+    fn text(&self, from: usize) -> String {
+        let raw = self.output.lock().unwrap()[from..].to_vec();
+        let s = String::from_utf8_lossy(&raw);
+        let mut out = String::new();
+        let mut chars = s.chars().peekable();
+        while let Some(c) = chars.next() {
+            if c != '\x1b' {
+                out.push(c);
+                continue;
+            }
+            if chars.next_if_eq(&'[').is_some() {
+                // CSI: parameters, then one final byte in @..~.
+                for p in chars.by_ref() {
+                    if ('@'..='~').contains(&p) {
+                        break;
+                    }
+                }
+            } else {
+                chars.next();
+            }
+        }
+        out
+    }
+
+    /// Waits (bounded) for `what` in the output after the last match.
+    fn expect(&mut self, what: &str) {
+        let end = std::time::Instant::now() + Duration::from_secs(20);
+        loop {
+            let len = self.output.lock().unwrap().len();
+            if self.text(self.seen).contains(what) {
+                self.seen = len;
+                return;
+            }
+            assert!(
+                std::time::Instant::now() < end,
+                "no {what:?} on the terminal; it shows:\n{}",
+                self.text(0)
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    fn send(&self, keys: &str) {
+        nix::unistd::write(&self.master, keys.as_bytes()).unwrap();
+    }
+}
+
+impl Drop for OnTerminal {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+const ENTER: &str = "\r";
+const ESC: &str = "\x1b";
+const DOWN: &str = "\x1b[B";
+
+/// The wizard driven as an operator would, through a pseudo-terminal: two cuts, the second
+/// assisted with a via point after it, going back a window once (Esc at the second cut's
+/// Select tool returns to More cuts), a check, the save; then the spec it wrote beside the
+/// plan makes the same plan again with `plan make`.
+#[test]
+fn the_plan_new_wizard_runs_the_seeds_windows_with_a_step_back_and_its_spec_replays() {
+    let dir = Scratch::new("wizard");
+    let mut cmd = Command::new(bin_path("hmctl"));
+    cmd.args(["plan", "new"])
+        .current_dir(&dir.0)
+        .env("TERM", "xterm")
+        .env(
+            hmctr_ipc::INSTANCE_ENV,
+            hmctr_system_tests::unique_instance("wizard"),
+        )
+        .env("HMCTR_CONFIG_DIR", config_dir());
+    let mut t = OnTerminal::spawn(cmd);
+    let mut answer = |prompt: &str, keys: &str| {
+        t.expect(prompt);
+        // The prompt is drawn; a key before it would be read by the previous one.
+        std::thread::sleep(Duration::from_millis(150));
+        t.send(keys);
+    };
+    answer("New/Open:", ENTER);
+    answer("Model file", ENTER);
+    answer("Select tool for cut 1", ENTER);
+    answer("feed while cutting", ENTER);
+    answer("Mode selection", ENTER);
+    answer("the part to cut", ENTER);
+    answer("distance from the pipe's base end", "850\r");
+    answer("Approach arrow", ENTER);
+    answer("Via points", ENTER);
+    answer("More cuts?", "y\r");
+    // Esc: back to More cuts, which asks again.
+    answer("Select tool for cut 2", ESC);
+    answer("More cuts?", "y\r");
+    answer("Select tool for cut 2", ENTER);
+    answer("feed while cutting", ENTER);
+    answer("Mode selection", &format!("{DOWN}{ENTER}"));
+    answer("Assist functions", ENTER);
+    answer("the part to cut", ENTER);
+    answer("distance from the pipe's base end", "450\r");
+    answer("Approach arrow", ENTER);
+    answer("Via points", "y\r");
+    answer("Insert via point 1", "600 1000 1400 90 45 0\r");
+    answer("Insert via point 2", ENTER);
+    answer("More cuts?", "n\r");
+    answer("The plan passes its check", ENTER);
+    answer("Save as", "cuts.plan\r");
+    t.expect("makes it again");
+    let status = t.child.wait().unwrap();
+    let shown = t.text(0);
+    assert!(status.success(), "{shown}");
+    // The summary before the save: each step with what it is for, and the check.
+    assert!(
+        shown.contains(
+            "cut 2 (part 1 (a 3 in pipe)): the operator cuts, assisted (planar+velocity)"
+        ),
+        "{shown}"
+    );
+    assert!(shown.contains("plan OK"), "{shown}");
+
+    let plan = dir.0.join("cuts.plan");
+    let spec = dir.0.join("cuts.toml");
+    let spec_text = std::fs::read_to_string(&spec).unwrap();
+    // Two cuts, not three: the one started before Esc was taken back.
+    assert_eq!(spec_text.matches("[[cut]]").count(), 2, "{spec_text}");
+    assert!(
+        spec_text.contains("assist = \"planar+velocity\""),
+        "{spec_text}"
+    );
+    let again = dir.0.join("again.plan");
+    let (code, text) = hmctl_offline(&["plan", "make", s(&spec), "-o", s(&again)]);
+    assert_eq!(code, 0, "{text}");
+    let steps = |p: &Path| -> Vec<String> {
+        std::fs::read_to_string(p)
+            .unwrap()
+            .lines()
+            .filter(|l| !l.starts_with('#'))
+            .map(str::to_string)
+            .collect()
+    };
+    assert_eq!(steps(&plan), steps(&again));
+    let (code, text) = hmctl_offline(&["plan", "check", s(&plan)]);
+    assert_eq!(code, 0, "{text}");
+}

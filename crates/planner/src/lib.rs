@@ -27,7 +27,7 @@ pub use config::{pose_mm_deg, Capsule, Drill, PlannerConfig, Saw, Stand, Tool, T
 pub use error::Located;
 pub use geometry::{CutPlane, CutPoses};
 pub use make::{make, Inputs, Made, Planned, Refusal};
-pub use spec::{parse_spec, CutSpec, Field, Mode, Spec, DEFAULT_ASSIST};
+pub use spec::{parse_spec, CutSpec, Draft, DraftCut, Field, Mode, Spec, DEFAULT_ASSIST};
 
 /// The shipped `config/planner.toml`, for tests and tools that run without a config dir.
 pub const NOMINAL_CONFIG: &str = include_str!("../../../config/planner.toml");

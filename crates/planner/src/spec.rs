@@ -344,3 +344,102 @@ fn functions(text: &str) -> Result<AssistFunctions, String> {
     }
     Ok(f)
 }
+
+/// A spec in its file's own terms (mm, degrees, names), for a program that writes one — the
+/// wizard of `hmctl plan new` — and reads one back to edit. [`parse_spec`] checks it.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Draft {
+    pub model: String,
+    pub tool: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub margin_mm: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub move_s: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub approach_mm: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub start_deg: Option<[f64; 6]>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub via_after_fetch: Vec<[f64; 6]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub park: Option<[f64; 6]>,
+    #[serde(default)]
+    pub cut: Vec<DraftCut>,
+}
+
+/// One `[[cut]]` of a [`Draft`].
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DraftCut {
+    pub part: i64,
+    pub offset_mm: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub approach_deg: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tool: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub feed_mm_s: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mode: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub assist: Option<String>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub via_after: Vec<[f64; 6]>,
+}
+
+impl Draft {
+    /// The spec file's text.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a draft is plain values and tables")
+    }
+
+    /// A spec file read as a draft (not checked: [`parse_spec`] does that).
+    pub fn from_toml(text: &str, file: &str) -> Result<Self, Located> {
+        toml::from_str(text).map_err(|e| Located::from_toml(file, text, &e))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_draft_written_reads_back_as_the_same_spec_and_draft() {
+        let draft = Draft {
+            model: "m.model".into(),
+            tool: "bandsaw".into(),
+            margin_mm: Some(25.0),
+            via_after_fetch: vec![[100.0, 1200.0, 1300.0, 90.0, 45.0, 0.0]],
+            park: Some([-265.0, 1000.0, 1100.0, 90.0, 43.0, 0.0]),
+            cut: vec![
+                DraftCut {
+                    part: 1,
+                    offset_mm: 850.0,
+                    ..DraftCut::default()
+                },
+                DraftCut {
+                    part: 2,
+                    offset_mm: 300.5,
+                    approach_deg: Some(-15.0),
+                    tool: Some("drill".into()),
+                    feed_mm_s: Some(0.4),
+                    mode: Some("assist".into()),
+                    assist: Some("linear+velocity".into()),
+                    via_after: vec![[600.0, 1000.0, 1400.0, 90.0, 45.0, 0.0]],
+                },
+            ],
+            ..Draft::default()
+        };
+        let text = draft.to_toml();
+        assert_eq!(Draft::from_toml(&text, "d.toml").unwrap(), draft);
+        let spec = parse_spec(&text, "d.toml").unwrap();
+        assert_eq!(spec.margin, Some(0.025));
+        assert_eq!(spec.cuts.len(), 2);
+        let c = &spec.cuts[1];
+        assert_eq!((c.part.value, c.offset.value), (1, 0.3005));
+        assert_eq!(c.tool.as_ref().unwrap().value, "drill");
+        assert!(matches!(c.mode.value, Mode::Assist(f) if f.linear && f.velocity && !f.planar));
+        assert_eq!(c.via_after.len(), 1);
+    }
+}

@@ -12,6 +12,7 @@ mod record;
 mod servo;
 mod status;
 mod topics;
+mod wizard;
 
 use std::process::ExitCode;
 use std::time::Duration;
@@ -208,6 +209,9 @@ enum Cmd {
 
 #[derive(Subcommand)]
 enum PlanCmd {
+    /// The task planner's windows (seed §2.3) as a terminal wizard: writes a plan and the
+    /// spec of the answers beside it.
+    New,
     /// Plan from a spec (cuts on the model's parts, the tool, modes, via points; see
     /// config/plans/mockup-cuts.toml): writes a checked plan, or says why it cannot.
     Make {
@@ -570,6 +574,16 @@ fn run(cmd: Cmd) -> anyhow::Result<ExitCode> {
         // Without an executive to ask, the check runs here with the configured arm model,
         // as `nginx -t` does (issue #16).
         Cmd::Plan {
+            command: PlanCmd::New,
+        } => {
+            let paths = lab::LabPaths::discover(&hmctr_ipc::instance())?;
+            Ok(if wizard::run(&paths.config_dir)? {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::FAILURE
+            })
+        }
+        Cmd::Plan {
             command: PlanCmd::Make { spec, output },
         } => {
             let paths = lab::LabPaths::discover(&hmctr_ipc::instance())?;
@@ -598,7 +612,9 @@ fn run(cmd: Cmd) -> anyhow::Result<ExitCode> {
                 PlanCmd::Load { file, legacy } => executive::plan(&ipc, &file, legacy, true)?,
                 PlanCmd::Show => executive::show(&ipc, ControlKind::ShowPlan)?,
                 PlanCmd::Edit { legacy } => executive::edit_plan(&ipc, legacy)?,
-                PlanCmd::Make { .. } => unreachable!("planned above, without a lab"),
+                PlanCmd::Make { .. } | PlanCmd::New => {
+                    unreachable!("planned above, without a lab")
+                }
             };
             Ok(if ok {
                 ExitCode::SUCCESS
