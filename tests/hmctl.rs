@@ -704,18 +704,7 @@ fn the_demo_runs_figure_b14_with_planar_assist_even_under_a_cpu_hog_on_every_cor
     assert!(summary.contains("e-stop clear"), "{lines}");
     assert!(summary.contains("link losses 0,"), "{lines}");
     assert!(summary.contains("pauses 0,"), "{lines}");
-    let mm: Vec<f64> = dev
-        .split_whitespace()
-        .filter_map(|w| w.parse::<f64>().ok())
-        .collect();
-    let [tool, operator] = mm[..] else {
-        panic!("{dev}")
-    };
-    assert!(
-        operator > 10.0,
-        "the operator barely moved across the plane: {dev}"
-    );
-    assert!(tool * 3.0 < operator, "{dev}");
+    hmctr_system_tests::assert_assist_held(&dev);
     assert!(lines.contains("step 18  teleop with assist"), "{lines}");
     // The demo's own lab keeps its run directory (logs, journal) under /tmp/hmctr-<instance>.
     let run = std::env::temp_dir().join(format!("hmctr-{instance}"));

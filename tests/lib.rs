@@ -567,3 +567,23 @@ impl Drop for MasterLab {
         let _ = std::fs::remove_dir_all(&self.dir);
     }
 }
+
+/// The two figures of `hmctl demo`'s "[demo] assist deviation" line, in mm: how far the tool
+/// left the cutting plane, and how far the operator's own motion would have taken it. Asserts
+/// that the operator swept across the plane (over 10 mm) and that the assist held the tool
+/// to under a third of that.
+pub fn assert_assist_held(deviation_line: &str) -> (f64, f64) {
+    let mm: Vec<f64> = deviation_line
+        .split_whitespace()
+        .filter_map(|w| w.parse::<f64>().ok())
+        .collect();
+    let [tool, operator] = mm[..] else {
+        panic!("not a deviation line: {deviation_line}")
+    };
+    assert!(
+        operator > 10.0,
+        "the operator barely moved across the plane: {deviation_line}"
+    );
+    assert!(tool * 3.0 < operator, "{deviation_line}");
+    (tool, operator)
+}

@@ -207,18 +207,7 @@ fn the_plan_made_for_the_mockup_runs_end_to_end_with_the_saw_crossing_each_pipe_
         dev.contains(&format!("step {}, planar", assisted.number)),
         "{dev}"
     );
-    let mm: Vec<f64> = dev
-        .split_whitespace()
-        .filter_map(|w| w.parse::<f64>().ok())
-        .collect();
-    let [tool, operator] = mm[..] else {
-        panic!("{dev}")
-    };
-    assert!(
-        operator > 10.0,
-        "the operator barely moved across the plane: {dev}"
-    );
-    assert!(tool * 3.0 < operator, "{dev}");
+    hmctr_system_tests::assert_assist_held(&dev);
 }
 
 /// A program on a pseudo-terminal of its own (its controlling terminal), as a person runs it.

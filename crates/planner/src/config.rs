@@ -179,6 +179,18 @@ fn v_mm(v: [f64; 3]) -> Vector3<f64> {
     Vector3::new(v[0], v[1], v[2]) * MM
 }
 
+impl Stand {
+    /// The jaw's poses at the stand: (approach, grasp, lift).
+    pub fn poses(&self) -> [Isometry3<f64>; 3] {
+        let at = |offset: Vector3<f64>| {
+            let mut p = self.grasp;
+            p.translation.vector += offset;
+            p
+        };
+        [at(self.approach), self.grasp, at(self.lift)]
+    }
+}
+
 /// A pose from the plan file's units (mm, and roll/pitch/yaw in degrees).
 pub fn pose_mm_deg(xyz_mm: [f64; 3], rpy_deg: [f64; 3]) -> Isometry3<f64> {
     let [x, y, z] = xyz_mm;

@@ -239,15 +239,10 @@ impl<'a> Builder<'a> {
     }
 
     fn fetch(&mut self, tool: &'a Tool, line: usize, field: &str) -> Result<(), Refusal> {
-        let stand = tool
+        let [approach, grasp, lift] = tool
             .stand
-            .expect("a tool to fetch has a stand (checked by the config)");
-        let at = |offset: Vector3<f64>| {
-            let mut p = stand.grasp;
-            p.translation.vector += offset;
-            p
-        };
-        let (approach, grasp, lift) = (at(stand.approach), stand.grasp, at(stand.lift));
+            .expect("a tool to fetch has a stand (checked by the config)")
+            .poses();
         let q = self
             .solve(&[approach, grasp, lift])
             .map_err(|e| self.located(line, field, format!("the {}'s stand is {e}", tool.name)))?;
@@ -268,13 +263,7 @@ impl<'a> Builder<'a> {
         let Some(tool) = self.carried else {
             return Ok(());
         };
-        let stand = tool.stand.expect("a carried tool has a stand");
-        let at = |offset: Vector3<f64>| {
-            let mut p = stand.grasp;
-            p.translation.vector += offset;
-            p
-        };
-        let (lift, grasp, away) = (at(stand.lift), stand.grasp, at(stand.approach));
+        let [away, grasp, lift] = tool.stand.expect("a carried tool has a stand").poses();
         let q = self
             .solve(&[lift, grasp, away])
             .map_err(|e| self.located(line, field, format!("the {}'s stand is {e}", tool.name)))?;

@@ -56,7 +56,7 @@ pub struct Spec {
     pub approach: Option<f64>,
     /// Joints the plan starts from (default: the simulated arm's home).
     pub start: Option<Joints>,
-    /// Via points after the tool is fetched.
+    /// Via points after the first tool is fetched (B-14 step 5).
     pub via_after_fetch: Vec<Field<Isometry3<f64>>>,
     /// The plan's last move, after the tool is back on its stand.
     pub park: Option<Field<Isometry3<f64>>>,

@@ -55,6 +55,18 @@ fn refused(w: &World, spec: &str) -> String {
     }
 }
 
+/// The definition of the plan's first assisted step.
+fn assisted(m: &Made) -> hmctr_plan::AssistDef {
+    m.plan
+        .steps
+        .iter()
+        .find_map(|s| match &s.action {
+            Action::TeleopAssist(Some(d)) => Some(d.clone()),
+            _ => None,
+        })
+        .expect("an assisted step with its definition")
+}
+
 const HEAD: &str = "model = \"m\"\ntool = \"bandsaw\"\n";
 
 #[test]
@@ -155,15 +167,7 @@ fn each_cut_crosses_its_pipe_at_the_chosen_offset() {
 fn the_assisted_cuts_definition_is_its_cut_plane() {
     let w = world();
     let m = made(&w, SPEC);
-    let def = m
-        .plan
-        .steps
-        .iter()
-        .find_map(|s| match &s.action {
-            Action::TeleopAssist(Some(d)) => Some(d.clone()),
-            _ => None,
-        })
-        .unwrap();
+    let def = assisted(&m);
     let (plane, poses) = &m.cuts[2];
     let v = |p: [f64; 3]| Vector3::from(p);
     let (gp, p1, p2) = (
@@ -308,15 +312,7 @@ fn a_drill_makes_a_hole_with_linear_assist_along_its_bit() {
                 [[cut]]\npart = 1\noffset_mm = 650\nmode = \"assist\"\nassist = \"linear+velocity\"\n\
                 via_after = [[600, 1000, 1400, 90, 45, 0]]\n";
     let m = made(&w, spec);
-    let def = m
-        .plan
-        .steps
-        .iter()
-        .find_map(|s| match &s.action {
-            Action::TeleopAssist(Some(d)) => Some(d.clone()),
-            _ => None,
-        })
-        .unwrap();
+    let def = assisted(&m);
     let line = Vector3::from(def.p2_m.unwrap()) - Vector3::from(def.p1_m.unwrap());
     let (plane, _) = &m.cuts[0];
     // The line is the bit's way into the pipe, across its axis (within the file's 0.1 mm
