@@ -49,7 +49,9 @@ impl<const N: usize> Text<N> {
 // The plain definitions (`hmctr-domain`, no iceoryx2) that the samples use, re-exported here
 // so that `shared_types::assist_fn` and the others name the one definition.
 use hmctr_domain::wire_enum;
-pub use hmctr_domain::{assist_fn, phase_progress, AssistDefinition, AssistPhase, PhaseAxis};
+pub use hmctr_domain::{
+    assist_fn, force_axis, phase_progress, AssistDefinition, AssistPhase, PhaseAxis,
+};
 
 wire_enum!(
     /// The controller modes of seed B.2.2 (ActivateMode).
@@ -349,7 +351,7 @@ pub struct AssistedTwist {
 
 /// `hmctr/assist/config`: the active assist definition (latched).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, PlacementDefault)]
-#[type_name("hmctr.AssistConfig.v1")]
+#[type_name("hmctr.AssistConfig.v2")]
 #[repr(C)]
 #[derive(FromBytes, IntoBytes, Immutable)]
 pub struct AssistConfig {
@@ -375,7 +377,9 @@ pub struct AssistConfig {
     pub rotation_accuracy: f64,
     /// [`assist_fn`] bits; 0 = no assist.
     pub functions: u8,
-    pub _pad: [u8; 7],
+    /// [`force_axis`] bits: the axes force assist scales (v2).
+    pub force_axes: u8,
+    pub _pad: [u8; 6],
 }
 
 /// The sample's definition as the assist math reads it (`hmctr_assist::AssistChain`).
@@ -387,6 +391,7 @@ impl From<&AssistConfig> for AssistDefinition {
             p1: c.p1,
             p2: c.p2,
             reference_wrench: c.reference_wrench,
+            force_axes: c.force_axes,
             safe_distance: c.safe_distance,
             linear_scale: c.linear_scale,
             angular_scale: c.angular_scale,

@@ -251,7 +251,7 @@ contract! {
         } pinned("hmctr.AssistedTwist.v2", 144, 8),
         AssistConfig => "hmctr/assist/config" {
             history: 1, buffer: 4, max_publishers: 4, event: true, cadence: Cadence::Latched,
-        } pinned("hmctr.AssistConfig.v1", 184, 8),
+        } pinned("hmctr.AssistConfig.v2", 184, 8),
         ExecutiveMode => "hmctr/executive/mode" {
             history: 1, buffer: 4, max_publishers: 4, event: true,
             cadence: Cadence::Stream { max_gap_ms: 500 },

@@ -168,7 +168,7 @@ impl AssistChain {
             Constraint::None
         };
         let force = if f & assist_fn::FORCE != 0 {
-            Some(ForceAssist::new(cfg.reference_wrench)?)
+            Some(ForceAssist::new(cfg.reference_wrench, cfg.force_axes)?)
         } else {
             None
         };

@@ -44,39 +44,38 @@ pub struct ForceAssist {
     /// Reference wrench in the constraint frame `[fx fy fz mx my mz]` (N, N·m). Forces scale
     /// the linear velocity of the same axis, moments the angular velocity (eq. 36).
     pub reference: Wrench,
+    /// `hmctr_domain::force_axis` bits: the axes force assist scales; the others keep scale 1.
+    pub axes: u8,
 }
 
 impl ForceAssist {
     /// Refuses a non-finite reference.
-    pub fn new(reference: Wrench) -> Result<Self, AssistError> {
+    pub fn new(reference: Wrench, axes: u8) -> Result<Self, AssistError> {
         if reference.iter().all(|c| c.is_finite()) {
-            Ok(Self { reference })
+            Ok(Self { reference, axes })
         } else {
             Err(AssistError::non_finite("reference_wrench"))
         }
     }
 
-    /// Per-axis scale, eq. 35 and its conditions: `S = (f_ref − f_sensed)/f_ref`, at least
-    /// [`FORCE_SCALE_FLOOR`] and at most 1.
+    /// Scale of one force-assisted axis, eq. 35 and its conditions: `S = (f_ref −
+    /// f_sensed)/f_ref`, at least [`FORCE_SCALE_FLOOR`] and at most 1.
     ///
     /// - The floor is eq. 35's first condition. Its second ("f_sensor > f_reference ⇒ 0.1")
     ///   is read along the reference's direction: for a positive reference it is implied by
     ///   the first; for a negative reference the literal comparison would floor every
     ///   contact *weaker* than the reference, contradicting eq. 35, so we do not apply it
-    ///   literally. Eq. 35 with signs handles both directions.
+    ///   literally (the seed's code, `if (Frc−Fsc) > 0 … else 0.1`, does). Eq. 35 with signs
+    ///   handles both directions.
     /// - At most 1: a sensed wrench opposite to the reference (eq. 35 > 1) does not speed the
     ///   tool up — the function only ever "scales down velocities upon encountering forces".
-    /// - A zero reference component leaves that axis unscaled (1). THE SEED'S THIRD CONDITION
-    ///   sets it to 0.1 instead; with a reference given for one axis (as in the cutting
-    ///   example) that would hold every other axis at 10% speed permanently, making the
-    ///   planar/linear assists' free directions crawl. Zero here means "this axis is not
-    ///   force-assisted".
+    /// - A zero reference gives the floor: the seed's third condition, "keep this force at
+    ///   zero" (its text and its code agree). An axis the definition leaves out of
+    ///   [`ForceAssist::axes`] is not force-assisted at all and keeps scale 1 — that is how a
+    ///   cutting task holds one force while the planar assist's free directions stay free.
     /// - A non-finite sensed component gives the floor (unknown contact: slow down).
     pub fn axis_scale(reference: f64, sensed: f64) -> f64 {
-        if reference == 0.0 {
-            return 1.0;
-        }
-        if !sensed.is_finite() {
+        if reference == 0.0 || !sensed.is_finite() {
             return FORCE_SCALE_FLOOR;
         }
         let s = (reference - sensed) / reference;
@@ -87,9 +86,16 @@ impl ForceAssist {
         s.clamp(FORCE_SCALE_FLOOR, 1.0)
     }
 
-    /// The six scales for a wrench sensed in the constraint frame.
+    /// The six scales for a wrench sensed in the constraint frame: [`Self::axis_scale`] on
+    /// the force-assisted axes, 1 on the others.
     pub fn scales(&self, sensed_in_constraint: &Wrench) -> [f64; 6] {
-        std::array::from_fn(|i| Self::axis_scale(self.reference[i], sensed_in_constraint[i]))
+        std::array::from_fn(|i| {
+            if self.axes & (1 << i) != 0 {
+                Self::axis_scale(self.reference[i], sensed_in_constraint[i])
+            } else {
+                1.0
+            }
+        })
     }
 
     /// Eqs. 37–41: the world twist scaled per axis in `frame`; returns the twist and scales.

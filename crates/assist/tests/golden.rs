@@ -328,26 +328,105 @@ fn velocity_far_is_capped_and_edge_cases_are_finite() {
 
 // ---------------------------------------------------------------- force
 
-/// Reference fz = −20 N (pressing down), the others 0.
+/// Reference fz = −20 N (pressing down), the others 0, every axis force-assisted (the
+/// seed's default).
 /// sensed fz = −10: (−20 + 10)/−20 = 0.5; −19: 0.05 → floor 0.1; −25: −0.25 → 0.1;
-/// +5 (pulling away): 1.25 → capped at 1; zero-reference axes: 1 whatever is sensed
-/// (the seed's third condition would give 0.1).
+/// +5 (pulling away): 1.25 → capped at 1; a zero-reference axis: 0.1, the seed's third
+/// condition ("keep this force at zero"); an axis left out of the definition: 1.
 #[test]
 fn force_scales_eq35() {
-    let f = ForceAssist::new([0.0, 0.0, -20.0, 0.0, 0.0, 0.0]).unwrap();
+    let all = hmctr_domain::force_axis::ALL;
+    let f = ForceAssist::new([0.0, 0.0, -20.0, 0.0, 0.0, 0.0], all).unwrap();
     let s = f.scales(&[3.0, 0.0, -10.0, 0.0, 1.0, 0.0]);
-    assert_close!(s, [1.0, 1.0, 0.5, 1.0, 1.0, 1.0]);
+    assert_close!(s, [0.1, 0.1, 0.5, 0.1, 0.1, 0.1]);
+    // Only fz force-assisted: the others are free.
+    let fz = hmctr_domain::force_axis::bit("fz").unwrap();
+    let f = ForceAssist::new([0.0, 0.0, -20.0, 0.0, 0.0, 0.0], fz).unwrap();
+    assert_close!(
+        f.scales(&[3.0, 0.0, -10.0, 0.0, 1.0, 0.0]),
+        [1.0, 1.0, 0.5, 1.0, 1.0, 1.0]
+    );
     assert!((ForceAssist::axis_scale(-20.0, -19.0) - 0.1).abs() < 1e-15);
     assert_eq!(ForceAssist::axis_scale(-20.0, -25.0), 0.1);
     assert_eq!(ForceAssist::axis_scale(-20.0, 5.0), 1.0);
     assert_eq!(ForceAssist::axis_scale(10.0, 5.0), 0.5);
     assert_eq!(ForceAssist::axis_scale(10.0, 15.0), 0.1);
     assert_eq!(ForceAssist::axis_scale(10.0, f64::NAN), 0.1);
-    assert_eq!(ForceAssist::axis_scale(0.0, 1e9), 1.0);
+    assert_eq!(ForceAssist::axis_scale(0.0, 0.0), 0.1);
     assert_eq!(
-        ForceAssist::new([f64::NAN; 6]).unwrap_err().field,
+        ForceAssist::new([f64::NAN; 6], all).unwrap_err().field,
         "reference_wrench"
     );
+}
+
+/// The seed's own force example (appendix C.3.2, `main` of the force assist code): its
+/// frames, reference (5, 10, 0, 0, 0, 0), sensed wrench and sensor origin. The seed's code,
+/// ported line for line here (`Force::buildTf` and the scale loop of `VelocityModify`),
+/// against the library with every axis force-assisted — the seed's default: the four zero
+/// references hold those axes at 0.1.
+#[test]
+fn the_seeds_force_example_reproduces_under_the_default() {
+    let rbc = [[0.866, -0.5, 0.0], [0.5, 0.866, 0.0], [0.0, 0.0, 1.0]];
+    let rbs = [
+        [0.933, 0.067, 0.354],
+        [0.067, 0.933, -0.354],
+        [-0.354, 0.354, 0.866],
+    ];
+    let frc = [5.0, 10.0, 0.0, 0.0, 0.0, 0.0];
+    let fss = [1.0, 6.0, -0.25, 3.0, -0.25, -0.25];
+    let csorg = [1.0, 0.0, 0.2];
+    // The seed: Rcs = Rcb·Rbs; Tf = [[Rcs, 0], [P·Rcs, Rcs]]; Fsc = Tf·Fss.
+    let mul = |a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]| -> [[f64; 3]; 3] {
+        std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| a[i][k] * b[k][j]).sum()))
+    };
+    let rcb: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| rbc[j][i]));
+    let rcs = mul(&rcb, &rbs);
+    let p = [
+        [0.0, -csorg[2], csorg[1]],
+        [csorg[2], 0.0, -csorg[0]],
+        [-csorg[1], csorg[0], 0.0],
+    ];
+    let mid = mul(&p, &rcs);
+    let mut tf = [[0.0; 6]; 6];
+    for i in 0..3 {
+        for j in 0..3 {
+            tf[i][j] = rcs[i][j];
+            tf[i + 3][j + 3] = rcs[i][j];
+            tf[i + 3][j] = mid[i][j];
+        }
+    }
+    let fsc: [f64; 6] = std::array::from_fn(|i| (0..6).map(|j| tf[i][j] * fss[j]).sum());
+    let seed_scale: [f64; 6] = std::array::from_fn(|i| {
+        if frc[i] == 0.0 {
+            0.1
+        } else if frc[i] - fsc[i] > 0.0 {
+            ((frc[i] - fsc[i]) / frc[i]).max(0.1)
+        } else {
+            0.1
+        }
+    });
+    // The library: the constraint frame ᴮ_C R = rbc at the origin, the sensor ᴮ_S R = rbs at
+    // ᴮ_C R · csorg (so that ᶜP_SORG = csorg).
+    let m = |r: [[f64; 3]; 3]| {
+        Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_fn(|i, j| r[i][j]))
+    };
+    let frame = ConstraintFrame {
+        rotation: m(rbc),
+        origin: Vector3::zeros(),
+    };
+    let sensed =
+        wrench_sensor_to_constraint(&frame, &m(rbs), &(m(rbc) * Vector3::from(csorg)), fss);
+    // Forces exactly; moments to the seed's three decimals: its rotations are rounded, so
+    // ᴮ_C Rᵀ·ᴮ_C R is 1e-4 off the identity and the library's ᶜP_SORG (from the sensor's
+    // base position) is not quite `csorg`.
+    assert_close!(sensed[..3], fsc[..3], 1e-12);
+    assert_close!(sensed[3..], fsc[3..], 1e-3);
+    let f = ForceAssist::new(frc, hmctr_domain::force_axis::ALL).unwrap();
+    assert_close!(f.scales(&sensed), seed_scale, 1e-12);
+    // What that is: fx and fy scaled by how close the sensed force is to the reference,
+    // the zero-reference axes at the floor.
+    assert!(seed_scale[0] > 0.1 && seed_scale[0] < 1.0, "{seed_scale:?}");
+    assert_eq!(&seed_scale[2..], &[0.1; 4]);
 }
 
 /// Eqs. 42–43. Constraint frame = world; sensor rotated +90° about z, origin (0,0,1).
@@ -399,6 +478,7 @@ fn seed_config(functions: u8) -> AssistDefinition {
         p1: PP1,
         p2: PP2,
         reference_wrench: [0.0, 0.0, -20.0, 0.0, 0.0, 0.0],
+        force_axes: hmctr_domain::force_axis::ALL,
         safe_distance: SAFE,
         linear_scale: 0.1,
         angular_scale: 0.1,
@@ -409,19 +489,26 @@ fn seed_config(functions: u8) -> AssistDefinition {
 }
 
 /// Force + planar + velocity on the seed example, tool at CP, sensed fz = −10 N in the
-/// constraint frame (Z = world z here):
+/// constraint frame (Z = world z here), force assist on fz only (the other axes left free,
+/// as a cutting task does):
 /// force: z × 0.5 → planar: z × 0.1, wx, wy × 0.1 → velocity: V × k, k = 2 − 3/√42.
 /// V = (0.2k, 0.3k, 0.4·0.05·k) = (0.307418, 0.461127, 0.030742); W = (0.06, 0.01, 0.4).
-/// Scales [k, k, 0.05k, 0.1, 0.1, 1].
+/// Scales [k, k, 0.05k, 0.1, 0.1, 1]. With every axis force-assisted (the seed's default)
+/// the zero references add the floor on every other axis.
 #[test]
 fn chain_force_planar_velocity_golden() {
     let f = assist_fn::FORCE | assist_fn::PLANAR | assist_fn::VELOCITY;
-    let c = AssistChain::from_config(seed_config(f), MIP).unwrap();
+    let mut cfg = seed_config(f);
+    cfg.force_axes = hmctr_domain::force_axis::bit("fz").unwrap();
+    let c = AssistChain::from_config(cfg, MIP).unwrap();
     let out = c.scaling(twist(), CP, [0.0, 0.0, -10.0, 0.0, 0.0, 0.0]);
     let k = 2.0 - 3.0 / 42f64.sqrt();
     assert_close!(out.twist, [0.2 * k, 0.3 * k, 0.02 * k, 0.06, 0.01, 0.4]);
     assert_close!(out.scales, [k, k, 0.05 * k, 0.1, 0.1, 1.0]);
     assert_eq!(out.phase, Phase::Task);
+    let all = AssistChain::from_config(seed_config(f), MIP).unwrap();
+    let out = all.scaling(twist(), CP, [0.0, 0.0, -10.0, 0.0, 0.0, 0.0]);
+    assert_close!(out.scales, [0.1 * k, 0.1 * k, 0.05 * k, 0.01, 0.01, 0.1]);
 }
 
 #[test]
@@ -439,10 +526,16 @@ fn chain_linear_and_subsets() {
     assert_close!(out.twist, twist());
     assert_close!(out.scales, [1.0; 6]);
 
-    // Force alone: world frame, fz −10 of −20 halves vz.
-    let c = AssistChain::from_config(seed_config(assist_fn::FORCE), MIP).unwrap();
+    // Force alone on fz: world frame, fz −10 of −20 halves vz.
+    let mut cfg = seed_config(assist_fn::FORCE);
+    cfg.force_axes = hmctr_domain::force_axis::bit("fz").unwrap();
+    let c = AssistChain::from_config(cfg, MIP).unwrap();
     let out = c.scaling(twist(), CP, [0.0, 0.0, -10.0, 0.0, 0.0, 0.0]);
     assert_close!(out.twist, [0.2, 0.3, 0.2, 0.6, 0.1, 0.4]);
+    // On every axis (the seed's default): the zero references hold the rest at 0.1.
+    let c = AssistChain::from_config(seed_config(assist_fn::FORCE), MIP).unwrap();
+    let out = c.scaling(twist(), CP, [0.0, 0.0, -10.0, 0.0, 0.0, 0.0]);
+    assert_close!(out.twist, [0.02, 0.03, 0.2, 0.06, 0.01, 0.04]);
 
     // Non-finite twist: hold.
     let c = AssistChain::from_config(seed_config(assist_fn::PLANAR), MIP).unwrap();

@@ -17,6 +17,7 @@ fn apply_does_not_allocate() {
         p1: [1.0, 0.0, 1.0],
         p2: [0.0, 1.0, 0.0],
         reference_wrench: [0.0, 0.0, -20.0, 0.0, 0.0, 0.0],
+        force_axes: hmctr_domain::force_axis::ALL,
         safe_distance: 3.0,
         linear_scale: 0.1,
         angular_scale: 0.1,

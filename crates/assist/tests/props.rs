@@ -116,7 +116,7 @@ proptest! {
         // Keep MIP off the line / GP off the projection so the frame's X is well defined
         // (the fallbacks pick a world axis, which is deliberately not rotation-invariant).
         let cfg = AssistDefinition {
-            goal: g, p1: a, p2: b, reference_wrench: reference, safe_distance: safe,
+            goal: g, p1: a, p2: b, reference_wrench: reference, force_axes: hmctr_domain::force_axis::ALL, safe_distance: safe,
             linear_scale: 0.1, angular_scale: 0.1, position_accuracy: 0.01,
             rotation_accuracy: 0.06, functions,
         };
@@ -155,7 +155,7 @@ proptest! {
         let functions = if planar { functions & !assist_fn::LINEAR } else { functions };
         let (p1, p2) = if planar { ([1.0, 0.0, 1.0], [0.0, 1.0, 0.0]) } else { ([1.0, 2.0, 3.0], [-1.0, 0.5, 2.0]) };
         let cfg = AssistDefinition {
-            goal: [0.3, -0.2, 0.1], p1, p2, reference_wrench: reference, safe_distance: safe,
+            goal: [0.3, -0.2, 0.1], p1, p2, reference_wrench: reference, force_axes: hmctr_domain::force_axis::ALL, safe_distance: safe,
             linear_scale, angular_scale, position_accuracy: 0.01, rotation_accuracy: 0.06,
             functions,
         };
@@ -196,12 +196,18 @@ proptest! {
         prop_assert!((v.scale_for_distance(safe) - 1.0).abs() < 1e-15);
     }
 
-    /// Force scale always within [0.1, 1] (1 for a zero reference).
+    /// Force scale always within [0.1, 1]: the floor for a zero reference on a
+    /// force-assisted axis, 1 on an axis left out.
     #[test]
-    fn force_scale_bounds(r in finite(), s in finite()) {
+    fn force_scale_bounds(r in finite(), s in finite(), axes in 0u8..64) {
         let k = ForceAssist::axis_scale(r, s);
         prop_assert!((FORCE_SCALE_FLOOR..=1.0).contains(&k));
-        if r == 0.0 { prop_assert_eq!(k, 1.0); }
+        if r == 0.0 { prop_assert_eq!(k, FORCE_SCALE_FLOOR); }
+        let f = ForceAssist::new([r; 6], axes).unwrap();
+        for (i, k) in f.scales(&[s; 6]).iter().enumerate() {
+            if axes & (1 << i) == 0 { prop_assert_eq!(*k, 1.0); }
+            else { prop_assert_eq!(*k, ForceAssist::axis_scale(r, s)); }
+        }
     }
 
     /// Eq. 43 agrees with the physics of a rigid body: the transformed wrench does the same

@@ -111,6 +111,37 @@ pub mod assist_fn {
     }
 }
 
+/// The six axes of a force-assist reference, `[fx fy fz mx my mz]` in the constraint frame,
+/// as bits of [`AssistDefinition::force_axes`]: which axes force assist scales.
+pub mod force_axis {
+    /// The axes' names, bit i for name i.
+    pub const NAMES: [&str; 6] = ["fx", "fy", "fz", "mx", "my", "mz"];
+
+    /// Every axis: the seed's force assist (§2.4.3.1), where a zero reference means "keep
+    /// this force at zero".
+    pub const ALL: u8 = 0x3f;
+
+    /// `fz+mx`; `all` for every axis, `none` for none.
+    pub fn names(bits: u8) -> String {
+        match bits & ALL {
+            ALL => "all".into(),
+            0 => "none".into(),
+            b => NAMES
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| b & (1 << i) != 0)
+                .map(|(_, n)| *n)
+                .collect::<Vec<_>>()
+                .join("+"),
+        }
+    }
+
+    /// The bit of one axis name.
+    pub fn bit(name: &str) -> Option<u8> {
+        NAMES.iter().position(|n| *n == name).map(|i| 1 << i)
+    }
+}
+
 /// An assist definition as the assist math reads it (`hmctr_assist::AssistChain`): the
 /// fields of the `hmctr/assist/config` sample without its header and padding. SI units,
 /// world frame. `Default` is all zeros, like the sample's.
@@ -126,6 +157,10 @@ pub struct AssistDefinition {
     pub p2: [f64; 3],
     /// Reference wrench in the constraint frame (force assist), N and N·m.
     pub reference_wrench: [f64; 6],
+    /// [`force_axis`] bits: the axes force assist scales (a zero reference on one of them
+    /// holds that force at zero); the others it leaves alone. A plan's definition that
+    /// names none gets [`force_axis::ALL`], as the seed.
+    pub force_axes: u8,
     /// Velocity assist safe distance, m.
     pub safe_distance: f64,
     /// Scale of the constrained linear axes (seed: 0.1).

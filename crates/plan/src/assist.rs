@@ -98,6 +98,9 @@ pub struct AssistDef {
     /// Force assist reference wrench `[Fx Fy Fz Mx My Mz]` in the constraint frame,
     /// N and N·m (`wrench`).
     pub wrench: Option<[f64; 6]>,
+    /// The axes force assist scales, `hmctr_domain::force_axis` bits (`force_axes fz+mx`);
+    /// `None`: all six, as the seed (a zero reference then holds that force at zero).
+    pub force_axes: Option<u8>,
 }
 
 /// Why an [`AssistDef`] is unusable; `key` is the file key to blame.
@@ -143,6 +146,7 @@ impl AssistDef {
             ("linear_scale", constrained, self.linear_scale.is_some()),
             ("angular_scale", constrained, self.angular_scale.is_some()),
             ("wrench", f.force, self.wrench.is_some()),
+            ("force_axes", f.force, self.force_axes.is_some()),
         ]
         .iter()
         .filter(|(_, used, given)| *given && !used)
@@ -206,6 +210,14 @@ impl AssistDef {
             .is_some_and(|w| !w.iter().all(|v| v.is_finite()))
         {
             return Err(err("wrench", "wrench must be finite"));
+        }
+        if let Some(axes) = self.force_axes {
+            if axes == 0 || axes & !hmctr_domain::force_axis::ALL != 0 {
+                return Err(err(
+                    "force_axes",
+                    format!("force_axes {axes:#04x} names no axis fx … mz"),
+                ));
+            }
         }
 
         let need = |key: &'static str, given: bool, func: &str| {

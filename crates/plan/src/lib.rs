@@ -38,6 +38,7 @@
 //! | `safe` | distance from GP where velocity scaling starts, > 0 | mm | velocity (required) |
 //! | `linear_scale`, `angular_scale` | scale of the constrained axes, (0, 1] | — | planar, linear (optional; executive default 0.1) |
 //! | `wrench` | Fx Fy Fz Mx My Mz reference | N, N·m | force (required) |
+//! | `force_axes` | the axes force assist scales: `fx`, `fy`, `fz`, `mx`, `my`, `mz` joined with `+`, or `all` | — | force (optional; default all six, as the seed: a zero reference holds that force at zero) |
 //!
 //! Planar needs gp, p1, p2 pairwise ≥ 1 mm apart and not collinear; linear needs p1 and
 //! p2 ≥ 1 mm apart (see [`AssistDef::validate`]). A key none of the selected functions

@@ -61,7 +61,7 @@ pub const MOVE_KEYS: [&str; 9] = [
 
 /// Keys of a `teleop_assist` definition and how many numbers each takes (`function`
 /// takes one word).
-pub const ASSIST_KEYS: [(&str, usize); 8] = [
+pub const ASSIST_KEYS: [(&str, usize); 9] = [
     ("function", 1),
     ("gp", 3),
     ("p1", 3),
@@ -70,7 +70,11 @@ pub const ASSIST_KEYS: [(&str, usize); 8] = [
     ("linear_scale", 1),
     ("angular_scale", 1),
     ("wrench", 6),
+    ("force_axes", 1),
 ];
+
+/// Keys that take one word, not numbers.
+const WORD_KEYS: [&str; 2] = ["function", "force_axes"];
 
 /// A whitespace-separated word and its 1-based column (in characters).
 #[derive(Debug, Clone, Copy)]
@@ -437,11 +441,15 @@ fn parse_assist(
             ));
         }
         columns.push((key, key_token.column));
-        if key == "function" {
+        if WORD_KEYS.contains(&key) {
             let Some(value) = tokens.get(i + 1) else {
-                return Err(ctx.error(key_token.column, "function has no value".into(), None));
+                return Err(ctx.error(key_token.column, format!("{key} has no value"), None));
             };
-            def.functions = parse_functions(ctx, value)?;
+            if key == "function" {
+                def.functions = parse_functions(ctx, value)?;
+            } else {
+                def.force_axes = Some(parse_force_axes(ctx, value)?);
+            }
             i += 2;
             continue;
         }
@@ -515,6 +523,35 @@ fn parse_functions(ctx: &LineCtx, token: &Token) -> Result<AssistFunctions, Plan
         *flag = true;
     }
     Ok(functions)
+}
+
+/// `fz+mx` (or `all`): the axes force assist scales.
+fn parse_force_axes(ctx: &LineCtx, token: &Token) -> Result<u8, PlanError> {
+    use hmctr_domain::force_axis;
+    if token.text == "all" {
+        return Ok(force_axis::ALL);
+    }
+    let mut bits = 0;
+    let mut offset = 0;
+    for name in token.text.split('+') {
+        let column = token.column + offset;
+        offset += name.chars().count() + 1;
+        let Some(bit) = force_axis::bit(name) else {
+            return Err(ctx.error(
+                column,
+                format!(
+                    "unknown force axis \"{name}\", expected {} joined by +, or all",
+                    force_axis::NAMES.join(", ")
+                ),
+                hint_for(name, &force_axis::NAMES),
+            ));
+        };
+        if bits & bit != 0 {
+            return Err(ctx.error(column, format!("force axis {name} given twice"), None));
+        }
+        bits |= bit;
+    }
+    Ok(bits)
 }
 
 /// Parses an assist definition on its own — the keys of a `teleop_assist` step, e.g.

@@ -89,5 +89,11 @@ fn assist_fields(def: &AssistDef) -> Vec<String> {
     if let Some(w) = def.wrench {
         fields.push(field("wrench", &w, PLAIN));
     }
+    if let Some(axes) = def.force_axes {
+        fields.push(format!(
+            "force_axes {}",
+            hmctr_domain::force_axis::names(axes)
+        ));
+    }
     fields
 }

@@ -272,9 +272,55 @@ fn the_briefs_assist_example_parses_and_warns_about_unused_keys() {
     assert_eq!(write(&plan), full);
 }
 
+/// `force_axes` names the axes force assist scales; left out, all six (the seed's default).
+#[test]
+fn force_axes_read_and_write_back() {
+    let text = "1 teleop_assist function force wrench 0 0 -20 0 0 0 force_axes fz+mx\n";
+    let plan = parse(text, &ParseOptions::new("p")).unwrap();
+    let Action::TeleopAssist(Some(def)) = &plan.steps[0].action else {
+        panic!()
+    };
+    let (fz, mx) = (
+        hmctr_domain::force_axis::bit("fz").unwrap(),
+        hmctr_domain::force_axis::bit("mx").unwrap(),
+    );
+    assert_eq!(def.force_axes, Some(fz | mx));
+    // Written back (with the writer's separator), it reads as the same plan.
+    let again = parse(&write(&plan), &ParseOptions::new("p")).unwrap();
+    assert_eq!(again.steps, plan.steps);
+    let all = parse(
+        "1 teleop_assist function force wrench 0 0 -20 0 0 0 force_axes all\n",
+        &ParseOptions::new("p"),
+    )
+    .unwrap();
+    let Action::TeleopAssist(Some(def)) = &all.steps[0].action else {
+        panic!()
+    };
+    assert_eq!(def.force_axes, Some(hmctr_domain::force_axis::ALL));
+    // Without +force the key is noticed as unused.
+    let stray = parse(
+        "1 teleop_assist function linear p1 0 0 0 p2 0 0 100 force_axes fz\n",
+        &ParseOptions::new("p"),
+    )
+    .unwrap();
+    assert!(
+        stray.warnings[0].message.contains("force_axes"),
+        "{:?}",
+        stray.warnings
+    );
+}
+
 #[test]
 fn assist_definitions_are_validated() {
-    let cases: [(&str, &str); 14] = [
+    let cases: [(&str, &str); 16] = [
+        (
+            "1 teleop_assist function force wrench 0 0 -20 0 0 0 force_axes fz+mq",
+            "unknown force axis \"mq\", expected fx, fy, fz, mx, my, mz joined by +, or all",
+        ),
+        (
+            "1 teleop_assist function force wrench 0 0 -20 0 0 0 force_axes fz+fz",
+            "force axis fz given twice",
+        ),
         (
             "1 teleop_assist function planr",
             "unknown assist function \"planr\", expected planar, linear, velocity or force",

@@ -68,21 +68,24 @@ fn assist_def() -> impl Strategy<Value = AssistDef> {
         (any::<bool>(), any::<bool>(), any::<bool>(), any::<bool>()),
         (point(), point(), point(), any::<bool>()),
         (mm(1, 50000), scale.clone(), scale),
-        [
-            newtons(),
-            newtons(),
-            newtons(),
-            newtons(),
-            newtons(),
-            newtons(),
-        ],
+        (
+            [
+                newtons(),
+                newtons(),
+                newtons(),
+                newtons(),
+                newtons(),
+                newtons(),
+            ],
+            proptest::option::of(1u8..64),
+        ),
     )
         .prop_map(
             |(
                 (planar, linear, velocity, force),
                 (gp, p1, p2, linear_gp),
                 (safe, ls, as_),
-                wrench,
+                (wrench, axes),
             )| {
                 let f = AssistFunctions {
                     planar,
@@ -100,6 +103,7 @@ fn assist_def() -> impl Strategy<Value = AssistDef> {
                     linear_scale: ls.filter(|_| constrained),
                     angular_scale: as_.filter(|_| constrained),
                     wrench: f.force.then_some(wrench),
+                    force_axes: axes.filter(|_| f.force),
                 }
             },
         )

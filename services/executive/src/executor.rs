@@ -751,8 +751,8 @@ impl Executor {
         let c = &self.published_assist;
         let body = format!(
             "operator definition: {}\noperator choice: {}\nin force: {}\n  goal {} mm\n  p1 {} mm\n  p2 {} mm\n  \
-             safe distance {:.1} mm, scales linear {} angular {}\n  reference wrench {:?} N, N·m\n  \
-             accuracy {:.1} mm, {:.3} rad",
+             safe distance {:.1} mm, scales linear {} angular {}\n  reference wrench {:?} N, N·m \
+             on {}\n  accuracy {:.1} mm, {:.3} rad",
             self.operator_definition
                 .as_ref()
                 .map_or("none", |(_, t)| t.as_str()),
@@ -765,6 +765,7 @@ impl Executor {
             c.linear_scale,
             c.angular_scale,
             c.reference_wrench,
+            shared_types::force_axis::names(c.force_axes),
             c.position_accuracy * 1e3,
             c.rotation_accuracy,
         );
@@ -977,6 +978,7 @@ fn assist_config(d: &hmctr_plan::AssistDef) -> AssistConfig {
         p1: d.p1_m.unwrap_or_default(),
         p2: d.p2_m.unwrap_or_default(),
         reference_wrench: d.wrench.unwrap_or_default(),
+        force_axes: d.force_axes.unwrap_or(shared_types::force_axis::ALL),
         safe_distance: d.safe_distance_m.unwrap_or(0.0),
         linear_scale: d.linear_scale.unwrap_or(base.linear_scale),
         angular_scale: d.angular_scale.unwrap_or(base.angular_scale),

@@ -59,6 +59,7 @@ impl Echo for AssistConfig {
             "functions": assist_fn::names(self.functions),
             "goal_m": self.goal, "p1_m": self.p1, "p2_m": self.p2,
             "reference_wrench_n_nm": self.reference_wrench,
+            "force_axes": shared_types::force_axis::names(self.force_axes),
             "safe_distance_m": self.safe_distance,
             "linear_scale": self.linear_scale,
             "angular_scale": self.angular_scale,

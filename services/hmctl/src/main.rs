@@ -277,6 +277,10 @@ enum AssistCmd {
         #[arg(long, num_args = 6, allow_negative_numbers = true,
               value_names = ["FX", "FY", "FZ", "MX", "MY", "MZ"])]
         wrench: Option<Vec<f64>>,
+        /// The axes force assist scales: fx, fy, fz, mx, my, mz joined by `+`, or all (the
+        /// default, as the seed: a zero reference holds that force at zero).
+        #[arg(long, value_name = "AXES")]
+        force_axes: Option<String>,
     },
     /// Clear the operator's assist definition (teleoperation without assist).
     Off,
@@ -290,6 +294,7 @@ fn assist_text(
     points: [(&str, &Option<Vec<f64>>); 3],
     numbers: [(&str, Option<f64>); 3],
     wrench: &Option<Vec<f64>>,
+    force_axes: &Option<String>,
 ) -> String {
     let mut t = format!("function {functions}");
     for (key, p) in points {
@@ -307,6 +312,9 @@ fn assist_text(
         for v in w {
             t += &format!(" {v}");
         }
+    }
+    if let Some(axes) = force_axes {
+        t += &format!(" force_axes {axes}");
     }
     t
 }
@@ -663,6 +671,7 @@ fn run(cmd: Cmd) -> anyhow::Result<ExitCode> {
                     linear_scale,
                     angular_scale,
                     wrench,
+                    force_axes,
                 } => {
                     let text = assist_text(
                         &functions,
@@ -673,6 +682,7 @@ fn run(cmd: Cmd) -> anyhow::Result<ExitCode> {
                             ("angular_scale", angular_scale),
                         ],
                         &wrench,
+                        &force_axes,
                     );
                     check_assist_flags(&text)?;
                     executive::define_assist(&ipc, &text)?
@@ -818,6 +828,7 @@ mod tests {
                     ("angular_scale", None),
                 ],
                 &None,
+                &None,
             )
         };
         let e = check_assist_flags(&text(None, None))
@@ -837,6 +848,13 @@ mod tests {
         assert_eq!(
             e,
             "assist set --linear-scale: --linear-scale must be in (0, 1]"
+        );
+        let e = check_assist_flags("function force wrench 0 0 -20 0 0 0 force_axes fz+mq")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("assist set --force-axes: unknown force axis \"mq\""),
+            "{e}"
         );
         assert!(check_assist_flags(&text(Some(vec![1.0, 2.0, 9.0]), None)).is_ok());
     }
