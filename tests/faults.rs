@@ -151,6 +151,11 @@ struct Recorder {
     proc: Option<Proc>,
     files: Vec<std::path::PathBuf>,
     blind: Vec<(u64, u64)>,
+    /// When the running recorder was started.
+    spawned_ns: u64,
+    /// Recorders killed before they said they were recording (`hmctl record` promises a
+    /// recording only from its "recording N topics to FILE" line): their files may not exist.
+    killed_starting: Vec<std::path::PathBuf>,
 }
 
 impl Recorder {
@@ -161,6 +166,8 @@ impl Recorder {
             proc: None,
             files: Vec::new(),
             blind: Vec::new(),
+            spawned_ns: 0,
+            killed_starting: Vec::new(),
         };
         r.spawn();
         r
@@ -169,6 +176,7 @@ impl Recorder {
     fn spawn(&mut self) {
         let file = self.dir.join(format!("storm-{}.rec", self.files.len() + 1));
         let path = file.to_string_lossy().into_owned();
+        self.spawned_ns = monotonic_ns();
         self.proc = Some(hmctl(&self.instance, "hmctl-record", &["record", &path]));
         self.files.push(file);
     }
@@ -178,11 +186,19 @@ impl Recorder {
         let Some(mut p) = self.proc.take() else {
             return false;
         };
+        let recording = p.lines_so_far().iter().any(|l| l.starts_with("recording "));
         p.signal(Signal::SIGKILL);
         let _ = p.wait_exit(Duration::from_secs(10));
+        // Killed while it was starting: it recorded nothing, from its start.
+        let from = if recording {
+            t0
+        } else {
+            self.killed_starting.extend(self.files.last().cloned());
+            self.spawned_ns
+        };
         std::thread::sleep(Duration::from_secs(1));
         self.spawn();
-        self.blind.push((t0, monotonic_ns()));
+        self.blind.push((from, monotonic_ns()));
         true
     }
 
@@ -320,6 +336,9 @@ fn play_storm(
 fn assert_recorded_without_gaps(recorder: &Recorder, report: &str) -> (u64, u64) {
     let mut stamps: Vec<(u64, u64)> = Vec::new();
     for (k, file) in recorder.files.iter().enumerate() {
+        if recorder.killed_starting.contains(file) && !file.exists() {
+            continue;
+        }
         let rec = hmctr_record::Recording::load(file)
             .unwrap_or_else(|e| panic!("recording {} unreadable: {e}\n{report}", file.display()));
         let last = k + 1 == recorder.files.len();
@@ -436,8 +455,27 @@ fn the_demo_finishes_through_kills_and_stops_of_every_process_but_the_servo() {
     demo_done.store(true, std::sync::atomic::Ordering::Relaxed);
     let s1 = monotonic_ns();
     let (faults, recorder, recorder_exit) = storm.join().unwrap();
+    // A second baseline after the storm, the lab idle again as before it: the servo is held
+    // to the quieter of the two (the stricter bound), so a host disturbance in one window
+    // neither hides nor invents a change.
+    std::thread::sleep(Duration::from_secs(2));
+    let a0 = monotonic_ns();
+    std::thread::sleep(Duration::from_secs(10));
+    let a1 = monotonic_ns();
     std::thread::sleep(Duration::from_millis(1100));
-    let baseline = watch.window(b0, b1);
+    let (before, after) = (watch.window(b0, b1), watch.window(a0, a1));
+    println!(
+        "baselines: before the storm p99.9 {:.1} µs (host {:.1} µs), after it {:.1} µs (host {:.1} µs)",
+        before.p999_ns as f64 / 1e3,
+        before.host_p999_ns as f64 / 1e3,
+        after.p999_ns as f64 / 1e3,
+        after.host_p999_ns as f64 / 1e3
+    );
+    let baseline = if after.p999_ns < before.p999_ns {
+        after
+    } else {
+        before
+    };
     let stormy = watch.window(s0, s1);
     drop(watch);
 
@@ -501,8 +539,10 @@ fn the_demo_finishes_through_kills_and_stops_of_every_process_but_the_servo() {
     );
     let (recorded, gaps) = assert_recorded_without_gaps(&recorder, &report);
     println!(
-        "recorded {recorded} servo samples in {} files, {gaps} gaps, each in a recorder fault",
-        recorder.files.len()
+        "recorded {recorded} servo samples in {} files, {gaps} gaps, each in a recorder fault; \
+         {} recorders killed while starting (before their \"recording\" line)",
+        recorder.files.len(),
+        recorder.killed_starting.len()
     );
     assert!(
         injected.len() >= faults.len() / 2,
