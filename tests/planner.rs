@@ -47,6 +47,16 @@ fn hmctl_offline(args: &[&str]) -> (i32, String) {
     (out.status.code().unwrap_or(-1), text)
 }
 
+/// The servo's `[motion] position_margin_deg`, rad, as `hmctl plan make` reads it.
+fn servo_margin() -> f64 {
+    let text = std::fs::read_to_string(config_dir().join("servo.toml")).unwrap();
+    let servo: toml::Value = toml::from_str(&text).unwrap();
+    servo["motion"]["position_margin_deg"]
+        .as_float()
+        .unwrap()
+        .to_radians()
+}
+
 fn spec_path() -> PathBuf {
     config_dir().join("plans/mockup-cuts.toml")
 }
@@ -156,6 +166,7 @@ fn the_plan_made_for_the_mockup_runs_end_to_end_with_the_saw_crossing_each_pipe_
             config: &config,
             model: model.parts(),
             titan: &titan,
+            joint_margin: servo_margin(),
         },
     )
     .unwrap();

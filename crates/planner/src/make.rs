@@ -30,6 +30,9 @@ pub struct Inputs<'a> {
     /// The master part list's parts, in the model file's order.
     pub model: &'a [Part],
     pub titan: &'a Titan2,
+    /// How far inside each joint's range every goal must be, rad: the servo's
+    /// `position_margin_deg` (it refuses a move whose goal is closer to a limit).
+    pub joint_margin: f64,
 }
 
 /// What one plan step is for, beside what it does.
@@ -168,6 +171,22 @@ impl<'a> Builder<'a> {
             // The plan file's resolution, as the executive will read it.
             let m = move_to(pose, 0.0, 1.0);
             q = t.ik(&m.pose(), &q).map_err(|e| unreachable(&e))?;
+            let margin = self.inputs.joint_margin;
+            if let Some(i) = (0..6).find(|&i| {
+                let l = &t.limits[i];
+                q[i] < l.min + margin || q[i] > l.max - margin
+            }) {
+                let l = &t.limits[i];
+                return Err(format!(
+                    "out of the arm's reach: joint {} ({}) would be at {:.1}°, within the servo's {:.1}° margin of its range [{:.0}°, {:.0}°]",
+                    i + 1,
+                    t.joint_names()[i],
+                    q[i].to_degrees(),
+                    margin.to_degrees(),
+                    l.min.to_degrees(),
+                    l.max.to_degrees()
+                ));
+            }
             if t.branch_of(&q) != branch {
                 return Err(format!(
                     "only on another IK branch ({}; the arm is on {})",
@@ -577,7 +596,11 @@ fn finish(b: Builder<'_>, start: Joints) -> Result<Made, Refusal> {
     let plan = hmctr_plan::parse(&text, &ParseOptions::new("(planned)"))
         .expect("the planner writes plans its parser reads");
     let inputs = b.inputs;
-    let mut report = hmctr_plan::check(&plan, inputs.titan, &start, &CheckOptions::default());
+    let options = CheckOptions {
+        joint_margin_rad: inputs.joint_margin,
+        ..CheckOptions::default()
+    };
+    let mut report = hmctr_plan::check(&plan, inputs.titan, &start, &options);
     let tools: Vec<_> = inputs
         .config
         .tools

@@ -9,6 +9,16 @@ use nalgebra::{Point3, UnitQuaternion, Vector3};
 
 const MODEL: &str = include_str!("../../../config/models/mockup.model");
 const SPEC: &str = include_str!("../../../config/plans/mockup-cuts.toml");
+const SERVO: &str = include_str!("../../../config/servo.toml");
+
+/// The servo's `[motion] position_margin_deg`, rad: it refuses goals closer to a limit.
+fn servo_margin() -> f64 {
+    let servo: toml::Value = toml::from_str(SERVO).unwrap();
+    servo["motion"]["position_margin_deg"]
+        .as_float()
+        .unwrap()
+        .to_radians()
+}
 
 struct World {
     config: PlannerConfig,
@@ -35,6 +45,7 @@ fn plan(w: &World, spec: &str) -> Result<Made, Refusal> {
             config: &w.config,
             model: w.model.parts(),
             titan: &w.titan,
+            joint_margin: servo_margin(),
         },
     )
 }
@@ -197,20 +208,28 @@ fn the_assisted_cuts_definition_is_its_cut_plane() {
 #[test]
 fn a_cut_whose_approach_hits_another_part_is_refused_naming_both() {
     let mut w = world();
-    // A 2 in pipe parallel to the 3 in one, 200 mm in front of it (toward the arm) and a
-    // little higher: in the way of every approach from the arm's side.
+    // A 2 in pipe parallel to the 3 in one, across the saw's way in: its axis where the
+    // blade passes between the clear point and the approach point of the cut at 45°.
+    let cut = hmctr_planner::CutPlane::new(
+        &w.model.parts()[0],
+        0.85,
+        45f64.to_radians(),
+        &Point3::from(w.titan.mount.translation.vector),
+    )
+    .unwrap();
+    let across = cut.centre - cut.direction.into_inner() * (cut.radius + 0.010 + 0.025 + 0.075);
     let q = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -std::f64::consts::FRAC_PI_2);
     let pipe = Part::pipe(
         NominalSize::Nps2,
         Schedule::Sch40,
-        Point3::new(1.25, -0.7, 1.23),
+        Point3::new(across.x, -0.7, across.z),
         q,
         1.4,
     )
     .unwrap();
     w.model.add(pipe).unwrap();
     let spec = format!(
-        "{HEAD}via_after_fetch = [[100, 1200, 1300, 90, 45, 0]]\n[[cut]]\npart = 1\noffset_mm = 850\napproach_deg = 30\n"
+        "{HEAD}via_after_fetch = [[100, 1200, 1300, 90, 45, 0]]\n[[cut]]\npart = 1\noffset_mm = 850\napproach_deg = 45\n"
     );
     let e = refused(&w, &spec);
     assert!(e.starts_with("spec.toml:4: cut[1]: "), "{e}");

@@ -368,8 +368,24 @@ impl Executor {
             if running && p.segment_id != 0 && s.segment_id != p.segment_id {
                 let since = *self.segment_unseen_since.get_or_insert(s.stamp_ns);
                 if s.stamp_ns.saturating_sub(since) >= SEGMENT_RESEND_NS {
-                    self.segment_resends += 1;
                     let n = self.step_number(p.index);
+                    // The servo refuses this move: sending it again cannot help. Pause and
+                    // say why, rather than resend for ever.
+                    if ServoFaults::from_bits_retain(s.faults)
+                        .contains(ServoFaults::SEGMENT_REJECTED)
+                    {
+                        self.segment_unseen_since = None;
+                        self.state = State::auto(SubchainState::Pause);
+                        self.controller_mode = ControllerMode::Pause;
+                        self.say(format!(
+                            "step {n}: the servo refused its move (the goal is outside the joint \
+                             limits less the servo's margin, not finite, or too fast for its \
+                             duration): paused; check the plan against the servo's margin, then \
+                             Quit, or Continue to send it again"
+                        ));
+                        return;
+                    }
+                    self.segment_resends += 1;
                     self.say(format!(
                         "step {n}: the servo has not taken its move in {} ms: sent again",
                         SEGMENT_RESEND_NS / 1_000_000

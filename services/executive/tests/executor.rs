@@ -430,6 +430,41 @@ fn an_unwritable_journal_pauses_the_plan_before_the_next_action() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A move the servo refuses (its goal inside the servo's margin of a joint limit, say) is not
+/// sent again for ever: the servo flags SEGMENT_REJECTED while it holds, and the executive
+/// pauses the plan with the reason after one resend period.
+#[test]
+fn a_move_the_servo_refuses_pauses_the_plan_saying_so() {
+    use hmctr_executive::executor::SEGMENT_RESEND_NS;
+    let dir = state_dir("refused");
+    let (mut ex, _) = Executor::new(Titan2::nominal(), dir.clone(), 1.0);
+    let mut out = Record::default();
+    assert!(
+        ex.load_plan("fig3.plan", &fixture("fig3.plan"), false, true)
+            .accepted
+    );
+    start(&mut ex, &mut out);
+    let refusing = |ns: u64| ServoState {
+        stamp_ns: ns,
+        faults: shared_types::ServoFaults::SEGMENT_REJECTED.bits(),
+        ..servo(None)
+    };
+    let t0 = 1_000_000_000;
+    ex.observe(Some(&refusing(t0)), true, &mut out);
+    assert_eq!(ex.state.sub, SubchainState::Exec);
+    ex.observe(Some(&refusing(t0 + SEGMENT_RESEND_NS)), true, &mut out);
+    assert_eq!(ex.state.sub, SubchainState::Pause);
+    assert_eq!(out.segments.len(), 1, "not sent again");
+    assert!(
+        ex.messages
+            .iter()
+            .any(|m| m.contains("step 1: the servo refused its move")),
+        "{:?}",
+        ex.messages
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// A move's segment that never reached the servo (its sample lost: a publish refused while a
 /// killed process's ports were being cleaned) is sent again, the same segment, once the servo
 /// has gone `SEGMENT_RESEND_NS` without taking it, and again each such time; once the servo

@@ -376,10 +376,12 @@ impl Arrivals {
         }
     }
 
-    /// The line for move `step`, which has just ended, with the tool where `state` has it.
+    /// The line for move `step`, which has just ended, with the tool where `state` has it;
+    /// `None` for a step that is no move, or was reported already.
     fn ended(&mut self, step: u32, state: Option<&ServoState>) -> Option<String> {
-        let goal = self.goals.get(&step)?;
         let s = state?;
+        // Each move once: the step's end is seen when the next begins, or the plan ends.
+        let goal = self.goals.remove(&step)?;
         let [x, y, z, w] = s.tool_orientation;
         let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
         let mm = (nalgebra::Vector3::from(s.tool_position) - goal.translation.vector).norm() * 1e3;

@@ -168,7 +168,14 @@ pub fn running() -> bool {
 /// `plan check` with no executive: the same parse and check the executive runs, with the arm
 /// model in `titan2` and from the pose the executive assumes without a servo
 /// ([`hmctr_plan::assumed_start`]), durations as written. Prints the report.
-pub fn check_offline(titan2: &Path, file: &Path, legacy: bool) -> anyhow::Result<bool> {
+/// `joint_margin`: the servo's `position_margin_deg`, rad (a goal closer to a limit is one
+/// it refuses).
+pub fn check_offline(
+    titan2: &Path,
+    joint_margin: f64,
+    file: &Path,
+    legacy: bool,
+) -> anyhow::Result<bool> {
     let text = std::fs::read_to_string(file).map_err(|e| anyhow!("{}: {e}", file.display()))?;
     let model =
         hmctr_kinematics::Titan2::load(titan2).map_err(|e| anyhow!("{}: {e}", titan2.display()))?;
@@ -188,17 +195,22 @@ pub fn check_offline(titan2: &Path, file: &Path, legacy: bool) -> anyhow::Result
         }
     };
     let start = hmctr_plan::assumed_start();
-    let report = hmctr_plan::check(&plan, &model, &start, &hmctr_plan::CheckOptions::default());
+    let options = hmctr_plan::CheckOptions {
+        joint_margin_rad: joint_margin,
+        ..hmctr_plan::CheckOptions::default()
+    };
+    let report = hmctr_plan::check(&plan, &model, &start, &options);
     println!("{report}");
     let ok = report.is_ok();
     println!(
-        "{name}: {} (offline, no executive running: arm model {}, from the home pose)",
+        "{name}: {} (offline, no executive running: arm model {}, the servo's {:.1}° joint margin, from the home pose)",
         if ok {
             "check passed"
         } else {
             "the plan fails its check"
         },
-        titan2.display()
+        titan2.display(),
+        joint_margin.to_degrees()
     );
     Ok(ok)
 }

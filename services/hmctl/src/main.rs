@@ -605,8 +605,13 @@ fn run(cmd: Cmd) -> anyhow::Result<ExitCode> {
             command: PlanCmd::Check { file, legacy },
         } if !executive::running() => {
             let paths = lab::LabPaths::discover(&hmctr_ipc::instance())?;
-            let ok =
-                executive::check_offline(&paths.config_dir.join("titan2.toml"), &file, legacy)?;
+            let margin = planner::servo_joint_margin(&paths.config_dir)?;
+            let ok = executive::check_offline(
+                &paths.config_dir.join("titan2.toml"),
+                margin,
+                &file,
+                legacy,
+            )?;
             Ok(if ok {
                 ExitCode::SUCCESS
             } else {

@@ -17,6 +17,23 @@ pub struct Tools {
     pub config: PlannerConfig,
     pub config_path: PathBuf,
     pub titan: hmctr_kinematics::Titan2,
+    /// The servo's `[motion] position_margin_deg`, rad.
+    pub joint_margin: f64,
+}
+
+/// The servo's `[motion] position_margin_deg` from `servo.toml`, rad: a plan whose goal lies
+/// closer to a joint limit is one the servo refuses, so the checks here demand it too.
+pub fn servo_joint_margin(config_dir: &Path) -> anyhow::Result<f64> {
+    let path = config_dir.join("servo.toml");
+    let servo: toml::Value =
+        toml::from_str(&read(&path)?).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    servo
+        .get("motion")
+        .and_then(|m| m.get("position_margin_deg"))
+        .and_then(toml::Value::as_float)
+        .filter(|m| m.is_finite() && *m >= 0.0)
+        .map(f64::to_radians)
+        .ok_or_else(|| anyhow!("{}: no [motion] position_margin_deg", path.display()))
 }
 
 impl Tools {
@@ -31,6 +48,7 @@ impl Tools {
             config,
             config_path,
             titan,
+            joint_margin: servo_joint_margin(config_dir)?,
         })
     }
 
@@ -62,6 +80,7 @@ impl Tools {
             config: &self.config,
             model: model.parts(),
             titan: &self.titan,
+            joint_margin: self.joint_margin,
         };
         Ok(make(&spec, inputs).map(|made| Planned {
             header: format!(
