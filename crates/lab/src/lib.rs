@@ -254,14 +254,20 @@ impl Member {
 /// The value of `key=` in a unit file's `[Service]` section (the last one wins, as systemd
 /// reads it).
 pub fn unit_value<'a>(unit: &'a str, key: &str) -> Option<&'a str> {
+    unit_values(unit, key).pop()
+}
+
+/// Every value of `key=` in a unit file's `[Service]` section, in order: the keys a unit may
+/// give more than once (`DeviceAllow=`, `SystemCallFilter=`).
+pub fn unit_values<'a>(unit: &'a str, key: &str) -> Vec<&'a str> {
     let mut section = "";
-    let mut found = None;
+    let mut found = Vec::new();
     for line in unit.lines().map(str::trim) {
         if line.starts_with('[') {
             section = line;
         } else if section == "[Service]" {
             if let Some(v) = line.strip_prefix(key).and_then(|r| r.strip_prefix('=')) {
-                found = Some(v.trim());
+                found.push(v.trim());
             }
         }
     }
@@ -411,6 +417,10 @@ mod tests {
         assert_eq!(unit_value(unit, "ExecStart"), Some("/usr/local/bin/a --b"));
         assert_eq!(unit_value(unit, "RestartSec"), Some("1s"));
         assert_eq!(unit_value(unit, "Restart"), None);
+        let unit = "[Service]\nDeviceAllow=/dev/a rw\nDevicePolicy=closed\nDeviceAllow=/dev/b r\n";
+        assert_eq!(unit_values(unit, "DeviceAllow"), ["/dev/a rw", "/dev/b r"]);
+        assert_eq!(unit_value(unit, "DeviceAllow"), Some("/dev/b r"));
+        assert!(unit_values(unit, "Device").is_empty());
     }
 
     #[test]
