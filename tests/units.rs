@@ -622,39 +622,26 @@ fn the_udev_rules_create_every_device_the_default_configs_name() {
     );
 }
 
-/// A unit allows exactly the devices its config names (`DevicePolicy=closed`), read-write; a
-/// unit whose config names none gets a private /dev.
+/// A unit whose config names no device gets a private /dev. One that opens devices opens them
+/// by the files' group (the udev rules' `hmctr`, 0660) and has no device ACL: systemd resolves
+/// `DeviceAllow=` names once, at the unit's start, so an adapter that enumerates later at
+/// boot, or comes back under another ttyUSB number, would be refused until a restart.
 #[test]
-fn each_unit_allows_exactly_the_devices_its_config_names() {
+fn a_unit_opening_no_device_has_a_private_dev_and_one_opening_devices_no_device_acl() {
     for d in deployed() {
-        let mut allowed: Vec<&str> = hmctr_lab::unit_values(&d.text, "DeviceAllow")
-            .into_iter()
-            .map(|v| match v.split_whitespace().collect::<Vec<_>>()[..] {
-                [path, "rw"] => path,
-                _ => panic!("{}: DeviceAllow={v}, not PATH rw", d.unit),
-            })
-            .collect();
-        allowed.sort();
-        assert_eq!(
-            allowed,
-            d.nodes(),
-            "{}: DeviceAllow= against config/{}",
-            d.unit,
-            d.config
-        );
-        if allowed.is_empty() {
-            assert_eq!(
-                hmctr_lab::unit_value(&d.text, "PrivateDevices"),
-                Some("yes"),
-                "{}: opens no device",
-                d.unit
-            );
+        let acl = hmctr_lab::unit_values(&d.text, "DeviceAllow");
+        let policy = hmctr_lab::unit_value(&d.text, "DevicePolicy");
+        let private = hmctr_lab::unit_value(&d.text, "PrivateDevices");
+        if d.nodes().is_empty() {
+            assert_eq!(private, Some("yes"), "{}: opens no device", d.unit);
         } else {
-            assert_eq!(
-                hmctr_lab::unit_value(&d.text, "DevicePolicy"),
-                Some("closed"),
-                "{}",
-                d.unit
+            assert!(
+                acl.is_empty() && policy.is_none() && private != Some("yes"),
+                "{}: opens {:?} (config/{}) but has DeviceAllow={acl:?}, DevicePolicy={policy:?}, \
+                 PrivateDevices={private:?}",
+                d.unit,
+                d.nodes(),
+                d.config
             );
         }
     }
