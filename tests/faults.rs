@@ -153,8 +153,8 @@ struct Recorder {
     blind: Vec<(u64, u64)>,
     /// When the running recorder was started.
     spawned_ns: u64,
-    /// Recorders killed before they said they were recording (`hmctl record` promises a
-    /// recording only from its "recording N topics to FILE" line): their files may not exist.
+    /// Recorders killed before they had created their files (`hmctl record` records from
+    /// then on, and says so): they recorded nothing.
     killed_starting: Vec<std::path::PathBuf>,
 }
 
@@ -212,9 +212,16 @@ impl Recorder {
         true
     }
 
-    /// Stops the recorder as Ctrl-C does; it must end cleanly.
+    /// Stops the recorder as Ctrl-C does; it must end cleanly. As a person would, only once
+    /// it is recording (its file there): a Ctrl-C while it starts, before its handler is
+    /// installed, ends it by the signal — the CI's storm, whose last fault may be a recorder
+    /// kill, hit that.
     fn finish(&mut self) -> Option<i32> {
         let mut p = self.proc.take()?;
+        let file = self.files.last().cloned()?;
+        hmctr_system_tests::eventually(Duration::from_secs(20), "the last recorder's file", || {
+            file.exists().then_some(())
+        });
         p.signal(Signal::SIGINT);
         p.wait_exit(Duration::from_secs(10))
     }
@@ -540,7 +547,7 @@ fn the_demo_finishes_through_kills_and_stops_of_every_process_but_the_servo() {
     let (recorded, gaps) = assert_recorded_without_gaps(&recorder, &report);
     println!(
         "recorded {recorded} servo samples in {} files, {gaps} gaps, each in a recorder fault; \
-         {} recorders killed while starting (before their \"recording\" line)",
+         {} recorders killed while starting (before they had created their files)",
         recorder.files.len(),
         recorder.killed_starting.len()
     );

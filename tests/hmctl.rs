@@ -194,7 +194,15 @@ fn a_400_step_plan_checks_loads_and_shows_whole() {
         ("check", "long.plan: check passed"),
         ("load", "long.plan loaded"),
     ] {
-        let (code, out, err) = until_ok(&lab, &["plan", cmd, file.to_str().unwrap()]);
+        // The executive's own check, not hmctl's offline one while it is still starting.
+        let (code, out, err) = hmctr_system_tests::eventually(
+            Duration::from_secs(10),
+            "the executive's check",
+            || {
+                let r = until_ok(&lab, &["plan", cmd, file.to_str().unwrap()]);
+                (!r.1.contains("(offline, no executive running")).then_some(r)
+            },
+        );
         assert_eq!(code, 0, "{cmd}: {out} {err}");
         assert_eq!(rows(&out), 400, "{cmd}: every row of the report: {out}");
         assert!(
