@@ -41,10 +41,16 @@ enum Next {
 /// The answers so far: the spec, and the cut being planned.
 #[derive(Clone, Default)]
 struct Answers {
+    /// The spec so far; its `model` is an absolute path once the model window is done.
     draft: Draft,
     cut: DraftCut,
-    /// The model file, absolute.
-    model: Option<PathBuf>,
+}
+
+impl Answers {
+    /// The model file, once chosen.
+    fn model(&self) -> Option<PathBuf> {
+        (!self.draft.model.is_empty()).then(|| PathBuf::from(&self.draft.model))
+    }
 }
 
 struct Wizard {
@@ -163,14 +169,12 @@ impl Wizard {
                     let model = dir.join(&draft.model);
                     a.draft = draft;
                     a.draft.model = model.display().to_string();
-                    a.model = Some(model);
                     Next::To(Window::Check)
                 }
             }
             Window::Model => {
                 let default = a
-                    .model
-                    .clone()
+                    .model()
                     .unwrap_or_else(|| self.config_dir.join("models/mockup.model"));
                 let Some(path) = ask(
                     "Model file (the master part list):",
@@ -187,7 +191,6 @@ impl Wizard {
                     return Ok(Next::Back);
                 };
                 a.draft.model = path.display().to_string();
-                a.model = Some(path);
                 Next::To(Window::SelectTool)
             }
             Window::SelectTool => {
@@ -275,7 +278,7 @@ impl Wizard {
                 a.cut.assist = None;
                 a.cut.mode = Some(["autonomous", "assist", "teleop"][pick.index].to_string());
                 if pick.index == 1 {
-                    let functions = vec!["planar", "linear", "velocity", "force"];
+                    let functions = hmctr_plan::AssistFunctions::NAMES.to_vec();
                     let default: Vec<usize> = DEFAULT_ASSIST
                         .split('+')
                         .filter_map(|f| functions.iter().position(|g| g == &f))
@@ -297,7 +300,7 @@ impl Wizard {
                 Next::To(Window::CutPoint)
             }
             Window::CutPoint => {
-                let model_path = a.model.clone().expect("the model window comes first");
+                let model_path = a.model().expect("the model window comes first");
                 let model = hmctr_parts::PartList::read(&model_path).map_err(|e| anyhow!("{e}"))?;
                 let pipes: Vec<(usize, &hmctr_parts::Part)> = model
                     .parts()
