@@ -9,7 +9,7 @@
 //! samples.
 
 use hmctr_kinematics::{Joints, Titan2};
-use hmctr_parts::Part;
+use hmctr_parts::Solid;
 use nalgebra::{Isometry3, Point3};
 
 use crate::config::Capsule;
@@ -72,7 +72,8 @@ pub fn arm_capsules(
 
 /// The worst clash along the joint-space move `from → to`, or `None` if every capsule stays
 /// `margin` m from every part (the working capsule as `allowance` says). `tool` is the
-/// carried tool's body in the jaw frame, empty for none.
+/// carried tool's body in the jaw frame, empty for none; `solids` each part's
+/// ([`hmctr_parts::Part::solids`]), in the model's order.
 #[allow(clippy::too_many_arguments)]
 pub fn clash_on_move(
     titan: &Titan2,
@@ -80,11 +81,10 @@ pub fn clash_on_move(
     to: &Joints,
     link_radius: &[f64; 7],
     tool: &[Capsule],
-    parts: &[Part],
+    solids: &[Vec<Solid>],
     allowance: Allowance,
     margin: f64,
 ) -> Option<Clash> {
-    let solids: Vec<_> = parts.iter().map(Part::solids).collect();
     let largest = (0..6).map(|i| (to[i] - from[i]).abs()).fold(0.0, f64::max);
     let n = ((largest / SAMPLE_STEP).ceil() as usize).max(1);
     let mut worst: Option<Clash> = None;

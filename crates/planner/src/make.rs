@@ -607,6 +607,7 @@ fn finish(b: Builder<'_>, start: Joints) -> Result<Made, Refusal> {
         .iter()
         .map(|t| (t.name.clone(), t.body()))
         .collect();
+    let solids: Vec<_> = inputs.model.iter().map(Part::solids).collect();
     let mut q = start;
     let mut first: Option<(usize, String)> = None;
     for (i, (r, planned)) in report.steps.iter_mut().zip(&steps).enumerate() {
@@ -624,7 +625,7 @@ fn finish(b: Builder<'_>, start: Joints) -> Result<Made, Refusal> {
             &goal,
             &inputs.config.link_radius,
             body,
-            inputs.model,
+            &solids,
             planned.allowance,
             b.margin,
         ) {
